@@ -1,0 +1,96 @@
+"""The JAX ray caster against MuJoCo's own OpenGL renderer."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tvenet_jax.render.raycast import render, yaw_camera_rot
+from tvenet_jax.sim.scene_loader import load_scene
+
+POSES = [(0.0, 0.0, 0.3), (-1.5, 1.0, -0.8), (0.5, -1.5, 2.0), (1.8, -1.6, 2.4), (-2.0, -1.5, 0.9)]
+
+
+def _jax_view(scene, pose, size):
+    from tvenet_jax.sim.jetbot import JetbotConfig
+
+    cfg = JetbotConfig()
+    cam = jnp.array(
+        [pose[0] + cfg.cam_forward * np.cos(pose[2]), pose[1] + cfg.cam_forward * np.sin(pose[2]), cfg.cam_height]
+    )
+    return render(
+        scene.geoms,
+        scene.lights,
+        cam,
+        yaw_camera_rot(jnp.float32(pose[2])),
+        jnp.float32(np.deg2rad(cfg.hfov_deg)),
+        size=size,
+        far=30.0,
+    )
+
+
+def _parity(path, poses, size=64):
+    gl_mod = pytest.importorskip("tvenet_jax.render.gl")
+    scene = load_scene(path)
+    gl = gl_mod.GLRenderer(scene.mj_model, size)
+    errs, seg_ok = [], []
+    for pose in poses:
+        ref = gl.render(pose)
+        out = _jax_view(scene, pose, size)
+        errs.append(np.abs(np.asarray(out.depth) - ref["depth"]).ravel())
+        seg_ok.append((np.asarray(out.seg) == ref["seg"]).ravel())
+    gl.close()
+    err = np.concatenate(errs)
+    return float(np.median(err)), float(np.mean(err < 0.05)), float(np.mean(np.concatenate(seg_ok)))
+
+
+def test_depth_and_segmentation_match_opengl(parity_room):
+    median, within5, seg = _parity(parity_room, POSES)
+    assert median < 0.01
+    assert within5 >= 0.98
+    assert seg >= 0.98
+
+
+def test_generated_scenes_match_opengl(tmp_path):
+    gen = pytest.importorskip("scenes.generate")
+    from scenes.mjcf import write_scene
+
+    rng = np.random.default_rng(0)
+    for seed in range(2):
+        spec = gen.sample_spec(seed, "val", gen.GenConfig(min_rooms=2, max_rooms=3))
+        path = write_scene(spec, tmp_path)
+        from tvenet_jax.sim.env import EnvConfig
+        from tvenet_jax.sim.spawn import spawn_points
+
+        xy, _ = spawn_points(load_scene(path), EnvConfig().robot.radius, 8, seed)
+        poses = [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in xy[:4]]
+        median, within5, seg = _parity(path, poses)
+        assert median < 0.01 and within5 >= 0.98 and seg >= 0.98, (seed, median, within5, seg)
+
+
+def test_invalid_slots_are_invisible(parity_room):
+    scene = load_scene(parity_room)
+    pose = (0.0, 0.0, 0.0)  # looking at wall_0 (+x)
+    base = _jax_view(scene, pose, 16)
+    wall = int(np.flatnonzero(np.asarray(scene.geoms.seg) == 2)[0])
+    hidden = scene.geoms.replace(valid=scene.geoms.valid.copy())
+    hidden.valid[wall] = False
+    out = _jax_view(scene.__class__(**{**scene.__dict__, "geoms": hidden}), pose, 16)
+    assert np.asarray(out.depth)[8, 8] > np.asarray(base.depth)[8, 8] + 1.0  # sees through to the next wall
+    assert 2.4 < float(np.asarray(base.depth)[8, 8]) < 2.5
+
+
+def test_batched_render_over_different_scenes(parity_room):
+    from tvenet_jax.sim.geoms import stack_geoms
+
+    a = load_scene(parity_room, capacity=32)
+    b_geoms = a.geoms.replace(pos=a.geoms.pos + np.array([0.3, 0.0, 0.0], np.float32))
+    geoms = jax.tree_util.tree_map(jnp.asarray, stack_geoms([a.geoms, b_geoms]))
+    lights = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), a.lights)
+    cam = jnp.array([[0.0, 0.0, 0.26], [0.0, 0.0, 0.26]])
+    rot = jax.vmap(yaw_camera_rot)(jnp.zeros(2))
+    fn = jax.vmap(lambda g, l, c, r: render(g, l, c, r, jnp.float32(np.pi / 2), size=16, far=30.0))
+    out = fn(geoms, lights, cam, rot)
+    assert out.rgb.shape == (2, 16, 16, 3) and out.rgb.dtype == jnp.uint8
+    d = np.asarray(out.depth)
+    np.testing.assert_allclose(d[1, 8, 8] - d[0, 8, 8], 0.3, atol=1e-4)

@@ -1,0 +1,74 @@
+"""Global policy: actor-critic over the G x G map crop choosing a long-term goal cell.
+
+Input float32[B, G, G, 4]: channels (obstacle prob, explored prob, current position, visited), in [0, 1].
+- actor (fully convolutional, five convs): conv3x3 -> 32, three conv3x3 stride 2 (-> ceil(G/8) cells, 64 ch),
+  bilinear resize to goal_grid x goal_grid when that differs from ceil(G/8), conv3x3 -> 1 logit per goal cell.
+  Logits flattened row-major: index k is goal-grid cell (row k // goal_grid, col k % goal_grid), whose centre is
+  at map pixel ((row + 0.5) * G / goal_grid, (col + 0.5) * G / goal_grid) of the input (same row/col axes).
+- critic: conv3x3 -> 32 then four conv3x3 stride 2 (64, 64, 64, 32), global average pool, Dense 256 -> ReLU,
+  Dense 1. No normalisation layers (PPO minibatches make batch statistics unreliable).
+Outputs `(logits float32[B, goal_grid**2], value float32[B])`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import flax.linen as nn
+import jax
+
+from tvenet_jax.networks.base import Network, TensorSpec, check_input, require
+from tvenet_jax.networks.layers import conv, resize_bilinear
+
+
+@dataclasses.dataclass(frozen=True)
+class GlobalPolicyConfig:
+    """`goal_grid=0` means ceil(G / 8) (30 for G = 240)."""
+
+    map_size: int = 240
+    in_channels: int = 4
+    goal_grid: int = 0
+    actor_channels: tuple[int, int, int, int] = (32, 64, 64, 64)
+    critic_channels: tuple[int, int, int, int, int] = (32, 64, 64, 64, 32)
+    critic_hidden: int = 256
+
+    def __post_init__(self):
+        require(self.map_size >= 16, f"GlobalPolicyConfig.map_size={self.map_size} must be >= 16")
+        require(self.goal_grid >= 0, f"GlobalPolicyConfig.goal_grid={self.goal_grid} must be >= 0 (0: G/8)")
+
+    @property
+    def grid(self) -> int:
+        """Goal grid side actually used."""
+        return self.goal_grid or math.ceil(self.map_size / 8)
+
+
+class GlobalPolicy(nn.Module):
+    cfg: GlobalPolicyConfig
+
+    @nn.compact
+    def __call__(self, maps: jax.Array, train: bool = False) -> tuple[jax.Array, jax.Array]:
+        cfg = self.cfg
+        g = cfg.map_size
+        check_input("global_policy", "maps", maps, (g, g, cfg.in_channels),
+                    "channels: obstacles, explored, current position, visited")
+        a = maps
+        for i, (ch, stride) in enumerate(zip(cfg.actor_channels, (1, 2, 2, 2))):
+            a = nn.relu(conv(ch, 3, stride, name=f"actor_conv{i + 1}")(a))
+        a = resize_bilinear(a, (cfg.grid, cfg.grid))
+        logits = conv(1, 3, name="actor_conv5")(a).reshape(maps.shape[0], -1)
+
+        c = maps
+        for i, (ch, stride) in enumerate(zip(cfg.critic_channels, (1, 2, 2, 2, 2))):
+            c = nn.relu(conv(ch, 3, stride, name=f"critic_conv{i + 1}")(c))
+        c = nn.relu(nn.Dense(cfg.critic_hidden, name="critic_fc1")(c.mean(axis=(1, 2))))
+        value = nn.Dense(1, name="critic_fc2")(c)[:, 0]
+        return logits, value
+
+
+def make_global_policy(cfg: GlobalPolicyConfig = GlobalPolicyConfig()) -> Network:
+    """`apply(variables, maps) -> (logits [B, goal_grid**2], value [B])`."""
+    g = cfg.map_size
+    ins = (TensorSpec("maps", (g, g, cfg.in_channels)),)
+    outs = (TensorSpec("logits", (cfg.grid * cfg.grid,), kind="vector"), TensorSpec("value", (), kind="scalar"))
+    return Network("global_policy", GlobalPolicy(cfg), cfg, ins, outs)

@@ -1,0 +1,148 @@
+"""Building blocks shared by the networks, chosen so that a PyTorch mirror computes the same function.
+
+- Convolutions always get explicit symmetric padding (PyTorch style); Flax's 'SAME' pads stride-2 convs
+  asymmetrically and would not match.
+- Norms use PyTorch's eps (1e-5) and exact two-pass variance; BatchNorm momentum 0.9 here is PyTorch's 0.1.
+- `resize_bilinear` is PyTorch's `F.interpolate(mode='bilinear', align_corners=False)` without antialiasing
+  (also ONNX `Resize` linear/half_pixel), written as two small interpolation matrices.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import flax.linen as nn
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# ImageNet statistics (ResT, torchvision ResNet and OccAnt all normalise with them); images are in [0, 1].
+IMAGE_MEAN = (0.485, 0.456, 0.406)
+IMAGE_STD = (0.229, 0.224, 0.225)
+
+NORM_EPS = 1e-5
+BN_MOMENTUM = 0.9  # Flax convention (running = m * running + (1 - m) * batch); PyTorch momentum 0.1
+
+
+@flax.struct.dataclass
+class MapperOutput:
+    """Egocentric map prediction.
+
+    probs: float32[B, V, V, 2] in [0, 1] (channel 0 occupied, 1 explored) = sigmoid(logits).
+    logits: float32[B, V, V, 2] pre-sigmoid scores (use these for BCE).
+    """
+
+    probs: jax.Array
+    logits: jax.Array
+
+
+def normalize_image(rgb: jax.Array) -> jax.Array:
+    """float32[B, S, S, 3] in [0, 1] -> ImageNet-normalised."""
+    mean = jnp.asarray(IMAGE_MEAN, rgb.dtype)
+    std = jnp.asarray(IMAGE_STD, rgb.dtype)
+    return (rgb - mean) / std
+
+
+@functools.lru_cache(maxsize=128)
+def _interp_matrix(n_in: int, n_out: int) -> np.ndarray:
+    """float32[n_out, n_in] linear-interpolation weights, half-pixel centres, edge-clamped (PyTorch rule)."""
+    scale = n_in / n_out
+    src = np.maximum((np.arange(n_out, dtype=np.float64) + 0.5) * scale - 0.5, 0.0)
+    i0 = np.minimum(np.floor(src).astype(np.int64), n_in - 1)
+    i1 = np.minimum(i0 + 1, n_in - 1)
+    lam = src - i0
+    m = np.zeros((n_out, n_in), np.float64)
+    np.add.at(m, (np.arange(n_out), i0), 1.0 - lam)
+    np.add.at(m, (np.arange(n_out), i1), lam)
+    return m.astype(np.float32)
+
+
+def resize_bilinear(x: jax.Array, size: tuple[int, int]) -> jax.Array:
+    """Bilinear resize of NHWC `x` to spatial `size` (PyTorch `align_corners=False`, no antialias)."""
+    h, w = x.shape[1], x.shape[2]
+    if (h, w) == tuple(size):
+        return x
+    mh = jnp.asarray(_interp_matrix(h, size[0]), x.dtype)
+    mw = jnp.asarray(_interp_matrix(w, size[1]), x.dtype)
+    x = jnp.einsum("oh,bhwc->bowc", mh, x)
+    return jnp.einsum("pw,bowc->bopc", mw, x)
+
+
+def conv(features: int, kernel: int, stride: int = 1, padding: int | None = None, groups: int = 1,
+         bias: bool = True, name: str | None = None) -> nn.Conv:
+    """A square conv with explicit symmetric padding (`kernel // 2` unless given)."""
+    p = kernel // 2 if padding is None else padding
+    return nn.Conv(features, (kernel, kernel), strides=(stride, stride), padding=((p, p), (p, p)),
+                   feature_group_count=groups, use_bias=bias, name=name)
+
+
+def batch_norm(train: bool, name: str | None = None) -> nn.BatchNorm:
+    return nn.BatchNorm(use_running_average=not train, momentum=BN_MOMENTUM, epsilon=NORM_EPS,
+                        use_fast_variance=False, name=name)
+
+
+def layer_norm(name: str | None = None) -> nn.LayerNorm:
+    return nn.LayerNorm(epsilon=NORM_EPS, use_fast_variance=False, name=name)
+
+
+def norm_layer(kind: str, train: bool, groups: int, name: str) -> nn.Module:
+    """`kind='batch'` -> BatchNorm (running stats in `batch_stats`); `'group'` -> GroupNorm(`groups`)."""
+    if kind == "batch":
+        return batch_norm(train, name)
+    if kind == "group":
+        return nn.GroupNorm(num_groups=groups, epsilon=NORM_EPS, use_fast_variance=False, name=name)
+    raise ValueError(f"norm must be 'batch' or 'group', got {kind!r}")
+
+
+class ConvNormReLU(nn.Module):
+    """conv k x k (no bias) -> norm -> ReLU."""
+
+    features: int
+    kernel: int = 3
+    stride: int = 1
+    norm: str = "batch"
+    groups: int = 8
+
+    @nn.compact
+    def __call__(self, x: jax.Array, train: bool = False) -> jax.Array:
+        x = conv(self.features, self.kernel, self.stride, bias=False, name="conv")(x)
+        return nn.relu(norm_layer(self.norm, train, self.groups, "norm")(x))
+
+
+class UNetNeck(nn.Module):
+    """Top-down U-Net merge of a feature pyramid (paper eq. 11).
+
+    u_i = Convs(Concat(f_i, Up(u_{i+1}))) for i = 3, 2, 1 with u_4 = f_4; each `Convs` is `convs_per_merge`
+    (conv3x3 + norm + ReLU) blocks with `dims[k]` channels (dims ordered for i = 3, 2, 1). Returns u_1
+    (float32[B, S/4, S/4, dims[-1]], the merged feature f_m).
+    """
+
+    dims: tuple[int, int, int] = (128, 64, 32)
+    convs_per_merge: int = 2
+    norm: str = "batch"
+    groups: int = 8
+
+    @nn.compact
+    def __call__(self, feats: tuple[jax.Array, ...], train: bool = False) -> jax.Array:
+        u = feats[3]
+        for k, i in enumerate((2, 1, 0)):
+            f = feats[i]
+            u = jnp.concatenate([f, resize_bilinear(u, f.shape[1:3])], axis=-1)
+            for j in range(self.convs_per_merge):
+                u = ConvNormReLU(self.dims[k], norm=self.norm, groups=self.groups, name=f"merge{i + 1}_{j}")(
+                    u, train)
+        return u
+
+
+class MapHead(nn.Module):
+    """Task head (paper eq. 12): Up(f_m) to V x V, conv3x3 -> ReLU -> conv3x3 -> 2 logits."""
+
+    map_size: int
+    hidden: int = 16
+
+    @nn.compact
+    def __call__(self, fm: jax.Array) -> jax.Array:
+        x = resize_bilinear(fm, (self.map_size, self.map_size))
+        x = nn.relu(conv(self.hidden, 3, name="conv1")(x))
+        return conv(2, 3, name="conv2")(x)

@@ -1,0 +1,148 @@
+"""Local policy: RGB + short-term goal (rho, phi) + time -> GRU -> action logits and value.
+
+- RGB float32[B, S, S, 3] in [0, 1] -> ImageNet normalisation -> ResNet-18 encoder -> 256-d. The encoder uses
+  GroupNorm by default: PPO minibatches are small and correlated (consecutive steps of few envs), so BatchNorm
+  statistics would be unreliable and differ between rollout and update.
+- rho (m, float32[B]), phi (rad, float32[B]) and t (int32[B] step) are bucketed as OccAnt's BucketingEmbedding:
+  idx = clip(count * (x - min) / (max - min), 0, count - 1) truncated to int (x -> log2 x first when
+  `log_scale`), then an nn.Embed table of `embed_dim` (32) each.
+- concat (256 + 3 * 32) -> GRU (Flax GRUCell; PyTorch nn.GRU gate order r, z, n) -> hidden h_new.
+- actor Dense(num_actions) on h_new, critic Dense(1) on h_new.
+`apply(variables, rgb, rho, phi, t, h) -> (logits[B, 4], value[B], h_new[B, H])`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from tvenet_jax.constants import NUM_ACTIONS
+from tvenet_jax.networks.base import Network, TensorSpec, check_input, require
+from tvenet_jax.networks.layers import normalize_image
+from tvenet_jax.networks.resnet import RESNET18_WIDTHS, ResNetEncoder, _check_norm
+
+
+@dataclasses.dataclass(frozen=True)
+class Buckets:
+    """Value range and bucket count of one bucketed embedding (OccAnt's defaults below)."""
+
+    low: float
+    high: float
+    count: int
+    log_scale: bool = False
+
+    def __post_init__(self):
+        require(self.count >= 1 and self.high > self.low, f"Buckets needs count >= 1 and high > low, got {self}")
+        require(not self.log_scale or self.low > 0, f"Buckets with log_scale needs low > 0, got {self}")
+
+    def index(self, x: jax.Array) -> jax.Array:
+        """int32 bucket ids of float values `x`."""
+        x = x.astype(jnp.float32)
+        lo, hi = self.low, self.high
+        if self.log_scale:
+            x, lo, hi = jnp.log2(x), math.log2(lo), math.log2(hi)
+        x = self.count * (x - lo) / (hi - lo)
+        return jnp.clip(x, 0, self.count - 1).astype(jnp.int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalPolicyConfig:
+    image_size: int = 128
+    widths: tuple[int, int, int, int] = RESNET18_WIDTHS
+    norm: str = "group"
+    groups: int = 16
+    feature_dim: int = 256
+    embed_dim: int = 32
+    rho_buckets: Buckets = Buckets(0.0625, 4.0, 6, log_scale=True)
+    phi_buckets: Buckets = Buckets(-math.pi, math.pi, 72)
+    t_buckets: Buckets = Buckets(0.0, 1001.0, 30)
+    hidden: int = 256
+    num_actions: int = NUM_ACTIONS
+
+    def __post_init__(self):
+        require(self.image_size >= 32, f"LocalPolicyConfig.image_size={self.image_size} must be >= 32")
+        _check_norm("LocalPolicyConfig", self.norm, self.groups, tuple(self.widths))
+
+
+class LocalPolicy(nn.Module):
+    cfg: LocalPolicyConfig
+
+    def setup(self):
+        cfg = self.cfg
+        self.encoder = ResNetEncoder(cfg.feature_dim, cfg.widths, cfg.norm, cfg.groups)
+        self.rho_embed = nn.Embed(cfg.rho_buckets.count, cfg.embed_dim)
+        self.phi_embed = nn.Embed(cfg.phi_buckets.count, cfg.embed_dim)
+        self.t_embed = nn.Embed(cfg.t_buckets.count, cfg.embed_dim)
+        self.gru = nn.GRUCell(cfg.hidden)
+        self.actor = nn.Dense(cfg.num_actions)
+        self.critic = nn.Dense(1)
+
+    def features(self, rgb, rho, phi, t, train: bool = False) -> jax.Array:
+        """GRU input float32[B, feature_dim + 3 * embed_dim]."""
+        cfg = self.cfg
+        s = cfg.image_size
+        check_input("local_policy", "rgb", rgb, (s, s, 3), "float32 RGB in [0, 1]")
+        for name, x in (("rho", rho), ("phi", phi), ("t", t)):
+            check_input("local_policy", name, x, (), "one value per env")
+        f = self.encoder(normalize_image(rgb), train)
+        return jnp.concatenate([f, self.rho_embed(cfg.rho_buckets.index(rho)),
+                                self.phi_embed(cfg.phi_buckets.index(phi)),
+                                self.t_embed(cfg.t_buckets.index(t))], axis=-1)
+
+    def core(self, x: jax.Array, h: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """One GRU step on features x -> (logits, value, h_new)."""
+        check_input("local_policy", "h", h, (self.cfg.hidden,), "GRU hidden state; see initial_carry")
+        h_new, _ = self.gru(h, x)
+        return self.actor(h_new), self.critic(h_new)[:, 0], h_new
+
+    def __call__(self, rgb, rho, phi, t, h, train: bool = False):
+        return self.core(self.features(rgb, rho, phi, t, train), h)
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalPolicyNetwork(Network):
+    """`Network` plus the recurrent helpers `initial_carry` and `apply_sequence`."""
+
+    def initial_carry(self, batch: int) -> jax.Array:
+        """Zero GRU state float32[batch, hidden]."""
+        return jnp.zeros((batch, self.cfg.hidden), jnp.float32)
+
+    def apply_sequence(self, variables: dict, rgb, rho, phi, t, h0, reset=None, train: bool = False,
+                       rngs: dict | None = None):
+        """Run T steps: rgb [T, B, S, S, 3], rho/phi/t [T, B], h0 [B, H], reset bool[T, B] (zero h before step).
+
+        The encoder runs once on all T * B frames; the GRU is a `lax.scan` over time. Returns
+        `(logits [T, B, A], value [T, B], h_T [B, H])` (plus the updates dict when `train=True`).
+        """
+        tt, b = rgb.shape[:2]
+        flat = [x.reshape(tt * b, *x.shape[2:]) for x in (rgb, rho, phi, t)]
+        res = self.apply(variables, *flat, train=train, rngs=rngs, method="features")
+        feats, updates = res if train else (res, None)
+        feats = feats.reshape(tt, b, -1)
+        reset = jnp.zeros((tt, b), bool) if reset is None else reset
+
+        def step(h, inp):
+            x, r = inp
+            h = jnp.where(r[:, None], 0.0, h)
+            logits, value, h = self.module.apply(variables, x, h, method="core")
+            return h, (logits, value)
+
+        h_t, (logits, value) = jax.lax.scan(step, h0, (feats, reset))
+        return ((logits, value, h_t), updates) if train else (logits, value, h_t)
+
+
+def make_local_policy(cfg: LocalPolicyConfig = LocalPolicyConfig()) -> LocalPolicyNetwork:
+    """`apply(variables, rgb, rho, phi, t, h) -> (logits [B, A], value [B], h_new [B, H])`."""
+    s = cfg.image_size
+    ins = (TensorSpec("rgb", (s, s, 3)),
+           TensorSpec("rho", (), kind="scalar", low=0.0, high=5.0),
+           TensorSpec("phi", (), kind="scalar", low=-math.pi, high=math.pi),
+           TensorSpec("t", (), dtype="int32", kind="scalar", low=0, high=1000),
+           TensorSpec("h", (cfg.hidden,), kind="vector", low=-1.0, high=1.0))
+    outs = (TensorSpec("logits", (cfg.num_actions,), kind="vector"), TensorSpec("value", (), kind="scalar"),
+            TensorSpec("h_new", (cfg.hidden,), kind="vector"))
+    return LocalPolicyNetwork("local_policy", LocalPolicy(cfg), cfg, ins, outs)

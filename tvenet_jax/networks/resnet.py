@@ -1,0 +1,131 @@
+"""ResNet-18 (BasicBlock x [2, 2, 2, 2]): the OccAnt-RGB baseline mapper and the local policy's RGB encoder.
+
+- `ResNet18`: conv7x7 s2 (no bias) + norm + ReLU + maxpool3x3 s2, then layer1..4 (strides 1, 2, 2, 2) ->
+  (c2, c3, c4, c5) at strides 4, 8, 16, 32 with `widths` channels. `norm='batch'` or `'group'`.
+- `ResNetMapper`: ResNet18 + the same U-Net neck and task head as TFPM -> `MapperOutput` (float32[B, V, V, 2]),
+  interchangeable with TFPM (same signature, outputs and encoder subtree name `encoder`).
+- `ResNetEncoder`: ResNet18 -> global average pool -> Dense -> ReLU -> float32[B, out_dim].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import flax.linen as nn
+import jax
+
+from tvenet_jax.networks.base import Network, check_input, require
+from tvenet_jax.networks.layers import (
+    MapHead,
+    MapperOutput,
+    UNetNeck,
+    conv,
+    norm_layer,
+    normalize_image,
+)
+from tvenet_jax.networks.tfpm import mapper_specs
+
+RESNET18_WIDTHS = (64, 128, 256, 512)
+
+
+def _check_norm(owner: str, norm: str, groups: int, widths: tuple[int, ...]) -> None:
+    require(norm in ("batch", "group"), f"{owner}.norm must be 'batch' or 'group', got {norm!r}")
+    if norm == "group":
+        bad = [w for w in widths if w % groups]
+        require(not bad, f"{owner}.groups={groups} must divide every width {widths} (fails for {bad})")
+
+
+class BasicBlock(nn.Module):
+    """conv3x3(s) + norm + ReLU, conv3x3 + norm, plus identity or conv1x1(s) + norm shortcut, ReLU."""
+
+    features: int
+    stride: int = 1
+    norm: str = "batch"
+    groups: int = 16
+
+    @nn.compact
+    def __call__(self, x: jax.Array, train: bool = False) -> jax.Array:
+        y = conv(self.features, 3, self.stride, bias=False, name="conv1")(x)
+        y = nn.relu(norm_layer(self.norm, train, self.groups, "norm1")(y))
+        y = conv(self.features, 3, 1, bias=False, name="conv2")(y)
+        y = norm_layer(self.norm, train, self.groups, "norm2")(y)
+        if self.stride != 1 or x.shape[-1] != self.features:
+            x = conv(self.features, 1, self.stride, padding=0, bias=False, name="down_conv")(x)
+            x = norm_layer(self.norm, train, self.groups, "down_norm")(x)
+        return nn.relu(x + y)
+
+
+class ResNet18(nn.Module):
+    """Normalised image float32[B, S, S, 3] -> (c2, c3, c4, c5) at strides 4, 8, 16, 32."""
+
+    widths: tuple[int, int, int, int] = RESNET18_WIDTHS
+    norm: str = "batch"
+    groups: int = 16
+
+    @nn.compact
+    def __call__(self, x: jax.Array, train: bool = False) -> tuple[jax.Array, ...]:
+        x = conv(self.widths[0], 7, 2, padding=3, bias=False, name="conv1")(x)
+        x = nn.relu(norm_layer(self.norm, train, self.groups, "norm1")(x))
+        x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
+        feats = []
+        for i, w in enumerate(self.widths):
+            for j in range(2):
+                stride = 2 if (i > 0 and j == 0) else 1
+                x = BasicBlock(w, stride, self.norm, self.groups, name=f"layer{i + 1}_{j}")(x, train)
+            feats.append(x)
+        return tuple(feats)
+
+
+@dataclasses.dataclass(frozen=True)
+class ResNetMapperConfig:
+    """OccAnt-RGB-style baseline mapper settings (ResNet-18 + U-Net decoder)."""
+
+    image_size: int = 128
+    map_size: int = 64
+    widths: tuple[int, int, int, int] = RESNET18_WIDTHS
+    norm: str = "batch"
+    groups: int = 16
+    neck_dims: tuple[int, int, int] = (128, 64, 32)
+    neck_convs: int = 2
+    head_hidden: int = 16
+
+    def __post_init__(self):
+        require(self.image_size >= 32 and self.image_size % 32 == 0,
+                f"ResNetMapperConfig.image_size={self.image_size} must be a positive multiple of 32")
+        require(len(self.neck_dims) == 3, f"ResNetMapperConfig.neck_dims needs 3 widths, got {self.neck_dims}")
+        _check_norm("ResNetMapperConfig", self.norm, self.groups, tuple(self.widths) + tuple(self.neck_dims))
+
+
+class ResNetMapper(nn.Module):
+    """rgb float32[B, S, S, 3] in [0, 1] -> MapperOutput (float32[B, V, V, 2] probs and logits)."""
+
+    cfg: ResNetMapperConfig
+
+    @nn.compact
+    def __call__(self, rgb: jax.Array, train: bool = False) -> MapperOutput:
+        cfg = self.cfg
+        check_input("resnet18", "rgb", rgb, (cfg.image_size, cfg.image_size, 3), "float32 RGB in [0, 1]")
+        feats = ResNet18(cfg.widths, cfg.norm, cfg.groups, name="encoder")(normalize_image(rgb), train)
+        fm = UNetNeck(cfg.neck_dims, cfg.neck_convs, cfg.norm, cfg.groups, name="neck")(feats, train)
+        logits = MapHead(cfg.map_size, cfg.head_hidden, name="head")(fm)
+        return MapperOutput(probs=nn.sigmoid(logits), logits=logits)
+
+
+def make_resnet_mapper(cfg: ResNetMapperConfig = ResNetMapperConfig()) -> Network:
+    """ResNet-18 mapper: `apply(variables, rgb) -> MapperOutput`, same as `make_tfpm`."""
+    ins, outs = mapper_specs(cfg.image_size, cfg.map_size)
+    return Network("resnet18", ResNetMapper(cfg), cfg, ins, outs)
+
+
+class ResNetEncoder(nn.Module):
+    """Normalised image float32[B, S, S, 3] -> ResNet-18 -> mean over space -> Dense -> ReLU -> [B, out_dim]."""
+
+    out_dim: int = 256
+    widths: tuple[int, int, int, int] = RESNET18_WIDTHS
+    norm: str = "group"
+    groups: int = 16
+
+    @nn.compact
+    def __call__(self, x: jax.Array, train: bool = False) -> jax.Array:
+        c5 = ResNet18(self.widths, self.norm, self.groups, name="trunk")(x, train)[-1]
+        return nn.relu(nn.Dense(self.out_dim, name="fc")(c5.mean(axis=(1, 2))))

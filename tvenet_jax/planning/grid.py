@@ -1,0 +1,59 @@
+"""Grid rules shared by the host A* and the JAX distance-field planner (so both plan on the same graph).
+
+Graph: 8-connected cells; straight moves cost 1, diagonal moves sqrt(2) and are allowed only if both cells
+they cut past are free (no corner cutting). Obstacles are inflated by a disk of `radius` cells: a cell is
+blocked if its centre is within `radius` of an obstacle cell centre.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+# (di, dj, cost) of the 8 moves
+MOVES = tuple(
+    (di, dj, SQRT2 if di and dj else 1.0) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)
+)
+
+
+def disk_offsets(radius: float) -> np.ndarray:
+    """int32[K, 2] offsets (di, dj) with di^2 + dj^2 <= radius^2 (always includes (0, 0))."""
+    if radius < 0:
+        raise ValueError(f"inflation radius must be >= 0 cells, got {radius}")
+    r = int(math.floor(radius + 1e-9))
+    d = np.arange(-r, r + 1)
+    di, dj = np.meshgrid(d, d, indexing="ij")
+    keep = di**2 + dj**2 <= radius**2 + 1e-9
+    return np.stack([di[keep], dj[keep]], axis=-1).astype(np.int32)
+
+
+def inflate_np(obstacle: np.ndarray, radius: float) -> np.ndarray:
+    """bool[H, W] obstacles dilated by a disk of `radius` cells."""
+    obstacle = np.asarray(obstacle).astype(bool)
+    h, w = obstacle.shape
+    r = int(math.floor(radius + 1e-9))
+    padded = np.pad(obstacle, r)
+    out = np.zeros_like(obstacle)
+    for di, dj in disk_offsets(radius):
+        out |= padded[r + di : r + di + h, r + dj : r + dj + w]
+    return out
+
+
+def nearest_free_np(free: np.ndarray, cell) -> tuple[int, int]:
+    """The free cell nearest (Euclidean) to `cell`, ties to the first in raster order; `cell` itself if it is
+    free or if no cell is."""
+    i, j = int(cell[0]), int(cell[1])
+    if free[i, j] or not free.any():
+        return i, j
+    ii, jj = np.indices(free.shape)
+    d2 = np.where(free, (ii - i) ** 2 + (jj - j) ** 2, np.iinfo(np.int64).max)
+    k = int(np.argmin(d2))
+    return k // free.shape[1], k % free.shape[1]
+
+
+def octile(di: float, dj: float) -> float:
+    """Octile distance: the exact path length on an empty 8-connected grid."""
+    a, b = abs(di), abs(dj)
+    return max(a, b) + (SQRT2 - 1.0) * min(a, b)

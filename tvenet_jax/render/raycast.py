@@ -1,0 +1,235 @@
+"""Batched, jittable ray-cast renderer for scenes of boxes, cylinders, spheres and a floor plane.
+
+One function, `render`, turns a padded `SceneGeoms` table, the lights and a camera pose into RGB, planar depth and
+semantic segmentation. It is pure JAX (no OpenGL, no Warp), so it vmaps over a batch of different apartments and
+runs inside the training `jit` on CPU or GPU. Rays are intersected analytically with every geom in its local frame;
+the geom axis is scanned in chunks so memory stays O(pixels x chunk). Shading is Lambertian with the scene's lights,
+a headlight and ambient light, and textures are sampled from per-geom tiles with world-planar mapping.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms
+
+_INF = 1e9
+_EPS = 1e-6
+
+
+@flax.struct.dataclass
+class Lights:
+    """Scene lights, capacity L (unused slots have valid = False).
+
+    pos, dir: float32[L, 3] world position and direction; directional: bool[L]; diffuse: float32[L, 3];
+    valid: bool[L]; ambient: float32[3] (sum of the model's ambient terms); headlight: float32[3] diffuse of a light
+    at the camera looking along the view axis.
+    """
+
+    pos: jnp.ndarray
+    dir: jnp.ndarray
+    directional: jnp.ndarray
+    diffuse: jnp.ndarray
+    valid: jnp.ndarray
+    ambient: jnp.ndarray
+    headlight: jnp.ndarray
+
+
+@flax.struct.dataclass
+class RenderOut:
+    """rgb uint8[S, S, 3]; depth float32[S, S] planar metres (far where nothing is hit); seg int32[S, S]."""
+
+    rgb: jnp.ndarray
+    depth: jnp.ndarray
+    seg: jnp.ndarray
+
+
+def camera_rays(size: int, hfov: jnp.ndarray) -> jnp.ndarray:
+    """Unnormalised body-frame ray directions float32[S*S, 3] with unit forward component (so t = planar depth)."""
+    f = (size / 2.0) / jnp.tan(hfov / 2.0)
+    c = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0
+    v, u = jnp.meshgrid(c, c, indexing="ij")
+    d = jnp.stack([jnp.ones_like(u), -u / f, -v / f], axis=-1)
+    return d.reshape(-1, 3)
+
+
+def _intersect(o, d, gtype, size):
+    """Ray-geom intersection in the geom's local frame.
+
+    o, d: float[R, 3] local origins/directions; gtype: int scalar; size: float[3].
+    Returns t float[R] (inf on miss) and local normal float[R, 3].
+    """
+    # Box (slab method).
+    inv = 1.0 / jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
+    t1 = (-size - o) * inv
+    t2 = (size - o) * inv
+    tn = jnp.minimum(t1, t2)
+    tf = jnp.maximum(t1, t2)
+    t_enter = jnp.max(tn, axis=-1)
+    t_exit = jnp.min(tf, axis=-1)
+    box_hit = (t_exit >= t_enter) & (t_enter > _EPS)
+    t_box = jnp.where(box_hit, t_enter, _INF)
+    axis = jnp.argmax(tn, axis=-1)
+    box_n = jax.nn.one_hot(axis, 3) * -jnp.sign(jnp.take_along_axis(d, axis[:, None], axis=-1))
+
+    # Cylinder about local z: side (quadratic in xy) and caps.
+    r, h = size[0], size[1]
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    b = 2.0 * (o[:, 0] * d[:, 0] + o[:, 1] * d[:, 1])
+    c = o[:, 0] ** 2 + o[:, 1] ** 2 - r**2
+    disc = b * b - 4 * a * c
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    t_side = (-b - sq) / jnp.maximum(2 * a, _EPS)
+    z_side = o[:, 2] + t_side * d[:, 2]
+    side_ok = (disc > 0) & (a > _EPS) & (t_side > _EPS) & (jnp.abs(z_side) <= h)
+    t_side = jnp.where(side_ok, t_side, _INF)
+    dz = jnp.where(jnp.abs(d[:, 2]) < _EPS, _EPS, d[:, 2])
+    cap_z = jnp.where(o[:, 2] > 0, h, -h)
+    t_cap = (cap_z - o[:, 2]) / dz
+    pc = o[:, :2] + t_cap[:, None] * d[:, :2]
+    cap_ok = (t_cap > _EPS) & (jnp.sum(pc**2, axis=-1) <= r**2) & (jnp.abs(o[:, 2]) > h)
+    t_cap = jnp.where(cap_ok, t_cap, _INF)
+    use_cap = t_cap < t_side
+    t_cyl = jnp.minimum(t_side, t_cap)
+    ps = o + t_side[:, None] * d
+    side_n = jnp.concatenate([ps[:, :2] / jnp.maximum(r, _EPS), jnp.zeros_like(ps[:, :1])], axis=-1)
+    cap_n = jnp.zeros_like(o).at[:, 2].set(jnp.sign(cap_z))
+    cyl_n = jnp.where(use_cap[:, None], cap_n, side_n)
+
+    # Sphere.
+    bs = jnp.sum(o * d, axis=-1)
+    aa = jnp.sum(d * d, axis=-1)
+    cs = jnp.sum(o * o, axis=-1) - size[0] ** 2
+    ds = bs * bs - aa * cs
+    t_sph = (-bs - jnp.sqrt(jnp.maximum(ds, 0.0))) / aa
+    t_sph = jnp.where((ds > 0) & (t_sph > _EPS), t_sph, _INF)
+    sph_n = (o + t_sph[:, None] * d) / jnp.maximum(size[0], _EPS)
+
+    # Plane z = 0, visible from above only (as in MuJoCo).
+    t_pl = -o[:, 2] / dz
+    t_pl = jnp.where((d[:, 2] < -_EPS) & (o[:, 2] > 0) & (t_pl > _EPS), t_pl, _INF)
+    pl_n = jnp.zeros_like(o).at[:, 2].set(1.0)
+
+    t = jnp.select(
+        [gtype == BOX, gtype == CYLINDER, gtype == SPHERE, gtype == PLANE], [t_box, t_cyl, t_sph, t_pl], _INF
+    )
+    n = jnp.select(
+        [gtype == BOX, gtype == CYLINDER, gtype == SPHERE],
+        [box_n, cyl_n, sph_n],
+        pl_n,
+    )
+    return t, n
+
+
+def _local(geoms: SceneGeoms, idx, origin, dirs):
+    rot = geoms.rot[idx]
+    d = dirs @ rot
+    o = jnp.broadcast_to((origin - geoms.pos[idx]) @ rot, d.shape)
+    return o, d
+
+
+def _nearest_hit(geoms: SceneGeoms, origin, dirs, chunk: int):
+    """Smallest ray parameter and geom index per ray, scanning geoms in chunks."""
+    g = geoms.capacity
+    chunk = min(chunk, g)
+    pad = (-g) % chunk
+    idx_all = jnp.concatenate([jnp.arange(g), jnp.full((pad,), -1)]).reshape(-1, chunk)
+
+    def one_geom(i):
+        safe = jnp.maximum(i, 0)
+        o, d = _local(geoms, safe, origin, dirs)
+        t, _ = _intersect(o, d, geoms.type[safe], geoms.size[safe])
+        return jnp.where((i >= 0) & geoms.valid[safe], t, _INF)
+
+    def body(carry, idxs):
+        best_t, best_i = carry
+        ts = jax.vmap(one_geom)(idxs)  # [chunk, R]
+        k = jnp.argmin(ts, axis=0)
+        t = jnp.min(ts, axis=0)
+        better = t < best_t
+        return (jnp.where(better, t, best_t), jnp.where(better, idxs[k], best_i)), None
+
+    r = dirs.shape[0]
+    init = (jnp.full((r,), _INF), jnp.full((r,), -1, jnp.int32))
+    (best_t, best_i), _ = jax.lax.scan(body, init, idx_all)
+    return best_t, best_i
+
+
+def _texture(geoms: SceneGeoms, idx, p_world, n_world):
+    """Per-ray texture colour float[R, 3] with world-planar mapping picked by the dominant normal axis."""
+    tsize = geoms.tex.shape[1]
+    ax = jnp.argmax(jnp.abs(n_world), axis=-1)
+    uv = jnp.where((ax == 0)[:, None], p_world[:, 1:3], jnp.where((ax == 1)[:, None], p_world[:, ::2], p_world[:, :2]))
+    uv = uv / geoms.tex_period[idx][:, None]
+    ij = jnp.clip(jnp.floor((uv - jnp.floor(uv)) * tsize).astype(jnp.int32), 0, tsize - 1)
+    return geoms.tex[idx, ij[:, 1], ij[:, 0]]
+
+
+@functools.partial(jax.jit, static_argnames=("size", "chunk"))
+def render(
+    geoms: SceneGeoms,
+    lights: Lights,
+    cam_pos: jnp.ndarray,
+    cam_rot: jnp.ndarray,
+    hfov: jnp.ndarray,
+    *,
+    size: int,
+    far: float = 10.0,
+    chunk: int = 16,
+    rgb_scale: jnp.ndarray | None = None,
+) -> RenderOut:
+    """Render one view.
+
+    cam_pos float[3] world camera position; cam_rot float[3, 3] world rotation whose columns are the camera's
+    forward, left and up axes; hfov radians (traced, so it can be jittered). rgb_scale optional float[G, 3] per-geom
+    colour multiplier (domain randomisation). Returns RenderOut with size x size pixels.
+    """
+    dirs_body = camera_rays(size, hfov)
+    dirs = dirs_body @ cam_rot.T
+    t, idx = _nearest_hit(geoms, cam_pos, dirs, chunk)
+    hit = idx >= 0
+    safe = jnp.maximum(idx, 0)
+    # Recompute the winning intersection once per ray for its normal.
+    o_l = jnp.einsum("rj,rjk->rk", cam_pos[None] - geoms.pos[safe], geoms.rot[safe])
+    d_l = jnp.einsum("rj,rjk->rk", dirs, geoms.rot[safe])
+    _, n_l = jax.vmap(lambda o, d, gt, sz: _intersect(o[None], d[None], gt, sz))(
+        o_l, d_l, geoms.type[safe], geoms.size[safe]
+    )
+    n_l = n_l[:, 0]
+    n_w = jnp.einsum("rjk,rk->rj", geoms.rot[safe], n_l)
+    n_w = n_w / jnp.maximum(jnp.linalg.norm(n_w, axis=-1, keepdims=True), _EPS)
+    p_w = cam_pos[None] + t[:, None] * dirs
+
+    albedo = geoms.rgb[safe] * _texture(geoms, safe, p_w, n_w)
+    if rgb_scale is not None:
+        albedo = albedo * rgb_scale[safe]
+    to_light = jnp.where(
+        lights.directional[None, :, None], -lights.dir[None], lights.pos[None] - p_w[:, None]
+    )  # [R, L, 3]
+    to_light = to_light / jnp.maximum(jnp.linalg.norm(to_light, axis=-1, keepdims=True), _EPS)
+    lambert = jnp.maximum(jnp.einsum("rlk,rk->rl", to_light, n_w), 0.0) * lights.valid[None]
+    view = -dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
+    head = jnp.maximum(jnp.sum(view * n_w, axis=-1), 0.0)
+    light = lights.ambient[None] + lambert @ lights.diffuse + head[:, None] * lights.headlight[None]
+    color = jnp.clip(albedo * light, 0.0, 1.0)
+    color = jnp.where(hit[:, None], color, 0.0)
+
+    depth = jnp.where(hit & (t < far), t, far)
+    seg = jnp.where(hit, geoms.seg[safe], 0)
+    rgb = jnp.round(color * 255.0).astype(jnp.uint8)
+    return RenderOut(
+        rgb=rgb.reshape(size, size, 3),
+        depth=depth.reshape(size, size).astype(jnp.float32),
+        seg=seg.reshape(size, size).astype(jnp.int32),
+    )
+
+
+def yaw_camera_rot(yaw: jnp.ndarray) -> jnp.ndarray:
+    """Camera rotation (columns forward, left, up) of a level camera with heading `yaw`."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    z, o = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])

@@ -1,0 +1,268 @@
+"""The exploration environment: a Jetbot in an apartment, stepped by MJX and rendered by the JAX ray caster.
+
+Functional, explicit-parameter API (Gymnax/Craftax style):
+
+    env = JetbotEnv(EnvConfig())
+    state = env.reset(params, key)
+    state = env.step(params, state, action)
+
+`params` (EnvParams) holds everything that differs between scenes and episodes' randomisation ranges; it is a
+pytree, so a batch of different apartments is `jax.vmap(env.step)(params, state, action)` in one compiled program.
+`EnvConfig` holds what fixes shapes (image size, geom capacity, physics slots) and is static.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from tvenet_jax.constants import FORWARD_STEP_M, NUM_ACTIONS, STOP, TURN_STEP_RAD
+from tvenet_jax.maps.frames import compose, relative, wrap_angle
+from tvenet_jax.render.raycast import Lights, RenderOut, render, yaw_camera_rot
+from tvenet_jax.sim import actuation
+from tvenet_jax.sim.geoms import SceneGeoms
+from tvenet_jax.sim.jetbot import JetbotConfig
+from tvenet_jax.sim.physics import PhysicsConfig, SlotParams, build_template, with_slots
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Static environment settings."""
+
+    image_size: int = 128
+    max_geoms: int = 160
+    spawn_points: int = 512
+    far: float = 10.0
+    render_chunk: int = 16
+    physics: PhysicsConfig = PhysicsConfig()
+    robot: JetbotConfig = JetbotConfig()
+
+
+@flax.struct.dataclass
+class RandomizationParams:
+    """Domain randomisation ranges (0 disables each). Per episode: light intensity ×U(1±light), per-geom colour
+    ×U(1±color) per channel, camera height ±cam_height m, horizontal FOV ±hfov rad."""
+
+    light: jnp.ndarray
+    color: jnp.ndarray
+    cam_height: jnp.ndarray
+    hfov: jnp.ndarray
+
+
+def no_randomization() -> RandomizationParams:
+    z = np.float32(0.0)
+    return RandomizationParams(light=z, color=z, cam_height=z, hfov=z)
+
+
+def default_randomization() -> RandomizationParams:
+    return RandomizationParams(
+        light=np.float32(0.3), color=np.float32(0.15), cam_height=np.float32(0.02), hfov=np.float32(math.radians(5.0))
+    )
+
+
+@flax.struct.dataclass
+class EnvParams:
+    """Per-scene parameters (one env; a batch has a leading axis on every leaf).
+
+    geoms: SceneGeoms (capacity G); lights: Lights; slots: SlotParams of the physics template;
+    spawn_xy: float32[K, 2] reachable spawn positions (first spawn_count valid); spawn_count: int32;
+    noise: actuation.NoiseParams; randomization: RandomizationParams.
+    """
+
+    geoms: SceneGeoms
+    lights: Lights
+    slots: SlotParams
+    spawn_xy: jnp.ndarray
+    spawn_count: jnp.ndarray
+    noise: actuation.NoiseParams
+    randomization: RandomizationParams
+
+
+@flax.struct.dataclass
+class Appearance:
+    """Per-episode randomised appearance: rgb_scale float32[G, 3], light_scale float32, cam_height float32 (m),
+    hfov float32 (rad)."""
+
+    rgb_scale: jnp.ndarray
+    light_scale: jnp.ndarray
+    cam_height: jnp.ndarray
+    hfov: jnp.ndarray
+
+
+@flax.struct.dataclass
+class Observation:
+    """What the robot senses: rgb uint8[S, S, 3]; depth float32[S, S] (planar, ground truth only); seg int32[S, S]
+    (semantic classes, for the Aux task); odom_delta float32[3] noisy body-frame motion of the last step."""
+
+    rgb: jnp.ndarray
+    depth: jnp.ndarray
+    seg: jnp.ndarray
+    odom_delta: jnp.ndarray
+
+
+@flax.struct.dataclass
+class EnvState:
+    """qpos float32[nq] of the template model; pose float32[3] true (x, y, yaw), for ground truth and metrics only;
+    odom_pose float32[3] the pose integrated from noisy odometry; obs Observation; collided bool (last step hit
+    something); t int32 steps since reset; key PRNG key; appearance Appearance."""
+
+    qpos: jnp.ndarray
+    pose: jnp.ndarray
+    odom_pose: jnp.ndarray
+    obs: Observation
+    collided: jnp.ndarray
+    t: jnp.ndarray
+    key: jnp.ndarray
+    appearance: Appearance
+
+
+class JetbotEnv:
+    """Holds the static config, the physics template and its calibration; all methods are pure in their args."""
+
+    def __init__(self, cfg: EnvConfig = EnvConfig()):
+        self.cfg = cfg
+        self.mj_template, self.slot_ids = build_template(cfg.physics, cfg.robot)
+        self.mjx_template = mjx.put_model(self.mj_template)
+        self.duration = cfg.physics.timestep * cfg.physics.substeps
+        self.gain = self._calibrate()
+
+    # -- physics -------------------------------------------------------------------------------------------
+    def _controls(self, qpos, twist_body, wheels):
+        yaw = qpos[2]
+        c, s = jnp.cos(yaw), jnp.sin(yaw)
+        vx = c * twist_body[0] - s * twist_body[1]
+        vy = s * twist_body[0] + c * twist_body[1]
+        return jnp.stack([vx, vy, twist_body[2], wheels[0], wheels[1]])
+
+    def _calibrate(self) -> np.ndarray:
+        """Servo lag and force limits make a constant command fall short (or overshoot); measure the free-space
+        motion of the nominal FORWARD and TURN commands once in C MuJoCo and scale the commands to match."""
+        m = self.mj_template
+        d = mujoco.MjData(m)
+        nominal = np.array([FORWARD_STEP_M, FORWARD_STEP_M, TURN_STEP_RAD]) / self.duration
+        gain = np.ones(3, np.float32)
+        for axis in range(3):
+            mujoco.mj_resetData(m, d)
+            twist = np.zeros(3)
+            twist[axis] = nominal[axis]
+            for _ in range(self.cfg.physics.substeps):
+                d.ctrl[:3] = np.asarray(self._controls(jnp.asarray(d.qpos), jnp.asarray(twist), jnp.zeros(2)))[:3]
+                mujoco.mj_step(m, d)
+            gain[axis] = nominal[axis] * self.duration / d.qpos[axis]
+        return gain
+
+    def _physics(self, params: EnvParams, qpos, delta):
+        """Run the substeps realising body-frame motion `delta`; returns new qpos and the closest contact distance."""
+        cfg = self.cfg
+        model = with_slots(self.mjx_template, self.slot_ids, params.slots)
+        wheels = actuation.wheel_speeds(delta, self.duration, cfg.robot.wheel_radius, cfg.robot.wheel_base)
+        twist = actuation.chassis_twist(wheels, delta[1] / self.duration, cfg.robot.wheel_radius, cfg.robot.wheel_base)
+        twist = twist * self.gain
+        data = mjx.make_data(model).replace(qpos=qpos)
+
+        def substep(data, _):
+            data = data.replace(ctrl=self._controls(data.qpos, twist, wheels))
+            data = mjx.step(model, data)
+            dist = jnp.min(data._impl.contact.dist, initial=jnp.inf)
+            return data, dist
+
+        data, dists = jax.lax.scan(substep, data, None, length=cfg.physics.substeps)
+        return data.qpos, jnp.min(dists)
+
+    # -- rendering ----------------------------------------------------------------------------------------
+    def camera(self, pose, appearance: Appearance):
+        """World camera position float32[3] and rotation float32[3, 3] of the robot at `pose`."""
+        fwd = self.cfg.robot.cam_forward
+        pos = jnp.stack([pose[0] + fwd * jnp.cos(pose[2]), pose[1] + fwd * jnp.sin(pose[2]), appearance.cam_height])
+        return pos, yaw_camera_rot(pose[2])
+
+    def render(self, params: EnvParams, pose, appearance: Appearance) -> RenderOut:
+        lights = params.lights.replace(diffuse=params.lights.diffuse * appearance.light_scale)
+        pos, rot = self.camera(pose, appearance)
+        return render(
+            params.geoms,
+            lights,
+            pos,
+            rot,
+            appearance.hfov,
+            size=self.cfg.image_size,
+            far=self.cfg.far,
+            chunk=self.cfg.render_chunk,
+            rgb_scale=appearance.rgb_scale,
+        )
+
+    def _observe(self, params, pose, appearance, odom_delta) -> Observation:
+        out = self.render(params, pose, appearance)
+        return Observation(rgb=out.rgb, depth=out.depth, seg=out.seg, odom_delta=odom_delta)
+
+    # -- API ----------------------------------------------------------------------------------------------
+    def sample_appearance(self, params: EnvParams, key) -> Appearance:
+        k1, k2, k3, k4 = jax.random.split(key, 4)
+        dr = params.randomization
+        g = params.geoms.capacity
+        u = lambda k, shape=(): jax.random.uniform(k, shape, minval=-1.0, maxval=1.0)  # noqa: E731
+        return Appearance(
+            rgb_scale=1.0 + dr.color * u(k1, (g, 3)),
+            light_scale=1.0 + dr.light * u(k2),
+            cam_height=self.cfg.robot.cam_height + dr.cam_height * u(k3),
+            hfov=jnp.float32(math.radians(self.cfg.robot.hfov_deg)) + dr.hfov * u(k4),
+        )
+
+    def reset(self, params: EnvParams, key) -> EnvState:
+        """New episode: a random reachable spawn point, random heading, fresh appearance."""
+        key, k_spawn, k_yaw, k_app = jax.random.split(key, 4)
+        i = jax.random.randint(k_spawn, (), 0, jnp.maximum(params.spawn_count, 1))
+        yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
+        return self.reset_to(
+            params, key, jnp.concatenate([params.spawn_xy[i], yaw[None]]), self.sample_appearance(params, k_app)
+        )
+
+    def reset_to(self, params: EnvParams, key, pose, appearance: Appearance) -> EnvState:
+        """Episode from a given start pose (x, y, yaw) — validate host-side poses with `spawn.check_pose`."""
+        pose = jnp.asarray(pose, jnp.float32)
+        qpos = jnp.zeros(self.mj_template.nq, jnp.float32).at[:3].set(pose)
+        obs = self._observe(params, pose, appearance, jnp.zeros(3, jnp.float32))
+        return EnvState(
+            qpos=qpos,
+            pose=pose,
+            odom_pose=pose,
+            obs=obs,
+            collided=jnp.bool_(False),
+            t=jnp.int32(0),
+            key=key,
+            appearance=appearance,
+        )
+
+    def step(self, params: EnvParams, state: EnvState, action) -> EnvState:
+        """Execute one discrete action through the physics, then sense. Invalid ids must be caught by the caller
+        (`check_action`); inside jit they are clipped."""
+        action = jnp.clip(jnp.asarray(action, jnp.int32), 0, NUM_ACTIONS - 1)
+        key, k_act, k_odom = jax.random.split(state.key, 3)
+        delta = actuation.noisy_delta(k_act, action, params.noise)
+        qpos, min_dist = self._physics(params, state.qpos, delta)
+        pose = jnp.stack([qpos[0], qpos[1], wrap_angle(qpos[2])])
+        qpos = qpos.at[2].set(pose[2])
+        true_delta = relative(state.pose, pose)
+        odom_delta = actuation.odometry(k_odom, true_delta, params.noise, action != STOP)
+        odom_pose = compose(state.odom_pose, odom_delta)
+        collided = (action != STOP) & (min_dist < self.cfg.robot.contact_margin)  # skin engaged
+        obs = self._observe(params, pose, state.appearance, odom_delta)
+        return state.replace(
+            qpos=qpos, pose=pose, odom_pose=odom_pose, obs=obs, collided=collided, t=state.t + 1, key=key
+        )
+
+
+def check_action(action) -> None:
+    """Host-side validation of action ids (inside jit they cannot raise)."""
+    a = np.asarray(action)
+    if a.dtype.kind not in "iu" or np.any(a < 0) or np.any(a >= NUM_ACTIONS):
+        raise ValueError(
+            f"invalid action {a.tolist()}: actions are integers FORWARD=0, TURN_LEFT=1, TURN_RIGHT=2, STOP=3"
+        )
