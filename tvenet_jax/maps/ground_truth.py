@@ -5,7 +5,6 @@ Label convention of allocentric ground truth: `UNKNOWN = 0`, `FREE = 1`, `OCCUPI
 
 from __future__ import annotations
 
-import math
 
 import jax
 import jax.numpy as jnp
@@ -22,13 +21,13 @@ _UPRIGHT_TOL = 1e-4  # |R[2,2]| above 1 - tol: the geom's z axis is vertical (ex
 # ------------------------------------------------------------------------------------- ego from depth
 
 
-def depth_to_body_points(depth, hfov: float, cam_height: float, cam_forward: float):
+def depth_to_body_points(depth, hfov, cam_height, cam_forward: float):
     """Back-project planar depth float32[S, S] to body-frame points float32[S, S, 3] (camera model of
     docs/CONVENTIONS.md: ray (1, -(u + 0.5 - S/2)/f, -(v + 0.5 - S/2)/f) scaled by the planar depth)."""
     s = depth.shape[-1]
     if depth.ndim != 2 or depth.shape[0] != s:
         raise ValueError(f"depth must be a square float[S, S] image, got shape {depth.shape}")
-    f = (s / 2.0) / math.tan(hfov / 2.0)
+    f = (s / 2.0) / jnp.tan(hfov / 2.0)  # hfov and cam_height may be traced (domain randomisation)
     c = (jnp.arange(s, dtype=jnp.float32) + 0.5 - s / 2.0) / f
     ry = -c[None, :]  # column u -> lateral (left positive)
     rz = -c[:, None]  # row v -> vertical (up positive)

@@ -86,7 +86,7 @@ class Network:
     def example_inputs(self, key: jax.Array, batch: int = 1) -> tuple[jax.Array, ...]:
         """Random inputs matching `inputs` (images in [0, 1], maps in [0, 1], scalars in their ranges)."""
         keys = jax.random.split(key, len(self.inputs))
-        return tuple(spec.random(k, batch) for spec, k in zip(self.inputs, keys))
+        return tuple(spec.random(k, batch) for spec, k in zip(self.inputs, keys, strict=True))
 
 
 _ORTHOGONAL_PARENTS = ("hr", "hz", "hn")  # Flax GRUCell's recurrent kernels
@@ -128,8 +128,8 @@ def init_variables(module: nn.Module, key: jax.Array, *example_inputs: Any) -> d
     abstract = jax.eval_shape(lambda: module.init(rngs, *example_inputs, train=False))
     leaves, treedef, kinds = _init_kinds(abstract)
     sizes = [int(np.prod(leaf.shape)) for leaf in leaves]
-    n_trunc = sum(n for n, k in zip(sizes, kinds) if k == "lecun")
-    n_norm = sum(n for n, k in zip(sizes, kinds) if k in ("embed", "orthogonal"))
+    n_trunc = sum(n for n, k in zip(sizes, kinds, strict=True) if k == "lecun")
+    n_norm = sum(n for n, k in zip(sizes, kinds, strict=True) if k in ("embed", "orthogonal"))
     if isinstance(key, jax.core.Tracer):
         xp = jnp
         k_trunc, k_norm = jax.random.split(key)
@@ -147,7 +147,7 @@ def init_variables(module: nn.Module, key: jax.Array, *example_inputs: Any) -> d
         norm = gen.standard_normal(max(n_norm, 1), np.float32)
 
     out, it, inn = [], 0, 0
-    for leaf, n, kind in zip(leaves, sizes, kinds):
+    for leaf, n, kind in zip(leaves, sizes, kinds, strict=True):
         shape, dtype = leaf.shape, leaf.dtype
         if kind == "zero":
             v = xp.zeros(shape, dtype)
@@ -176,7 +176,7 @@ def param_count(variables: dict) -> int:
 def check_input(net: str, field: str, x: jax.Array, expected: Sequence[int | None], what: str = "") -> None:
     """Raise a ValueError naming `field` unless `x.shape == (B, *expected)` (None matches any size)."""
     shape = tuple(x.shape)
-    ok = len(shape) == len(expected) + 1 and all(e is None or e == s for e, s in zip(expected, shape[1:]))
+    ok = len(shape) == len(expected) + 1 and all(e is None or e == s for e, s in zip(expected, shape[1:], strict=True))
     if not ok:
         want = "[B, " + ", ".join("*" if e is None else str(e) for e in expected) + "]"
         hint = f" ({what})" if what else ""

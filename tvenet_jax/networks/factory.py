@@ -2,7 +2,7 @@
 
 `NetworksConfig()` holds the paper defaults (S = 128, V = 64, ResT-Lite, G = 240, GRU 256);
 `NetworksConfig.small()` a variant that trains on a 2-core CPU (S = 64, V = 32, ResT dims 32/64/128/256,
-ResNet widths 32/64/128/256, G = 64, GRU 128).
+ResNet widths 32/64/128/256, G = 64, GRU 128); `NetworksConfig.tiny()` the smallest config for tests.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from tvenet_jax.networks.global_policy import GlobalPolicyConfig, make_global_po
 from tvenet_jax.networks.local_policy import LocalPolicyConfig, LocalPolicyNetwork, make_local_policy
 from tvenet_jax.networks.pose import PoseConfig, make_pose
 from tvenet_jax.networks.resnet import ResNetMapperConfig, make_resnet_mapper
-from tvenet_jax.networks.rest import rest_lite
+from tvenet_jax.networks.rest import ResTConfig, rest_lite
 from tvenet_jax.networks.tfpm import TFPMConfig, make_tfpm
 
 MAPPER_KINDS = ("tfpm", "resnet18")
@@ -77,6 +77,29 @@ class NetworksConfig:
                                              critic_channels=(16, 32, 32, 32, 16), critic_hidden=64),
             local_policy=LocalPolicyConfig(image_size=s, widths=dims, groups=8, feature_dim=128, hidden=128),
             aux=AuxConfig(fpn_dim=32),
+        )
+
+    @classmethod
+    def tiny(cls, kind: str = "tfpm") -> NetworksConfig:
+        """The smallest config that still runs every code path (ResT sr 8/4/2/1 and multi-head transform,
+        BN and GN, goal-grid resize): S = 64, V = 32, ResT dims 16/32/64/128 with one block per stage, G = 32.
+        For tests and smoke runs; compiles several times faster than `small()`."""
+        s, v = 64, 32
+        dims = (16, 32, 64, 128)
+        neck = (32, 16, 16)
+        return cls(
+            mapper=MapperConfig(
+                kind=kind,
+                tfpm=TFPMConfig(image_size=s, map_size=v, neck_dims=neck, neck_convs=1, head_hidden=8,
+                                extractor=ResTConfig(dims=dims, depths=(1, 1, 1, 1))),
+                resnet18=ResNetMapperConfig(image_size=s, map_size=v, widths=dims, groups=4, neck_dims=neck,
+                                            neck_convs=1, head_hidden=8)),
+            pose=PoseConfig(map_size=v, channels=(16, 8, 8), hidden=64, head_hidden=16),
+            global_policy=GlobalPolicyConfig(map_size=32, goal_grid=3, actor_channels=(8, 16, 16, 16),
+                                             critic_channels=(8, 16, 16, 16, 8), critic_hidden=16),
+            local_policy=LocalPolicyConfig(image_size=32, widths=dims, groups=4, feature_dim=32, embed_dim=8,
+                                           hidden=16),
+            aux=AuxConfig(fpn_dim=16),
         )
 
     def networks(self) -> dict[str, Network]:

@@ -35,6 +35,10 @@ class GlobalPolicyConfig:
 
     def __post_init__(self):
         require(self.map_size >= 16, f"GlobalPolicyConfig.map_size={self.map_size} must be >= 16")
+        require(len(self.actor_channels) == 4, f"GlobalPolicyConfig.actor_channels needs 4 widths, got "
+                f"{self.actor_channels}")
+        require(len(self.critic_channels) == 5, f"GlobalPolicyConfig.critic_channels needs 5 widths, got "
+                f"{self.critic_channels}")
         require(self.goal_grid >= 0, f"GlobalPolicyConfig.goal_grid={self.goal_grid} must be >= 0 (0: G/8)")
 
     @property
@@ -53,13 +57,13 @@ class GlobalPolicy(nn.Module):
         check_input("global_policy", "maps", maps, (g, g, cfg.in_channels),
                     "channels: obstacles, explored, current position, visited")
         a = maps
-        for i, (ch, stride) in enumerate(zip(cfg.actor_channels, (1, 2, 2, 2))):
+        for i, (ch, stride) in enumerate(zip(cfg.actor_channels, (1, 2, 2, 2), strict=True)):
             a = nn.relu(conv(ch, 3, stride, name=f"actor_conv{i + 1}")(a))
         a = resize_bilinear(a, (cfg.grid, cfg.grid))
         logits = conv(1, 3, name="actor_conv5")(a).reshape(maps.shape[0], -1)
 
         c = maps
-        for i, (ch, stride) in enumerate(zip(cfg.critic_channels, (1, 2, 2, 2, 2))):
+        for i, (ch, stride) in enumerate(zip(cfg.critic_channels, (1, 2, 2, 2, 2), strict=True)):
             c = nn.relu(conv(ch, 3, stride, name=f"critic_conv{i + 1}")(c))
         c = nn.relu(nn.Dense(cfg.critic_hidden, name="critic_fc1")(c.mean(axis=(1, 2))))
         value = nn.Dense(1, name="critic_fc2")(c)[:, 0]

@@ -77,6 +77,43 @@ def conv(features: int, kernel: int, stride: int = 1, padding: int | None = None
                    feature_group_count=groups, use_bias=bias, name=name)
 
 
+class DepthwiseConv(nn.Module):
+    """Depth-wise conv (one k x k filter per channel, bias), params laid out as `nn.Conv` with groups = C.
+
+    XLA:CPU's grouped convolution has a very slow input gradient when strided (85 ms vs 1 ms for ResT's
+    stride-8 reduction conv on [8, 16, 16, 32]), so kernel = stride + 1 (padding stride // 2, ResT's EMSA
+    reduction) is written as a blocked reshape plus the one-pixel overlap of neighbouring windows, which
+    computes the same thing. Other shapes use `lax` grouped convolution.
+    """
+
+    kernel: int
+    stride: int = 1
+    padding: int | None = None
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        c, k, s = x.shape[-1], self.kernel, self.stride
+        p = k // 2 if self.padding is None else self.padding
+        w = self.param("kernel", nn.initializers.lecun_normal(), (k, k, 1, c))
+        b = self.param("bias", nn.initializers.zeros_init(), (c,))
+        if s == 1 or k != s + 1:
+            out = jax.lax.conv_general_dilated(x, w, (s, s), ((p, p), (p, p)),
+                                               dimension_numbers=("NHWC", "HWIO", "NHWC"),
+                                               feature_group_count=c)
+            return out + b
+        w = w[:, :, 0]
+        n, h, wd = x.shape[0], x.shape[1], x.shape[2]
+        ho, wo = (h + 2 * p - k) // s + 1, (wd + 2 * p - k) // s + 1
+        rows, cols = (ho + 1) * s, (wo + 1) * s  # whole s x s blocks covering every window
+        xp = jnp.pad(x, ((0, 0), (p, max(rows - h - p, 0)), (p, max(cols - wd - p, 0)), (0, 0)))
+        xb = xp[:, :rows, :cols].reshape(n, ho + 1, s, wo + 1, s, c)
+        out = jnp.einsum("niajbc,abc->nijc", xb[:, :ho, :, :wo], w[:s, :s])
+        out = out + jnp.einsum("nijbc,bc->nijc", xb[:, 1:, 0, :wo], w[s, :s])  # last window row
+        out = out + jnp.einsum("niajc,ac->nijc", xb[:, :ho, :, 1:, 0], w[:s, s])  # last window column
+        out = out + xb[:, 1:, 0, 1:, 0] * w[s, s]
+        return out + b
+
+
 def batch_norm(train: bool, name: str | None = None) -> nn.BatchNorm:
     return nn.BatchNorm(use_running_average=not train, momentum=BN_MOMENTUM, epsilon=NORM_EPS,
                         use_fast_variance=False, name=name)

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from tvenet_jax.networks.base import require
-from tvenet_jax.networks.layers import NORM_EPS, batch_norm, conv, layer_norm
+from tvenet_jax.networks.layers import NORM_EPS, DepthwiseConv, batch_norm, conv, layer_norm
 
 # Reference ResT-Lite size reported by the ResT paper, with its 512 -> 1000 classifier.
 REST_LITE_REPORTED_PARAMS = 10.49e6
@@ -47,7 +47,7 @@ class ResTConfig:
             v = getattr(self, field)
             require(len(v) == 4 and all(int(a) >= 1 for a in v),
                     f"ResTConfig.{field} must be 4 positive ints (one per stage), got {v}")
-        for i, (d, h) in enumerate(zip(self.dims, self.heads)):
+        for i, (d, h) in enumerate(zip(self.dims, self.heads, strict=True)):
             require(d % h == 0, f"ResTConfig.dims[{i}]={d} must be divisible by heads[{i}]={h}")
         require(self.dims[0] % 2 == 0, f"ResTConfig.dims[0]={self.dims[0]} must be even (stem uses C/2)")
 
@@ -71,7 +71,7 @@ def rest_reference_param_count(cfg: ResTConfig, num_classes: int = 0) -> int:
     c = cfg.dims[0]
     h = c // 2
     n = 3 * h * 9 + 2 * h + h * h * 9 + 2 * h + h * c * 9 + (c * 9 + c)  # stem convs, BNs, PA
-    for i, (d, depth, heads, sr) in enumerate(zip(cfg.dims, cfg.depths, cfg.heads, cfg.sr_ratios)):
+    for i, (d, depth, heads, sr) in enumerate(zip(cfg.dims, cfg.depths, cfg.heads, cfg.sr_ratios, strict=True)):
         if i > 0:
             n += cfg.dims[i - 1] * d * 9 + d + 2 * d + (d * 9 + d)  # patch-embed conv, BN, PA
         hidden = int(d * cfg.mlp_ratio)
@@ -93,8 +93,7 @@ class PA(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        c = x.shape[-1]
-        return x * nn.sigmoid(conv(c, 3, groups=c, name="pa_conv")(x))
+        return x * nn.sigmoid(DepthwiseConv(3, name="pa_conv")(x))
 
 
 class EMSA(nn.Module):
@@ -113,7 +112,7 @@ class EMSA(nn.Module):
         q = nn.Dense(c, use_bias=self.qkv_bias, name="q")(tokens).reshape(b, hh * ww, nh, dh)
         if self.sr_ratio > 1:
             s = self.sr_ratio
-            xr = conv(c, s + 1, stride=s, padding=s // 2, groups=c, name="sr")(x)
+            xr = DepthwiseConv(s + 1, stride=s, padding=s // 2, name="sr")(x)
             kv_in = layer_norm("sr_norm")(xr.reshape(b, -1, c))
         else:
             kv_in = tokens

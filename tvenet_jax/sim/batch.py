@@ -32,6 +32,7 @@ def make_params(
         spawn_count=np.int32(n),
         noise=actuation.locobot_noise() if noise is None else noise,
         randomization=no_randomization() if randomization is None else randomization,
+        center=np.asarray(scene.center, np.float32),
     )
 
 

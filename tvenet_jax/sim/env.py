@@ -73,7 +73,8 @@ class EnvParams:
 
     geoms: SceneGeoms (capacity G); lights: Lights; slots: SlotParams of the physics template;
     spawn_xy: float32[K, 2] reachable spawn positions (first spawn_count valid); spawn_count: int32;
-    noise: actuation.NoiseParams; randomization: RandomizationParams.
+    noise: actuation.NoiseParams; randomization: RandomizationParams; center: float32[2] apartment centre (the
+    allocentric map is centred on it).
     """
 
     geoms: SceneGeoms
@@ -83,6 +84,7 @@ class EnvParams:
     spawn_count: jnp.ndarray
     noise: actuation.NoiseParams
     randomization: RandomizationParams
+    center: jnp.ndarray
 
 
 @flax.struct.dataclass

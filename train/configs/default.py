@@ -1,0 +1,43 @@
+"""The embedded default: a small TVENet that trains on a 2-core CPU in about 10 minutes."""
+
+from tvenet_jax.agents.base import MapConfig
+from tvenet_jax.networks.factory import NetworksConfig
+from tvenet_jax.sim.env import EnvConfig
+from tvenet_jax.sim.physics import PhysicsConfig
+from tvenet_jax.training.config import (
+    AuxTrainConfig,
+    EvalConfig,
+    MapperTrainConfig,
+    PlannerConfig,
+    SceneSetConfig,
+    TMFConfig,
+    TrainConfig,
+)
+from tvenet_jax.training.ppo import PPOConfig
+
+
+def get_config() -> TrainConfig:
+    return TrainConfig(
+        seed=0,
+        num_envs=4,
+        total_steps=1000,
+        episode_steps=200,
+        local_steps=25,
+        mapper_every=2,
+        global_segments=8,
+        env=EnvConfig(
+            image_size=64,
+            max_geoms=96,
+            spawn_points=256,
+            physics=PhysicsConfig(box_slots=64, cylinder_slots=32, sphere_slots=8),
+        ),
+        maps=MapConfig(map_size=192, ego_size=32),
+        nets=NetworksConfig.small(),
+        scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
+        planner=PlannerConfig(downsample=4),
+        mapper=MapperTrainConfig(replay_size=2000, batch_size=32, tmf=TMFConfig(start_updates=40, min_updates=5)),
+        aux=AuxTrainConfig(frames=256, steps=150, batch_size=16),
+        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2),
+        ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
+        eval=EvalConfig(episodes=2, steps=200),
+    )

@@ -1,0 +1,80 @@
+"""Train TVENet: `python -m train.run [--config {default,debug,paper}] [--set key=value ...] [--workdir DIR]`.
+
+Generates the train/val apartments, optionally pretrains the visual encoder (Aux), runs the jit-compiled training
+epochs (local policy every 25 steps, mapper every 100, global policy every 500), checkpoints atomically, and ends
+by evaluating on held-out val scenes next to the untrained mapper and the frontier baseline.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tvenet_jax.training import config as C  # noqa: E402
+
+PRESETS = ("default", "debug", "paper")
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="python -m train.run", description=__doc__.splitlines()[0])
+    p.add_argument("--config", default="default", help=f"preset: one of {', '.join(PRESETS)}")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config leaf, e.g. --set ppo_local.lr=1e-4 (repeatable)",
+    )
+    p.add_argument("--workdir", default=None, help="output folder (default runs/<config>)")
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --workdir")
+    p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    p.add_argument("--stop-after", type=int, default=0, help="stop after this many epochs (testing resume)")
+    return p.parse_args(argv)
+
+
+def load_config(name: str, overrides: list[str]) -> C.TrainConfig:
+    if name not in PRESETS:
+        raise C.ConfigError(f"--config {name!r}: unknown preset; choose one of {', '.join(PRESETS)}")
+    cfg = importlib.import_module(f"train.configs.{name}").get_config()
+    return C.apply_overrides(cfg, overrides).validate()
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except C.ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    workdir = Path(args.workdir or f"runs/{args.config}")
+    from tvenet_jax.training.session import TrainingSession
+
+    session = TrainingSession(cfg, workdir)
+    try:
+        session.prepare(resume=args.resume)
+    except C.ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    t0 = time.time()
+    session.train(stop_after=args.stop_after)
+    print(f"training took {time.time() - t0:.0f} s; outputs in {workdir}")
+    if not args.no_eval and not args.stop_after:
+        session.evaluate_and_report()
+    return 0
+
+
+if __name__ == "__main__":
+    jax.config.update("jax_default_matmul_precision", "float32")
+    np.set_printoptions(precision=3, suppress=True)
+    sys.exit(main())

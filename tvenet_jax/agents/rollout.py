@@ -1,0 +1,118 @@
+"""Evaluation rollouts: one `jax.jit` over a `lax.scan` over time, `vmap` over envs, the same for every agent.
+
+    run = make_rollout(env, agent, map_cfg, steps=500, every=25)   # compile once ...
+    out = run(params, keys)                                         # ... reuse for every batch
+
+Order of one step t (t = 0 .. T-1): `agent.act` folds observation t into its maps and picks an action, then the
+env executes it. Metrics row r is measured after observation (r + 1) * every - 1 was folded, so it scores
+`steps[r] = (r + 1) * every` observations; the last row scores the whole episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tvenet_jax.agents import base
+from tvenet_jax.sim.env import EnvParams, JetbotEnv
+
+
+@flax.struct.dataclass
+class RolloutResult:
+    """A batch of B episodes of T steps, every `every` steps R = T / every metric rows.
+
+    metrics: base.StepMetrics with leaves float32[R, B]; agent_state: final agent states (leading axis B);
+    trajectory: float32[T, B, 3] true world poses at which observations 0..T-1 were made; final_pose
+    float32[B, 3]; odom_trajectory float32[T, B, 3] odometry poses (world frame); actions int32[T, B];
+    collided bool[T, B] (the step's action hit something); first_rgb, last_rgb uint8[B, S, S, 3] the first
+    and final observations; labels uint8[B, M, M] ground-truth map labels (map frame).
+    """
+
+    metrics: base.StepMetrics
+    agent_state: Any
+    trajectory: jnp.ndarray
+    final_pose: jnp.ndarray
+    odom_trajectory: jnp.ndarray
+    actions: jnp.ndarray
+    collided: jnp.ndarray
+    first_rgb: jnp.ndarray
+    last_rgb: jnp.ndarray
+    labels: jnp.ndarray
+
+
+def agent_maps(agent_state) -> base.MapState:
+    """The MapState of an agent state (a pytree with a `maps` field or key)."""
+    if isinstance(agent_state, dict):
+        return agent_state["maps"]
+    return agent_state.maps
+
+
+def metric_steps(steps: int, every: int) -> np.ndarray:
+    """int[R]: how many observations each metrics row of a rollout scores."""
+    return np.arange(1, steps // every + 1) * every
+
+
+def _check(steps: int, every: int) -> None:
+    if int(steps) != steps or steps < 1:
+        raise ValueError(f"steps must be a positive int, got {steps!r}")
+    if int(every) != every or every < 1 or steps % every:
+        raise ValueError(f"every={every!r} must be a positive divisor of steps={steps} (e.g. every=25, steps=500)")
+
+
+def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int = 25):
+    """A jitted `run(params: EnvParams [B], keys: PRNG keys [B]) -> RolloutResult` of `steps` env steps.
+
+    The agent follows `base.Agent` (for one env); everything is vmapped over the batch. Each episode starts
+    with `env.reset(params, key)` from the episode's key, so episodes are reproducible from their keys.
+    """
+    _check(steps, every)
+    rows = steps // every
+
+    def episode(params: EnvParams, key):
+        k_reset, k_init, k_act = jax.random.split(key, 3)
+        state = env.reset(params, k_reset)
+        ast = agent.init(params, state, k_init)
+        labels = base.gt_labels(map_cfg, params)
+
+        def step(carry, t):
+            state, ast = carry
+            action, ast = agent.act(params, state, ast, jax.random.fold_in(k_act, t))
+            nxt = env.step(params, state, action)
+            return (nxt, ast), (state.pose, state.odom_pose, action, nxt.collided)
+
+        def chunk(carry, r):
+            carry, rec = jax.lax.scan(step, carry, r * every + jnp.arange(every))
+            return carry, (base.measure(map_cfg, agent_maps(carry[1]), labels), rec)
+
+        (last, ast), (metrics, (poses, odom, actions, hits)) = jax.lax.scan(chunk, (state, ast), jnp.arange(rows))
+        flat = lambda x: x.reshape((steps,) + x.shape[2:])  # noqa: E731
+        return RolloutResult(
+            metrics=metrics, agent_state=ast, trajectory=flat(poses), final_pose=last.pose,
+            odom_trajectory=flat(odom), actions=flat(actions), collided=flat(hits), first_rgb=state.obs.rgb,
+            last_rgb=last.obs.rgb, labels=labels,
+        )
+
+    def run(params: EnvParams, keys) -> RolloutResult:
+        out = jax.vmap(episode)(params, keys)
+        time_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
+        return out.replace(
+            metrics=jax.tree_util.tree_map(time_major, out.metrics), trajectory=time_major(out.trajectory),
+            odom_trajectory=time_major(out.odom_trajectory), actions=time_major(out.actions),
+            collided=time_major(out.collided),
+        )
+
+    return jax.jit(run)
+
+
+def run_episodes(env: JetbotEnv, agent, params: EnvParams, keys, steps: int, map_cfg: base.MapConfig,
+                 every: int = 25) -> RolloutResult:
+    """One batch of episodes (compiles each call: build `make_rollout` once to run several batches)."""
+    keys = jnp.asarray(keys)
+    batch = jax.tree_util.tree_leaves(params)[0].shape[0]
+    if keys.shape[0] != batch:
+        raise ValueError(f"keys has {keys.shape[0]} entries but params holds a batch of {batch} envs")
+    return make_rollout(env, agent, map_cfg, steps, every)(params, keys)

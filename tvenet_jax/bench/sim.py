@@ -1,0 +1,316 @@
+"""Simulator throughput: jitted, vmapped MJX step + JAX ray-cast render over different generated apartments.
+
+    python -m tvenet_jax.bench.sim --envs 1,64,1024 --steps 20 [--image-size 128] [--scenes 16]
+        [--split train] [--gl-frames 200] [--repeats 3] [--profile DIR]
+
+Env i of a batch runs generated scene i mod K (K = --scenes, generated into a temporary folder; scenes whose
+collidable geoms do not fit the production physics template are skipped and the next index is tried). For
+each env count it times, after a warm-up (compile) call, `--repeats` calls of one jitted program that runs
+`--steps` steps under `lax.scan`: (a) step + render (what training does), (b) render only, (c) physics only,
+with FORWARD / TURN actions; frames/s = envs * steps / seconds (median call). `--gl-frames M` also times
+MuJoCo's OpenGL renderer (RGB + depth at the same size, `GLRenderer`, EGL) over the same scenes for the ratio;
+`--gl-frames 0` skips it. An env count that does not fit in memory is reported and the next one is tried.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+_ACTION_PROBS = (0.5, 0.25, 0.25)  # FORWARD, TURN_LEFT, TURN_RIGHT
+
+
+@dataclass
+class Row:
+    """One env count's result: frames/s (None where it failed) and the error text."""
+
+    envs: int
+    step_render: float | None = None
+    render: float | None = None
+    physics: float | None = None
+    compile_s: float | None = None
+    error: str = ""
+    times: dict[str, list[float]] = field(default_factory=dict)
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m tvenet_jax.bench.sim", description=__doc__.splitlines()[0])
+    p.add_argument("--envs", default="1,64,1024", help="comma-separated env counts (batch sizes)")
+    p.add_argument("--steps", type=int, default=20, help="steps per timed call (one lax.scan)")
+    p.add_argument("--image-size", type=int, default=128)
+    p.add_argument("--scenes", type=int, default=16, help="K different generated apartments")
+    p.add_argument("--split", default="train", choices=("train", "val", "test"))
+    p.add_argument("--start", type=int, default=0, help="index of the first generated scene")
+    p.add_argument("--repeats", type=int, default=3, help="timed calls per measurement (median reported)")
+    p.add_argument("--gl-frames", type=int, default=200, help="MuJoCo OpenGL frames to time (0 skips)")
+    p.add_argument("--profile", type=Path, default=None, help="write a jax.profiler trace of one call here")
+    args = p.parse_args(argv)
+    try:
+        args.envs = [int(x) for x in args.envs.split(",") if x.strip()]
+    except ValueError:
+        p.error(f"--envs must be comma-separated integers, got {args.envs!r}")
+    for name in ("steps", "image_size", "scenes", "repeats"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1")
+    if not args.envs or min(args.envs) < 1:
+        p.error("--envs needs positive env counts")
+    if args.gl_frames < 0:
+        p.error("--gl-frames must be >= 0")
+    return args
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} logical cores)"
+    except OSError:
+        pass
+    return f"{platform.processor() or platform.machine()} ({os.cpu_count()} logical cores)"
+
+
+def _version(dist: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "?"
+
+
+def _load_scenes(args, cfg, tmp: Path):
+    """K (LoadedScene, EnvParams) pairs of generated apartments that fit the physics template."""
+    from scenes.config import GenConfig
+    from scenes.generate import sample_spec, scene_seed
+    from scenes.mjcf import write_scene
+    from tvenet_jax.sim.batch import make_params
+    from tvenet_jax.sim.scene_loader import SceneError, load_scene
+
+    gen = GenConfig(max_geoms=cfg.max_geoms)
+    out, skipped, index = [], [], args.start
+    while len(out) < args.scenes and index < args.start + 4 * args.scenes + 8:
+        spec = sample_spec(scene_seed(args.split, index), args.split, gen)
+        index += 1
+        try:
+            scene = load_scene(write_scene(spec, tmp), capacity=cfg.max_geoms, robot=cfg.robot)
+            out.append((scene, make_params(scene, cfg, seed=index)))
+        except SceneError as e:
+            skipped.append(f"{spec.name}: {str(e).split(': ', 1)[-1][:90]}")
+    for s in skipped:
+        print(f"  skipped {s}")
+    if not out:
+        raise SystemExit("error: no generated scene fits the physics template (see the skipped scenes above)")
+    if len(out) < args.scenes:
+        print(f"  only {len(out)} of {args.scenes} scenes fit; using those")
+    return out
+
+
+def _programs(env, steps: int):
+    """Jitted (step+render, render, physics) programs; each runs `steps` steps of a batch under lax.scan."""
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.sim import actuation
+
+    vstep = jax.vmap(env.step)
+    vrender = jax.vmap(env.render)
+    vphys = jax.vmap(env._physics)  # physics alone has no public entry point on JetbotEnv
+
+    @jax.jit
+    def step_render(params, state, actions):
+        return jax.lax.scan(lambda s, a: (vstep(params, s, a), None), state, actions)[0]
+
+    @jax.jit
+    def render(params, state, actions):
+        def body(carry, t):
+            pose = state.pose.at[:, 2].add(0.17 * t.astype(jnp.float32))  # a new view every step
+            return vrender(params, pose, state.appearance), None
+
+        shapes = jax.eval_shape(vrender, params, state.pose, state.appearance)
+        init = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+        return jax.lax.scan(body, init, jnp.arange(actions.shape[0]))[0]
+
+    @jax.jit
+    def physics(params, state, actions):
+        def body(qpos, a):
+            delta = jax.vmap(actuation.nominal_delta)(a)
+            return vphys(params, qpos, delta)[0], None
+
+        return jax.lax.scan(body, state.qpos, actions)[0]
+
+    return {"step+render": step_render, "render": render, "physics": physics}
+
+
+def _error_text(e: Exception) -> str:
+    msg = str(e).strip().splitlines()[0][:160] if str(e).strip() else ""
+    return f"{type(e).__name__}: {msg}".replace("|", "/")
+
+
+def _bench_envs(env, stacked, n_envs: int, args) -> Row:
+    """Time the three programs on `n_envs` envs; a failing one (out of memory) is recorded, not raised."""
+    import jax
+    import numpy as np
+
+    row = Row(n_envs, compile_s=0.0)
+    try:
+        idx = np.arange(n_envs) % stacked.center.shape[0]
+        params = jax.device_put(jax.tree_util.tree_map(lambda x: x[idx], stacked))
+        state = jax.jit(jax.vmap(env.reset))(params, jax.random.split(jax.random.PRNGKey(n_envs), n_envs))
+        rng = np.random.default_rng(n_envs)
+        actions = jax.device_put(rng.choice(3, size=(args.steps, n_envs), p=_ACTION_PROBS).astype(np.int32))
+    except Exception as e:  # out of device/host memory (XlaRuntimeError RESOURCE_EXHAUSTED) and the like
+        row.error = f"reset: {_error_text(e)}"
+        print(f"  envs={n_envs:5d} failed: {row.error}")
+        return row
+    frames = n_envs * args.steps
+    errors = []
+    for name, fn in _programs(env, args.steps).items():
+        try:
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(params, state, actions))  # compile + warm-up
+            row.compile_s += time.perf_counter() - t0
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(params, state, actions))
+                times.append(time.perf_counter() - t0)
+        except Exception as e:  # see above
+            errors.append(f"{name}: {_error_text(e)}")
+            print(f"  envs={n_envs:5d} {name:12s} failed: {errors[-1]}")
+            continue
+        row.times[name] = times
+        fps = frames / statistics.median(times)
+        setattr(row, {"step+render": "step_render"}.get(name, name), fps)
+        calls = ", ".join(f"{t:.3f}" for t in times)
+        print(f"  envs={n_envs:5d} {name:12s} {fps:10.1f} frames/s  (calls: {calls} s)")
+        if args.profile is not None and name == "step+render":
+            out = args.profile / f"envs_{n_envs}"
+            with jax.profiler.trace(str(out)):
+                jax.block_until_ready(fn(params, state, actions))
+            print(f"  profile of one step+render call written to {out}")
+    row.error = "; ".join(errors)
+    return row
+
+
+def _bench_gl(scenes, size: int, frames: int) -> tuple[float | None, str]:
+    """Frames/s of MuJoCo's OpenGL renderer (RGB + depth) cycling over the scenes, or (None, why)."""
+    import numpy as np
+
+    from tvenet_jax.render.gl import GLRenderer
+
+    per = -(-frames // len(scenes))
+    elapsed = 0.0
+    for scene, params in scenes:
+        try:
+            r = GLRenderer(scene.mj_model, size)
+        except Exception as e:  # no GL context on this machine (EGL missing, no display)
+            return None, _error_text(e)
+        try:
+            xy = np.asarray(params.spawn_xy)[np.arange(per + 2) % max(1, int(params.spawn_count))]
+            poses = np.concatenate([xy, (0.17 * np.arange(per + 2))[:, None]], axis=1)
+            for k, pose in enumerate(poses):
+                if k == 2:  # after the warm-up frames (context, texture upload)
+                    t0 = time.perf_counter()
+                r.set_pose(pose)
+                r._render("rgb"), r._render("depth")  # RGB + depth, what the JAX path's frames are used for
+            elapsed += time.perf_counter() - t0
+        finally:
+            r.close()
+    return per * len(scenes) / elapsed, ""
+
+
+def _fmt(x: float | None) -> str:
+    return "—" if x is None else f"{x:,.0f}" if x >= 100 else f"{x:.1f}"
+
+
+def _table(rows: list[Row], gl_fps: float | None, args) -> str:
+    head = (
+        "| envs | step+render frames/s | render frames/s | physics steps/s | compile+warm-up s "
+        "| step+render / GL | render / GL |\n|---:|---:|---:|---:|---:|---:|---:|"
+    )
+    lines = [head]
+    for r in rows:
+        ratio = lambda x: "—" if gl_fps is None or x is None else f"{x / gl_fps:.2f}×"  # noqa: E731
+        lines.append(
+            f"| {r.envs} | {_fmt(r.step_render)} | {_fmt(r.render)} | {_fmt(r.physics)} | {r.compile_s:.0f} "
+            f"| {ratio(r.step_render)} | {ratio(r.render)} |"
+        )
+    lines += [f"\nenvs={r.envs} failed: {r.error}" for r in rows if r.error]
+    gl = (
+        "skipped (--gl-frames 0)"
+        if args.gl_frames == 0
+        else ("unavailable" if gl_fps is None else _fmt(gl_fps))
+    )
+    lines.append(
+        f"\nMuJoCo OpenGL (RGB + depth, {args.image_size}², one renderer per scene, loop): {gl} frames/s"
+    )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    if args.gl_frames > 0:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is imported, so before the imports below
+    import jax
+    import mujoco
+    import numpy as np
+
+    from tvenet_jax.sim.batch import stack_params
+    from tvenet_jax.sim.env import EnvConfig, JetbotEnv
+
+    cfg = EnvConfig(image_size=args.image_size)
+    print(f"date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
+    print(f"command: python -m tvenet_jax.bench.sim {' '.join(sys.argv[1:] if argv is None else argv)}")
+    print(f"devices: {jax.devices()} ({jax.devices()[0].device_kind})")
+    print(f"host CPU: {_cpu_name()}")
+    versions = {
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "jaxlib": _version("jaxlib"),
+        "mujoco": mujoco.__version__,
+        "mujoco-mjx": _version("mujoco-mjx"),
+        "numpy": np.__version__,
+    }
+    print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    print(
+        f"config: image {cfg.image_size}, max_geoms {cfg.max_geoms}, render_chunk {cfg.render_chunk}, "
+        f"physics {cfg.physics}, steps/call {args.steps}, repeats {args.repeats}"
+    )
+    with tempfile.TemporaryDirectory(prefix="tvenet_bench_scenes_") as tmp:
+        t0 = time.perf_counter()
+        scenes = _load_scenes(args, cfg, Path(tmp))
+        print(
+            f"scenes: {len(scenes)} from {args.split} ({', '.join(s.name for s, _ in scenes)}), geoms "
+            f"{min(s.num_geoms for s, _ in scenes)}–{max(s.num_geoms for s, _ in scenes)}, "
+            f"loaded in {time.perf_counter() - t0:.1f} s"
+        )
+    env = JetbotEnv(cfg)
+    stacked = stack_params([p for _, p in scenes])
+
+    rows = []
+    for n in args.envs:
+        rows.append(_bench_envs(env, stacked, n, args))
+        jax.clear_caches()  # free the executables of this batch size
+
+    gl_fps = None
+    if args.gl_frames > 0:
+        gl_fps, why = _bench_gl(scenes, args.image_size, args.gl_frames)
+        print(
+            f"  MuJoCo GL: {_fmt(gl_fps)} frames/s"
+            if gl_fps is not None
+            else f"  MuJoCo GL unavailable: {why}"
+        )
+    print()
+    print(_table(rows, gl_fps, args))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

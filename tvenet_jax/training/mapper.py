@@ -1,0 +1,133 @@
+"""Supervised training of the Mapper (BCE on ego maps + pose-estimator regression), TMF, and the Aux stage."""
+
+from __future__ import annotations
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+from tvenet_jax.constants import NUM_SEMANTIC_CLASSES
+from tvenet_jax.training.config import MapperTrainConfig, TMFConfig
+from tvenet_jax.training.replay import MapperSample, Replay, sample
+
+
+@flax.struct.dataclass
+class MapperStats:
+    loss: jnp.ndarray
+    bce: jnp.ndarray
+    pose: jnp.ndarray
+    updates: jnp.ndarray
+
+
+def bce_with_logits(logits, targets):
+    """Mean binary cross-entropy (paper IV.C.2) on logits, numerically stable."""
+    return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, targets))
+
+
+def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float):
+    """Loss of the mapper (BCE vs ground-truth ego maps) plus the pose estimator (MSE vs the true correction).
+
+    variables: {'mapper': ..., 'pose': ...}; returns (loss, (bce, pose_mse, new_batch_stats of the mapper)).
+    The pose estimator sees the mapper's prediction without gradient, so each network keeps its own objective.
+    """
+    rgb = batch.rgb.astype(jnp.float32) / 255.0
+    out, mapper_updates = nets.mapper.apply(
+        variables["mapper"], rgb, train=True, rngs={"dropout": jax.random.fold_in(key, 0)}
+    )
+    bce = bce_with_logits(out.logits, batch.ego_gt)
+    pred, _ = nets.pose.apply(
+        variables["pose"],
+        jax.lax.stop_gradient(out.probs),
+        batch.prev_warped,
+        train=True,
+        rngs={"dropout": jax.random.fold_in(key, 1)},
+    )
+    pose_mse = jnp.mean((pred - batch.pose_target) ** 2)
+    return bce + pose_coef * pose_mse, (bce, pose_mse, mapper_updates)
+
+
+def make_mapper_optimizer(cfg: MapperTrainConfig) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr))
+
+
+def _trainable(variables):
+    return {"mapper": variables["mapper"]["params"], "pose": variables["pose"]["params"]}
+
+
+def _merge(variables, params, mapper_updates):
+    mapper = {**variables["mapper"], "params": params["mapper"], **mapper_updates}
+    pose = {**variables["pose"], "params": params["pose"]}
+    return {**variables, "mapper": mapper, "pose": pose}
+
+
+def mapper_update_step(nets, optimizer, cfg: MapperTrainConfig, variables, opt_state, batch: MapperSample, key):
+    def loss_fn(p):
+        v = _merge(variables, p, {})
+        return mapper_loss(nets, v, batch, key, cfg.pose_loss_coef)
+
+    (loss, (bce, pose_mse, mapper_updates)), grads = jax.value_and_grad(loss_fn, has_aux=True)(_trainable(variables))
+    updates, opt_state = optimizer.update(grads, opt_state, _trainable(variables))
+    params = optax.apply_updates(_trainable(variables), updates)
+    return _merge(variables, params, mapper_updates), opt_state, (loss, bce, pose_mse)
+
+
+def tmf_updates(cfg: TMFConfig, loss_ema, loss0) -> jnp.ndarray:
+    """Training Mapper First: many mapper updates per epoch while the mapper is poor, fewer as its loss falls."""
+    if not cfg.enabled:
+        return jnp.int32(cfg.fixed_updates)
+    ratio = jnp.where(loss0 > 0, loss_ema / jnp.maximum(loss0, 1e-8), 1.0)
+    n = cfg.start_updates * jnp.clip(ratio, 0.0, 1.0) ** cfg.power
+    return jnp.clip(jnp.round(n), cfg.min_updates, cfg.start_updates).astype(jnp.int32)
+
+
+def train_mapper(nets, optimizer, cfg: MapperTrainConfig, variables, opt_state, replay: Replay, key, num_updates):
+    """`num_updates` (traced) minibatch updates from the replay. Returns (variables, opt_state, MapperStats)."""
+
+    def body(i, carry):
+        v, o, acc = carry
+        k = jax.random.fold_in(key, i)
+        batch = sample(replay, k, cfg.batch_size)
+        v, o, (loss, bce, pose) = mapper_update_step(nets, optimizer, cfg, v, o, batch, jax.random.fold_in(k, 1))
+        return v, o, acc + jnp.stack([loss, bce, pose])
+
+    variables, opt_state, acc = jax.lax.fori_loop(0, num_updates, body, (variables, opt_state, jnp.zeros(3)))
+    mean = acc / jnp.maximum(num_updates, 1)
+    return variables, opt_state, MapperStats(loss=mean[0], bce=mean[1], pose=mean[2], updates=num_updates)
+
+
+# ------------------------------------------------------------------------------------------- Aux stage
+
+
+def aux_loss(aux_net, variables, rgb, seg, train: bool = True):
+    """Multi-label class-presence BCE + per-pixel semantic segmentation cross-entropy (labels from the renderer)."""
+    present = jax.nn.one_hot(seg, NUM_SEMANTIC_CLASSES).max(axis=(1, 2))
+    res = aux_net.apply(variables, rgb.astype(jnp.float32) / 255.0, train=train)
+    out, updates = res if train else (res, {})
+    cls = jnp.mean(optax.sigmoid_binary_cross_entropy(out.cls_logits, present))
+    segl = jnp.mean(optax.softmax_cross_entropy_with_integer_labels(out.seg_logits, seg))
+    acc = jnp.mean(jnp.argmax(out.seg_logits, -1) == seg)
+    return cls + segl, (cls, segl, acc, updates)
+
+
+def train_aux(aux_net, variables, frames_rgb, frames_seg, key, steps: int, batch_size: int, lr: float):
+    """Pretrain the visual encoder on rendered frames (uint8[N, S, S, 3], int32[N, S, S]). Returns
+    (variables, per-step losses float32[steps], seg accuracy at the end)."""
+    opt = optax.adam(lr)
+    params = variables["params"]
+    opt_state = opt.init(params)
+
+    def step(carry, k):
+        v, o = carry
+        idx = jax.random.randint(k, (batch_size,), 0, frames_rgb.shape[0])
+
+        def loss_fn(p):
+            return aux_loss(aux_net, {**v, "params": p}, frames_rgb[idx], frames_seg[idx])
+
+        (loss, (_, _, acc, updates)), grads = jax.value_and_grad(loss_fn, has_aux=True)(v["params"])
+        upd, o = opt.update(grads, o, v["params"])
+        v = {**v, **updates, "params": optax.apply_updates(v["params"], upd)}
+        return (v, o), (loss, acc)
+
+    (variables, _), (losses, accs) = jax.lax.scan(step, (variables, opt_state), jax.random.split(key, steps))
+    return variables, losses, accs

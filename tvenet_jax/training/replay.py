@@ -1,0 +1,55 @@
+"""On-device ring buffer of mapper training samples (the paper's replay of size 40,000)."""
+
+from __future__ import annotations
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+
+@flax.struct.dataclass
+class MapperSample:
+    """rgb uint8[..., S, S, 3]; ego_gt float32[..., V, V, 2]; prev_warped float32[..., V, V, 2] (previous
+    predicted ego map warped by odometry); pose_target float32[..., 3]."""
+
+    rgb: jnp.ndarray
+    ego_gt: jnp.ndarray
+    prev_warped: jnp.ndarray
+    pose_target: jnp.ndarray
+
+
+@flax.struct.dataclass
+class Replay:
+    """data: MapperSample with leading capacity R; ptr int32 next write slot; size int32 filled slots."""
+
+    data: MapperSample
+    ptr: jnp.ndarray
+    size: jnp.ndarray
+
+    @property
+    def capacity(self) -> int:
+        return self.data.rgb.shape[0]
+
+
+def init_replay(capacity: int, image_size: int, ego_size: int) -> Replay:
+    s, v = image_size, ego_size
+    data = MapperSample(
+        rgb=jnp.zeros((capacity, s, s, 3), jnp.uint8),
+        ego_gt=jnp.zeros((capacity, v, v, 2), jnp.float32),
+        prev_warped=jnp.zeros((capacity, v, v, 2), jnp.float32),
+        pose_target=jnp.zeros((capacity, 3), jnp.float32),
+    )
+    return Replay(data=data, ptr=jnp.int32(0), size=jnp.int32(0))
+
+
+def add(replay: Replay, batch: MapperSample) -> Replay:
+    """Append N samples (leading axis N), overwriting the oldest."""
+    n = batch.rgb.shape[0]
+    idx = (replay.ptr + jnp.arange(n)) % replay.capacity
+    data = jax.tree_util.tree_map(lambda buf, x: buf.at[idx].set(x.astype(buf.dtype)), replay.data, batch)
+    return Replay(data=data, ptr=(replay.ptr + n) % replay.capacity, size=jnp.minimum(replay.size + n, replay.capacity))
+
+
+def sample(replay: Replay, key, batch_size: int) -> MapperSample:
+    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(replay.size, 1))
+    return jax.tree_util.tree_map(lambda buf: buf[idx], replay.data)

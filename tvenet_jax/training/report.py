@@ -1,0 +1,100 @@
+"""End-of-training report: the trained agent vs the untrained mapper and the frontier baseline on val scenes,
+plus an episode video (RGB | ego map | global map with trajectory) and top-down PNGs."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tvenet_jax.agents.base import to_map_frame
+from tvenet_jax.agents.frontier import FrontierAgent
+from tvenet_jax.agents.rollout import make_rollout
+from tvenet_jax.agents.tvenet import Nets, TVENetAgent, agent_step, init_state
+from tvenet_jax.sim.batch import stack_params
+from tvenet_jax.training.checkpoint import write_json
+from tvenet_jax.training.loop import agent_config
+
+METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
+
+
+def _final(metrics) -> dict[str, float]:
+    return {k: float(np.mean(np.asarray(getattr(metrics, k))[-1])) for k in METRICS}
+
+
+def evaluate_and_report(session) -> dict:
+    cfg = session.cfg
+    t0 = time.time()
+    _, val_params = session._scene_params("val", cfg.scenes.val_count, randomize=False)
+    n = cfg.eval.episodes
+    params = jax.tree_util.tree_map(jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(n)]))
+    keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), n)
+    acfg = agent_config(cfg)
+    nets = Nets(cfg.nets)
+    trained = jax.tree_util.tree_map(np.asarray, session.runner.variables)
+    agents = {
+        "tvenet (trained)": TVENetAgent(acfg, nets, trained),
+        "tvenet (untrained mapper)": TVENetAgent(
+            acfg, nets, {**trained, "mapper": session.untrained_variables["mapper"]}
+        ),
+        "frontier (GT depth)": FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far),
+    }
+    results = {}
+    for name, agent in agents.items():
+        run = make_rollout(session.env, agent, cfg.maps, cfg.eval.steps, every=25)
+        out = run(params, keys)
+        results[name] = _final(out.metrics)
+        results[name]["curve_iou_mean"] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
+    write_json(session.workdir / "eval.json", {"episodes": n, "steps": cfg.eval.steps, "results": results})
+    print(f"\nEvaluation on {n} held-out val episodes x {cfg.eval.steps} steps ({time.time() - t0:.0f} s):")
+    print(f"{'agent':28s} " + " ".join(f"{k:>11s}" for k in METRICS))
+    for name, r in results.items():
+        print(f"{name:28s} " + " ".join(f"{r[k]:11.3f}" for k in METRICS))
+    if cfg.video:
+        path = write_episode_video(session, val_params[0], trained, session.workdir / "episode.mp4")
+        print(f"episode video: {path}")
+    return results
+
+
+def write_episode_video(session, params_np, variables, path, steps: int | None = None):
+    """Roll out the trained agent in one val scene and write RGB | ego map | global map frames + a top-down PNG."""
+    from tvenet_jax.render.video import ego_to_rgb, map_to_rgb, write_video
+
+    cfg = session.cfg
+    steps = steps or cfg.eval.steps
+    acfg = agent_config(cfg)
+    nets = Nets(cfg.nets)
+    env = session.env
+    params = jax.tree_util.tree_map(jnp.asarray, params_np)
+
+    @jax.jit
+    def step(state, ast, prev_true, key):
+        action, ast, _ = agent_step(acfg, nets, variables, params, state, ast, key, prev_true)
+        return env.step(params, state, action), ast, to_map_frame(state.pose, params)
+
+    state = env.reset(params, jax.random.PRNGKey(7))
+    ast = init_state(acfg, params, state)
+    prev_true = to_map_frame(state.pose, params)
+    frames, traj = [], []
+    size = 256
+    for t in range(steps):
+        state, ast, prev_true = step(state, ast, prev_true, jax.random.PRNGKey(t))
+        traj.append(np.asarray(ast.maps.pose[:2]))
+        if t % 2 == 0 or t == steps - 1:
+            rgb = cv2.resize(np.asarray(state.obs.rgb), (size, size), interpolation=cv2.INTER_NEAREST)
+            ego = cv2.resize(ego_to_rgb(np.asarray(ast.prev_ego)), (size, size), interpolation=cv2.INTER_NEAREST)
+            gmap = map_to_rgb(np.asarray(ast.maps.global_map), trajectory=_cells(cfg, traj))
+            gmap = cv2.resize(gmap, (size, size), interpolation=cv2.INTER_NEAREST)
+            frames.append(np.concatenate([rgb, ego, gmap], axis=1))
+    out = write_video(np.stack(frames), path, fps=10)
+    cv2.imwrite(str(path.with_suffix(".png")), frames[-1][..., ::-1])
+    return out
+
+
+def _cells(cfg, traj):
+    mapg = cfg.maps.mapg
+    xy = np.asarray(traj)
+    return np.stack([(xy[:, 1] - mapg.origin[1]) / mapg.res, (xy[:, 0] - mapg.origin[0]) / mapg.res], -1)

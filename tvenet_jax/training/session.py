@@ -1,0 +1,160 @@
+"""Host-side orchestration of a training run: scenes, env batch, Aux stage, epochs, checkpoints, final report.
+
+Everything numeric happens in the jitted functions of `training.loop`; this module only moves data, logs and
+saves. Scenes are re-assigned to env slots at each episode start (slot i gets train scene (i + episode) mod K), which
+is a pure function of the epoch, so a resumed run sees exactly what an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tvenet_jax.sim import actuation
+from tvenet_jax.sim.batch import make_params, stack_params
+from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomization
+from tvenet_jax.sim.scene_loader import load_scene
+from tvenet_jax.training import config as C
+from tvenet_jax.training.checkpoint import Checkpointer
+from tvenet_jax.training.logger import Logger, flatten_metrics
+from tvenet_jax.training.loop import make_trainer
+from tvenet_jax.training.scene_set import ensure_scenes
+from tvenet_jax.training.sharding import shard_params, shard_runner
+
+
+class TrainingSession:
+    def __init__(self, cfg: C.TrainConfig, workdir: str | Path):
+        self.cfg = cfg
+        self.workdir = Path(workdir)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        C.save_json(cfg, self.workdir / "config.json")
+
+    # -- setup --------------------------------------------------------------------------------------------
+    def _scene_params(self, split: str, count: int, randomize: bool):
+        cfg = self.cfg
+        cache = cfg.scenes.cache_dir or str(self.workdir / "scenes")
+        paths = ensure_scenes(cfg.scenes, split, count, cache, cfg.env.max_geoms)
+        noise = actuation.locobot_noise(cfg.noise_scale)
+        dr = default_randomization() if randomize else no_randomization()
+        scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot) for p in paths]
+        params = [make_params(s, cfg.env, noise, dr, seed=i) for i, s in enumerate(scenes)]
+        return scenes, params
+
+    def params_for_epoch(self, epoch: int):
+        """The stacked env params of the episode containing `epoch` (scene rotation by episode)."""
+        episode = (epoch * self.cfg.epoch_steps) // self.cfg.episode_steps
+        k = len(self.train_params)
+        chosen = [self.train_params[(i + episode) % k] for i in range(self.cfg.num_envs)]
+        return shard_params(jax.tree_util.tree_map(jnp.asarray, stack_params(chosen)))
+
+    def prepare(self, resume: bool = False) -> None:
+        cfg = self.cfg
+        print(f"devices: {jax.devices()}")
+        self.env = JetbotEnv(cfg.env)
+        t = time.time()
+        self.train_scenes, self.train_params = self._scene_params("train", cfg.scenes.train_count, cfg.randomize)
+        print(f"{len(self.train_scenes)} train scenes ready ({time.time() - t:.1f} s)")
+        self.trainer = make_trainer(cfg, self.env)
+        self.init_fn = jax.jit(self.trainer.init)
+        self.reset_fn = jax.jit(self.trainer.reset)
+        self.epoch_fn = jax.jit(self.trainer.epoch, donate_argnums=0)
+        self.ckpt = Checkpointer(self.workdir, keep=cfg.keep_checkpoints)
+        self.logger = Logger(self.workdir)
+        params = self.params_for_epoch(0)
+        runner = self.init_fn(jax.random.PRNGKey(cfg.seed), params)
+        self.untrained_variables = jax.tree_util.tree_map(np.asarray, runner.variables)
+        if resume and self.ckpt.latest() is not None:
+            step = self.ckpt.latest()
+            runner = self.ckpt.restore_runner(runner, cfg)
+            print(f"resumed from epoch {step} ({self.ckpt.dir})")
+            self.logger.truncate_after(step * cfg.epoch_steps * cfg.num_envs)
+        elif cfg.aux.enabled:
+            runner = self._aux_stage(runner, params)
+        self.runner = shard_runner(runner)
+
+    def _aux_stage(self, runner, params):
+        """Aux: pretrain the mapper's visual encoder on classification + segmentation of rendered frames."""
+        from tvenet_jax.networks.aux import make_aux_model, transfer_encoder
+        from tvenet_jax.training.mapper import train_aux
+
+        cfg = self.cfg
+        t = time.time()
+        n = cfg.aux.frames
+        b = cfg.num_envs
+        keys = jax.random.split(jax.random.PRNGKey(cfg.seed + 1), -(-n // b))
+        reset = jax.jit(jax.vmap(self.env.reset))
+        rgb, seg = [], []
+        for k in keys:
+            s = reset(params, jax.random.split(k, b))
+            rgb.append(np.asarray(s.obs.rgb))
+            seg.append(np.asarray(s.obs.seg))
+        rgb, seg = jnp.asarray(np.concatenate(rgb)[:n]), jnp.asarray(np.concatenate(seg)[:n])
+        aux_net = make_aux_model(cfg.nets.mapper, cfg.nets.aux)
+        aux_vars = aux_net.init(jax.random.PRNGKey(cfg.seed + 2))
+        aux_vars = transfer_encoder(runner.variables["mapper"], aux_vars)  # start from the mapper's encoder
+        aux_vars, losses, accs = jax.jit(train_aux, static_argnums=(0, 4, 5, 6))(
+            aux_net, aux_vars, rgb, seg, jax.random.PRNGKey(cfg.seed + 3), cfg.aux.steps, cfg.aux.batch_size, cfg.aux.lr
+        )
+        losses, accs = np.asarray(losses), np.asarray(accs)
+        k = max(1, len(losses) // 10)
+        print(
+            f"aux stage: {n} frames, {cfg.aux.steps} steps, loss {losses[:k].mean():.3f} -> {losses[-k:].mean():.3f},"
+            f" seg acc {accs[:k].mean():.3f} -> {accs[-k:].mean():.3f} ({time.time() - t:.0f} s)"
+        )
+        self.logger.write(
+            0,
+            {
+                "aux/loss_first": float(losses[:k].mean()),
+                "aux/loss_last": float(losses[-k:].mean()),
+                "aux/seg_acc_last": float(accs[-k:].mean()),
+            },
+        )
+        mapper = transfer_encoder(aux_vars, runner.variables["mapper"])
+        return runner.replace(variables={**runner.variables, "mapper": mapper})
+
+    # -- training -----------------------------------------------------------------------------------------
+    def train(self, stop_after: int = 0) -> None:
+        from tqdm import tqdm
+
+        cfg = self.cfg
+        start = int(self.runner.epoch)
+        epochs_per_episode = cfg.episode_steps // cfg.epoch_steps
+        bar = tqdm(range(start, cfg.num_epochs), initial=start, total=cfg.num_epochs, desc="epochs", dynamic_ncols=True)
+        done = 0
+        for epoch in bar:
+            params = self.params_for_epoch(epoch)
+            if epoch % epochs_per_episode == 0 and epoch > 0:
+                self.runner = self.reset_fn(self.runner, params)
+            t = time.time()
+            self.runner, metrics = self.epoch_fn(self.runner, params)
+            metrics = jax.device_get(metrics)
+            dt = time.time() - t
+            flat = flatten_metrics(metrics)
+            flat["perf/env_frames_per_s"] = cfg.epoch_steps * cfg.num_envs / dt
+            flat["perf/epoch_s"] = dt
+            step = (epoch + 1) * cfg.epoch_steps * cfg.num_envs
+            self.logger.write(step, flat)
+            bar.set_postfix(
+                {
+                    "fps": f"{flat['perf/env_frames_per_s']:.0f}",
+                    "map": f"{flat['mapper/bce']:.3f}",
+                    "gret": f"{flat['global_return']:.3f}",
+                    "cov": f"{flat['coverage_m2']:.1f}",
+                }
+            )
+            if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.num_epochs:
+                self.ckpt.save(epoch + 1, self.runner, cfg)
+            done += 1
+            if stop_after and done >= stop_after:
+                break
+        bar.close()
+
+    # -- final evaluation ---------------------------------------------------------------------------------
+    def evaluate_and_report(self) -> dict:
+        from tvenet_jax.training.report import evaluate_and_report
+
+        return evaluate_and_report(self)

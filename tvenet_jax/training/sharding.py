@@ -1,0 +1,44 @@
+"""Data-parallel placement: the env axis shards over every visible device, everything else is replicated.
+
+With one device these are no-ops, so the same command runs unchanged on a laptop, one GPU or a multi-GPU host.
+XLA's SPMD partitioner then splits the vmapped env work and inserts the gradient all-reduces of the updates.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+
+def env_mesh() -> Mesh:
+    return Mesh(np.array(jax.devices()), ("envs",))
+
+
+def _put(tree, spec):
+    if jax.device_count() == 1:
+        return tree
+    sharding = NamedSharding(env_mesh(), spec)
+    return jax.tree_util.tree_map(lambda x: jax.device_put(x, sharding), tree)
+
+
+def check_divisible(num_envs: int) -> None:
+    n = jax.device_count()
+    if num_envs % n:
+        raise ValueError(f"num_envs={num_envs} must be a multiple of the {n} visible devices (--set num_envs=...)")
+
+
+def shard_params(params):
+    """Env params with leading axis B: split B over devices."""
+    return _put(params, PartitionSpec("envs"))
+
+
+def shard_runner(runner):
+    """Env/agent states split over devices along B; networks, optimisers, replay and counters replicated."""
+    if jax.device_count() == 1:
+        return runner
+    check_divisible(runner.prev_true.shape[0])
+    batched = {"env": runner.env, "agent": runner.agent, "prev_true": runner.prev_true}
+    batched = _put(batched, PartitionSpec("envs"))
+    rest = _put(runner.replace(env=None, agent=None, prev_true=None), PartitionSpec())
+    return rest.replace(**batched)
