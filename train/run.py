@@ -57,6 +57,9 @@ def main(argv=None) -> int:
     except C.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    from tvenet_jax.training.sharding import maybe_initialize_distributed
+
+    maybe_initialize_distributed()
     workdir = Path(args.workdir or f"runs/{args.config}")
     from tvenet_jax.training.session import TrainingSession
 

@@ -29,6 +29,9 @@ from tvenet_jax.maps.registration import register
 from tvenet_jax.planning.distance_field import geodesic_distance, inflate, plan_step
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 
+_SPIN_STEPS = 36  # a full turn in 10 degree steps
+_WANDER_STEPS = 12
+
 
 def observe_gt_depth(cfg: base.MapConfig, cam_forward: float, far: float, params: EnvParams, state: EnvState,
                      maps: base.MapState) -> base.MapState:
@@ -84,8 +87,8 @@ class FrontierState:
 
     maps base.MapState; bumps bool[M, M] cells blocked after collisions (planning only); excluded bool[P, P]
     planning cells around goals given up on; goal int32[2] long-term goal (planning cell); has_goal bool;
-    steps_on_goal int32; collisions int32 consecutive collisions; stg_xy float32[2] short-term goal (map
-    frame); last_action int32.
+    steps_on_goal int32; collisions int32 consecutive collisions; idle int32 consecutive steps without a goal;
+    stg_xy float32[2] short-term goal (map frame); last_action int32.
     """
 
     maps: base.MapState
@@ -95,6 +98,7 @@ class FrontierState:
     has_goal: jnp.ndarray
     steps_on_goal: jnp.ndarray
     collisions: jnp.ndarray
+    idle: jnp.ndarray
     stg_xy: jnp.ndarray
     last_action: jnp.ndarray
 
@@ -155,7 +159,7 @@ class FrontierAgent:
         return FrontierState(
             maps=maps, bumps=jnp.zeros((m, m), bool), excluded=jnp.zeros((p, p), bool),
             goal=jnp.zeros(2, jnp.int32), has_goal=jnp.bool_(False), steps_on_goal=jnp.int32(0),
-            collisions=jnp.int32(0), stg_xy=maps.pose[:2], last_action=jnp.int32(FORWARD),
+            collisions=jnp.int32(0), idle=jnp.int32(0), stg_xy=maps.pose[:2], last_action=jnp.int32(FORWARD),
         )
 
     def _mark_bumps(self, bumps, pose, hit):
@@ -205,10 +209,10 @@ class FrontierAgent:
 
         # Cheapest reachable frontier in steps (path length plus the turn towards it), preferring those at
         # least min_goal_m away: turning 180 degrees costs as many steps as 4.5 m of driving.
-        cand = frontier & jnp.isfinite(dist) & ~excluded
-        far_enough = dist * cell_m >= c.min_goal_m
         centres = (jnp.stack([jj, ii], axis=-1).astype(jnp.float32) + 0.5) * cell_m + origin
         rel = centres - pose[:2]
+        cand = frontier & jnp.isfinite(dist) & ~excluded & (jnp.linalg.norm(rel, axis=-1) >= c.arrive_m)
+        far_enough = dist * cell_m >= c.min_goal_m
         bearing = jnp.abs(wrap_angle(jnp.arctan2(rel[..., 1], rel[..., 0]) - pose[2]))
         cost = dist * cell_m / FORWARD_STEP_M + c.turn_weight * bearing / TURN_STEP_RAD
         big = jnp.float32(1e6)
@@ -222,14 +226,17 @@ class FrontierAgent:
         goal_full = goal * k + k // 2
         plan = plan_step(pmap, pose, goal_full, mc.mapg, c.inflate_m, c.step_m, k, c.num_iters or None)
         steer = heading_controller(pose, plan.stg_xy, math.radians(c.turn_deg))
-        # No reachable frontier left (or the robot boxed in): a random move keeps looking.
-        wander = jax.random.randint(key, (), 0, 3).astype(jnp.int32)
+        # Without a goal: spin in place to look around, and every few turns in a row make random moves
+        # (they free a robot boxed in by inflated obstacles).
         moving = has_goal & plan.found & (plan.stg_dist_m > 0)
-        action = jnp.where(moving, steer, wander)
+        idle = jnp.where(moving, 0, ast.idle + 1)
+        spin = (idle - 1) % (_SPIN_STEPS + _WANDER_STEPS) < _SPIN_STEPS
+        wander = jax.random.randint(key, (), 0, 3).astype(jnp.int32)
+        action = jnp.where(moving, steer, jnp.where(spin, TURN_LEFT, wander))
         return action, FrontierState(
             maps=maps, bumps=bumps, excluded=excluded, goal=goal, has_goal=has_goal,
             steps_on_goal=jnp.where(keep, ast.steps_on_goal + 1, 0),
-            collisions=jnp.where(keep, collisions, 0), stg_xy=plan.stg_xy, last_action=action,
+            collisions=jnp.where(keep, collisions, 0), idle=idle, stg_xy=plan.stg_xy, last_action=action,
         )
 
 

@@ -1,15 +1,18 @@
 """Evaluation rollouts: one `jax.jit` over a `lax.scan` over time, `vmap` over envs, the same for every agent.
 
-    run = make_rollout(env, agent, map_cfg, steps=500, every=25)   # compile once ...
-    out = run(params, keys)                                         # ... reuse for every batch
+    run = make_rollout(env, agent, map_cfg, steps=500, every=25)   # compiles on first use ...
+    out = run(params, keys)                                         # ... then every batch reuses it
 
-Order of one step t (t = 0 .. T-1): `agent.act` folds observation t into its maps and picks an action, then the
+Order of step t (t = 0 .. T-1): `agent.act` folds observation t into its maps and picks an action, then the
 env executes it. Metrics row r is measured after observation (r + 1) * every - 1 was folded, so it scores
 `steps[r] = (r + 1) * every` observations; the last row scores the whole episode.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import flax.struct
@@ -60,57 +63,89 @@ def _check(steps: int, every: int) -> None:
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps must be a positive int, got {steps!r}")
     if int(every) != every or every < 1 or steps % every:
-        raise ValueError(f"every={every!r} must be a positive divisor of steps={steps} (e.g. every=25, steps=500)")
+        raise ValueError(f"every={every!r} must be a positive divisor of steps={steps} (e.g. 25 of 500)")
 
 
-def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int = 25):
-    """A jitted `run(params: EnvParams [B], keys: PRNG keys [B]) -> RolloutResult` of `steps` env steps.
+def _episode(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int, params: EnvParams, key):
+    """One env's episode (time-major outputs without the batch axis)."""
+    k_reset, k_init, k_act = jax.random.split(key, 3)
+    state = env.reset(params, k_reset)
+    ast = agent.init(params, state, k_init)
+    labels = base.gt_labels(map_cfg, params)
+
+    def step(carry, t):
+        state, ast = carry
+        action, ast = agent.act(params, state, ast, jax.random.fold_in(k_act, t))
+        nxt = env.step(params, state, action)
+        return (nxt, ast), (state.pose, state.odom_pose, action, nxt.collided)
+
+    def chunk(carry, r):
+        carry, rec = jax.lax.scan(step, carry, r * every + jnp.arange(every))
+        return carry, (base.measure(map_cfg, agent_maps(carry[1]), labels), rec)
+
+    rows = jnp.arange(steps // every)
+    (last, ast), (metrics, (poses, odom, actions, hits)) = jax.lax.scan(chunk, (state, ast), rows)
+    flat = lambda x: x.reshape((steps,) + x.shape[2:])  # noqa: E731
+    return RolloutResult(
+        metrics=metrics, agent_state=ast, trajectory=flat(poses), final_pose=last.pose,
+        odom_trajectory=flat(odom), actions=flat(actions), collided=flat(hits), first_rgb=state.obs.rgb,
+        last_rgb=last.obs.rgb, labels=labels,
+    )
+
+
+def _run(env, agent, map_cfg, steps, every, params: EnvParams, keys) -> RolloutResult:
+    out = jax.vmap(lambda p, k: _episode(env, agent, map_cfg, steps, every, p, k))(params, keys)
+    time_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
+    return out.replace(
+        metrics=jax.tree_util.tree_map(time_major, out.metrics), trajectory=time_major(out.trajectory),
+        odom_trajectory=time_major(out.odom_trajectory), actions=time_major(out.actions),
+        collided=time_major(out.collided),
+    )
+
+
+# Hashable agents (static configs) share compiled programs through jit's cache on the static arguments.
+_run_static = jax.jit(_run, static_argnums=(0, 1, 2, 3, 4))
+
+
+@dataclasses.dataclass(frozen=True)
+class Rollout:
+    """A rollout compiled on first use: `rollout(params [B], keys [B]) -> RolloutResult`;
+    `rollout.compile(params, keys)` compiles ahead of time."""
+
+    fn: Callable
+    static: tuple
+
+    def __call__(self, params: EnvParams, keys) -> RolloutResult:
+        return self.fn(*self.static, params, keys)
+
+    def lower(self, params: EnvParams, keys):
+        return self.fn.lower(*self.static, params, keys)
+
+    def compile(self, params: EnvParams, keys) -> Callable:
+        """Compile for the shapes of (params, keys); the result is called as `compiled(params, keys)`."""
+        return self.lower(params, keys).compile()
+
+
+def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int = 25) -> Rollout:
+    """A jitted rollout of `steps` env steps for batches of envs.
 
     The agent follows `base.Agent` (for one env); everything is vmapped over the batch. Each episode starts
     with `env.reset(params, key)` from the episode's key, so episodes are reproducible from their keys.
+    Equal hashable agents (the baselines) reuse one compiled program per env; an unhashable agent (one that
+    holds network weights) gets its own program per call of `make_rollout`.
     """
     _check(steps, every)
-    rows = steps // every
-
-    def episode(params: EnvParams, key):
-        k_reset, k_init, k_act = jax.random.split(key, 3)
-        state = env.reset(params, k_reset)
-        ast = agent.init(params, state, k_init)
-        labels = base.gt_labels(map_cfg, params)
-
-        def step(carry, t):
-            state, ast = carry
-            action, ast = agent.act(params, state, ast, jax.random.fold_in(k_act, t))
-            nxt = env.step(params, state, action)
-            return (nxt, ast), (state.pose, state.odom_pose, action, nxt.collided)
-
-        def chunk(carry, r):
-            carry, rec = jax.lax.scan(step, carry, r * every + jnp.arange(every))
-            return carry, (base.measure(map_cfg, agent_maps(carry[1]), labels), rec)
-
-        (last, ast), (metrics, (poses, odom, actions, hits)) = jax.lax.scan(chunk, (state, ast), jnp.arange(rows))
-        flat = lambda x: x.reshape((steps,) + x.shape[2:])  # noqa: E731
-        return RolloutResult(
-            metrics=metrics, agent_state=ast, trajectory=flat(poses), final_pose=last.pose,
-            odom_trajectory=flat(odom), actions=flat(actions), collided=flat(hits), first_rgb=state.obs.rgb,
-            last_rgb=last.obs.rgb, labels=labels,
-        )
-
-    def run(params: EnvParams, keys) -> RolloutResult:
-        out = jax.vmap(episode)(params, keys)
-        time_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
-        return out.replace(
-            metrics=jax.tree_util.tree_map(time_major, out.metrics), trajectory=time_major(out.trajectory),
-            odom_trajectory=time_major(out.odom_trajectory), actions=time_major(out.actions),
-            collided=time_major(out.collided),
-        )
-
-    return jax.jit(run)
+    static = (env, agent, map_cfg, int(steps), int(every))
+    try:
+        hash(static)
+    except TypeError:
+        return Rollout(fn=jax.jit(functools.partial(_run, *static)), static=())
+    return Rollout(fn=_run_static, static=static)
 
 
 def run_episodes(env: JetbotEnv, agent, params: EnvParams, keys, steps: int, map_cfg: base.MapConfig,
                  every: int = 25) -> RolloutResult:
-    """One batch of episodes (compiles each call: build `make_rollout` once to run several batches)."""
+    """One batch of B episodes: params with a leading batch axis B, keys PRNG keys [B]."""
     keys = jnp.asarray(keys)
     batch = jax.tree_util.tree_leaves(params)[0].shape[0]
     if keys.shape[0] != batch:

@@ -87,8 +87,7 @@ class StepRecord:
     """What one agent step gives the training loops (one env).
 
     Local policy: rgb uint8[S, S, 3], rho, phi float32, t int32, h float32[H] (GRU state before the step), action
-    int32, logp float32, value float32. Global policy (meaningful where `global_step`): gp_input float32[G, G, 4],
-    gp_action int32, gp_logp, gp_value float32. Mapper: ego_gt float32[V, V, 2], prev_warped float32[V, V, 2]
+    int32, logp float32, value float32. Mapper: ego_gt float32[V, V, 2], prev_warped float32[V, V, 2]
     (previous predicted ego map warped by odometry), pose_target float32[3] (true correction of the odometry pose).
     """
 
@@ -100,11 +99,6 @@ class StepRecord:
     action: jnp.ndarray
     logp: jnp.ndarray
     value: jnp.ndarray
-    global_step: jnp.ndarray
-    gp_input: jnp.ndarray
-    gp_action: jnp.ndarray
-    gp_logp: jnp.ndarray
-    gp_value: jnp.ndarray
     ego_gt: jnp.ndarray
     prev_warped: jnp.ndarray
     pose_target: jnp.ndarray
@@ -169,32 +163,43 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     return ast.replace(maps=maps, prev_ego=ego), ego_gt, prev_warped
 
 
+@flax.struct.dataclass
+class GoalDecision:
+    """A Global Policy step for a batch: input float32[B, G, G, 4], action int32[B] (goal cell index), logp and
+    value float32[B]."""
+
+    input: jnp.ndarray
+    action: jnp.ndarray
+    logp: jnp.ndarray
+    value: jnp.ndarray
+
+
+def decide_goals(cfg: AgentConfig, nets: Nets, variables, ast: TVENetState, key) -> tuple[TVENetState, GoalDecision]:
+    """Sample long-term goals for a batch of agents (leading axis B) from the Global Policy."""
+    gp_in = jax.vmap(lambda m: global_input(cfg, m))(ast.maps)
+    logits, value = nets.global_policy.apply(variables["global_policy"], gp_in)
+    index = jax.random.categorical(key, logits).astype(jnp.int32)
+    logp = jnp.take_along_axis(jax.nn.log_softmax(logits), index[:, None], axis=-1)[:, 0]
+    ast = ast.replace(goal_index=index, goal_cell=jax.vmap(lambda i: goal_cell_of(cfg, i))(index))
+    return ast, GoalDecision(input=gp_in, action=index, logp=logp, value=value)
+
+
 def agent_step(
     cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: EnvState, ast: TVENetState, key, prev_true_pose
 ) -> tuple[jnp.ndarray, TVENetState, StepRecord]:
-    """One full TVENet step for one env. `prev_true_pose` (map frame) is the true pose before the last action,
-    used only to build the pose estimator's target."""
-    k_goal, k_act = jax.random.split(key)
+    """Mapper, planner and Local Policy for one env (the long-term goal in `ast` is set by `decide_goals` every
+    `local_steps` steps). `prev_true_pose` (map frame) is the true pose before the last action, used only for the
+    pose estimator's target."""
     ast, ego_gt, prev_warped = perceive(cfg, nets, variables, params, state, ast)
     true_now = base.to_map_frame(state.pose, params)
-    # Target correction: true pose expressed in the frame of (true previous pose ⊕ odometry reading).
+    # Target correction: true pose expressed in the frame of (true previous pose + odometry reading).
     pose_target = relative(compose(prev_true_pose, state.obs.odom_delta), true_now)
     pose_target = jnp.where(ast.t == 0, jnp.zeros(3), pose_target)
-
-    # Global policy every local_steps steps.
-    global_now = (ast.t % cfg.local_steps) == 0
-    gp_in = global_input(cfg, ast.maps)
-    gp_logits, gp_value = nets.global_policy.apply(variables["global_policy"], gp_in[None])
-    gp_logits, gp_value = gp_logits[0], gp_value[0]
-    sampled = jax.random.categorical(k_goal, gp_logits)
-    goal_index = jnp.where(global_now, sampled, ast.goal_index).astype(jnp.int32)
-    goal_cell = jnp.where(global_now, goal_cell_of(cfg, goal_index), ast.goal_cell)
-    gp_logp = jax.nn.log_softmax(gp_logits)[goal_index]
 
     plan = plan_step(
         ast.maps.global_map,
         ast.maps.pose,
-        goal_cell,
+        ast.goal_cell,
         cfg.maps.mapg,
         cfg.robot_radius,
         cfg.step_m,
@@ -202,13 +207,12 @@ def agent_step(
         cfg.planner_iters or None,
     )
     rho, phi = goal_polar(ast.maps.pose, plan.stg_xy)
-
     rgb = state.obs.rgb
     logits, value, h = nets.local_policy.apply(
         variables["local_policy"], rgb.astype(jnp.float32)[None] / 255.0, rho[None], phi[None], ast.t[None], ast.h[None]
     )
     logits = mask_actions(logits[0], cfg.allow_stop)
-    action = jax.random.categorical(k_act, logits).astype(jnp.int32)
+    action = jax.random.categorical(key, logits).astype(jnp.int32)
     logp = jax.nn.log_softmax(logits)[action]
     record = StepRecord(
         rgb=rgb,
@@ -219,16 +223,11 @@ def agent_step(
         action=action,
         logp=logp,
         value=value[0],
-        global_step=global_now,
-        gp_input=gp_in,
-        gp_action=goal_index,
-        gp_logp=gp_logp,
-        gp_value=gp_value,
         ego_gt=ego_gt,
         prev_warped=prev_warped,
         pose_target=pose_target,
     )
-    ast = ast.replace(goal_cell=goal_cell, goal_index=goal_index, stg_xy=plan.stg_xy, h=h[0], t=ast.t + 1)
+    ast = ast.replace(stg_xy=plan.stg_xy, h=h[0], t=ast.t + 1)
     return action, ast, record
 
 
@@ -259,7 +258,13 @@ class TVENetAgent:
         }
 
     def act(self, params: EnvParams, state: EnvState, agent_state, key):
+        k_goal, k_act = jax.random.split(key)
+        ast = agent_state["agent"]
+        batched = jax.tree_util.tree_map(lambda x: x[None], ast)
+        decided, _ = decide_goals(self.cfg, self.nets, self.variables, batched, k_goal)
+        now = (ast.t % self.cfg.local_steps) == 0
+        ast = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, ast)
         action, ast, _ = agent_step(
-            self.cfg, self.nets, self.variables, params, state, agent_state["agent"], key, agent_state["prev_true"]
+            self.cfg, self.nets, self.variables, params, state, ast, k_act, agent_state["prev_true"]
         )
         return action, {"agent": ast, "prev_true": base.to_map_frame(state.pose, params), "maps": ast.maps}

@@ -85,6 +85,21 @@ def _version(dist: str) -> str:
         return "?"
 
 
+def _source_rev() -> str:
+    """Git revision of the code being measured (read-only git calls), or why it is unknown."""
+    import subprocess
+
+    root = str(Path(__file__).resolve().parents[2])
+    try:
+        run = lambda *a: subprocess.run(  # noqa: E731
+            ["git", "-C", root, *a], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = run("status", "--porcelain", "--untracked-files=no")
+        return run("rev-parse", "--short", "HEAD") + (" + uncommitted changes" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (not a git checkout)"
+
+
 def _load_scenes(args, cfg, tmp: Path):
     """K (LoadedScene, EnvParams) pairs of generated apartments that fit the physics template."""
     from scenes.config import GenConfig
@@ -268,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = EnvConfig(image_size=args.image_size)
     print(f"date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
     print(f"command: python -m tvenet_jax.bench.sim {' '.join(sys.argv[1:] if argv is None else argv)}")
+    print(f"code: {_source_rev()}")
     print(f"devices: {jax.devices()} ({jax.devices()[0].device_kind})")
     print(f"host CPU: {_cpu_name()}")
     versions = {

@@ -15,7 +15,7 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms
+from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms, type_ranges
 
 _INF = 1e9
 _EPS = 1e-6
@@ -57,71 +57,73 @@ def camera_rays(size: int, hfov: jnp.ndarray) -> jnp.ndarray:
     return d.reshape(-1, 3)
 
 
-def _intersect(o, d, gtype, size):
-    """Ray-geom intersection in the geom's local frame.
+def _safe_dir(d):
+    return jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
 
-    o, d: float[R, 3] local origins/directions; gtype: int scalar; size: float[3].
-    Returns t float[R] (inf on miss) and local normal float[R, 3].
-    """
-    # Box (slab method).
-    inv = 1.0 / jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
+
+def _hit_box(o, d, size):
+    """Slab test. o, d float[R, 3] local; size float[3] half-extents. Returns (t float[R], normal float[R, 3])."""
+    inv = 1.0 / _safe_dir(d)
     t1 = (-size - o) * inv
     t2 = (size - o) * inv
     tn = jnp.minimum(t1, t2)
-    tf = jnp.maximum(t1, t2)
     t_enter = jnp.max(tn, axis=-1)
-    t_exit = jnp.min(tf, axis=-1)
-    box_hit = (t_exit >= t_enter) & (t_enter > _EPS)
-    t_box = jnp.where(box_hit, t_enter, _INF)
+    t_exit = jnp.min(jnp.maximum(t1, t2), axis=-1)
+    t = jnp.where((t_exit >= t_enter) & (t_enter > _EPS), t_enter, _INF)
     axis = jnp.argmax(tn, axis=-1)
-    box_n = jax.nn.one_hot(axis, 3) * -jnp.sign(jnp.take_along_axis(d, axis[:, None], axis=-1))
+    n = jax.nn.one_hot(axis, 3) * -jnp.sign(jnp.take_along_axis(d, axis[:, None], axis=-1))
+    return t, n
 
-    # Cylinder about local z: side (quadratic in xy) and caps.
+
+def _hit_cylinder(o, d, size):
+    """Cylinder about local z: side (quadratic in xy) and caps; size (radius, half-height, -)."""
     r, h = size[0], size[1]
     a = d[:, 0] ** 2 + d[:, 1] ** 2
     b = 2.0 * (o[:, 0] * d[:, 0] + o[:, 1] * d[:, 1])
     c = o[:, 0] ** 2 + o[:, 1] ** 2 - r**2
     disc = b * b - 4 * a * c
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    t_side = (-b - sq) / jnp.maximum(2 * a, _EPS)
+    t_side = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / jnp.maximum(2 * a, _EPS)
     z_side = o[:, 2] + t_side * d[:, 2]
-    side_ok = (disc > 0) & (a > _EPS) & (t_side > _EPS) & (jnp.abs(z_side) <= h)
-    t_side = jnp.where(side_ok, t_side, _INF)
-    dz = jnp.where(jnp.abs(d[:, 2]) < _EPS, _EPS, d[:, 2])
+    t_side = jnp.where((disc > 0) & (a > _EPS) & (t_side > _EPS) & (jnp.abs(z_side) <= h), t_side, _INF)
+    dz = _safe_dir(d[:, 2])
     cap_z = jnp.where(o[:, 2] > 0, h, -h)
     t_cap = (cap_z - o[:, 2]) / dz
     pc = o[:, :2] + t_cap[:, None] * d[:, :2]
     cap_ok = (t_cap > _EPS) & (jnp.sum(pc**2, axis=-1) <= r**2) & (jnp.abs(o[:, 2]) > h)
     t_cap = jnp.where(cap_ok, t_cap, _INF)
-    use_cap = t_cap < t_side
-    t_cyl = jnp.minimum(t_side, t_cap)
     ps = o + t_side[:, None] * d
     side_n = jnp.concatenate([ps[:, :2] / jnp.maximum(r, _EPS), jnp.zeros_like(ps[:, :1])], axis=-1)
     cap_n = jnp.zeros_like(o).at[:, 2].set(jnp.sign(cap_z))
-    cyl_n = jnp.where(use_cap[:, None], cap_n, side_n)
+    return jnp.minimum(t_side, t_cap), jnp.where((t_cap < t_side)[:, None], cap_n, side_n)
 
-    # Sphere.
-    bs = jnp.sum(o * d, axis=-1)
-    aa = jnp.sum(d * d, axis=-1)
-    cs = jnp.sum(o * o, axis=-1) - size[0] ** 2
-    ds = bs * bs - aa * cs
-    t_sph = (-bs - jnp.sqrt(jnp.maximum(ds, 0.0))) / aa
-    t_sph = jnp.where((ds > 0) & (t_sph > _EPS), t_sph, _INF)
-    sph_n = (o + t_sph[:, None] * d) / jnp.maximum(size[0], _EPS)
 
-    # Plane z = 0, visible from above only (as in MuJoCo).
-    t_pl = -o[:, 2] / dz
-    t_pl = jnp.where((d[:, 2] < -_EPS) & (o[:, 2] > 0) & (t_pl > _EPS), t_pl, _INF)
-    pl_n = jnp.zeros_like(o).at[:, 2].set(1.0)
+def _hit_sphere(o, d, size):
+    b = jnp.sum(o * d, axis=-1)
+    a = jnp.sum(d * d, axis=-1)
+    c = jnp.sum(o * o, axis=-1) - size[0] ** 2
+    disc = b * b - a * c
+    t = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / a
+    t = jnp.where((disc > 0) & (t > _EPS), t, _INF)
+    return t, (o + t[:, None] * d) / jnp.maximum(size[0], _EPS)
 
-    t = jnp.select(
-        [gtype == BOX, gtype == CYLINDER, gtype == SPHERE, gtype == PLANE], [t_box, t_cyl, t_sph, t_pl], _INF
-    )
-    n = jnp.select(
-        [gtype == BOX, gtype == CYLINDER, gtype == SPHERE],
-        [box_n, cyl_n, sph_n],
-        pl_n,
-    )
+
+def _hit_plane(o, d, size):
+    """Plane z = 0, visible from above only (as in MuJoCo)."""
+    del size
+    t = -o[:, 2] / _safe_dir(d[:, 2])
+    t = jnp.where((d[:, 2] < -_EPS) & (o[:, 2] > 0) & (t > _EPS), t, _INF)
+    return t, jnp.zeros_like(o).at[:, 2].set(1.0)
+
+
+_HIT = {BOX: _hit_box, CYLINDER: _hit_cylinder, SPHERE: _hit_sphere, PLANE: _hit_plane}
+
+
+def _intersect(o, d, gtype, size):
+    """Intersection with a geom of traced type (all four tests, selected): used once per ray for the winner."""
+    hits = [_HIT[k](o, d, size) for k in (BOX, CYLINDER, SPHERE, PLANE)]
+    conds = [gtype == k for k in (BOX, CYLINDER, SPHERE, PLANE)]
+    t = jnp.select(conds, [h[0] for h in hits], _INF)
+    n = jnp.select(conds, [h[1] for h in hits], hits[-1][1])
     return t, n
 
 
@@ -133,29 +135,30 @@ def _local(geoms: SceneGeoms, idx, origin, dirs):
 
 
 def _nearest_hit(geoms: SceneGeoms, origin, dirs, chunk: int):
-    """Smallest ray parameter and geom index per ray, scanning geoms in chunks."""
-    g = geoms.capacity
-    chunk = min(chunk, g)
-    pad = (-g) % chunk
-    idx_all = jnp.concatenate([jnp.arange(g), jnp.full((pad,), -1)]).reshape(-1, chunk)
-
-    def one_geom(i):
-        safe = jnp.maximum(i, 0)
-        o, d = _local(geoms, safe, origin, dirs)
-        t, _ = _intersect(o, d, geoms.type[safe], geoms.size[safe])
-        return jnp.where((i >= 0) & geoms.valid[safe], t, _INF)
-
-    def body(carry, idxs):
-        best_t, best_i = carry
-        ts = jax.vmap(one_geom)(idxs)  # [chunk, R]
-        k = jnp.argmin(ts, axis=0)
-        t = jnp.min(ts, axis=0)
-        better = t < best_t
-        return (jnp.where(better, t, best_t), jnp.where(better, idxs[k], best_i)), None
-
+    """Smallest ray parameter and geom index per ray. Slots are grouped by type (`type_ranges`), so each group is
+    scanned in chunks with its own specialised intersection test."""
     r = dirs.shape[0]
-    init = (jnp.full((r,), _INF), jnp.full((r,), -1, jnp.int32))
-    (best_t, best_i), _ = jax.lax.scan(body, init, idx_all)
+    best_t, best_i = jnp.full((r,), _INF), jnp.full((r,), -1, jnp.int32)
+    for gtype, (a, b) in type_ranges(geoms.capacity).items():
+        hit = _HIT[gtype]
+        c = min(chunk, b - a)
+        n_chunks = -(-(b - a) // c)
+        idx_all = jnp.minimum(a + jnp.arange(n_chunks * c), b - 1).reshape(n_chunks, c)
+
+        def one_geom(i, hit=hit, gtype=gtype):
+            o, d = _local(geoms, i, origin, dirs)
+            t, _ = hit(o, d, geoms.size[i])
+            return jnp.where(geoms.valid[i] & (geoms.type[i] == gtype), t, _INF)
+
+        def body(carry, idxs, one_geom=one_geom):
+            bt, bi = carry
+            ts = jax.vmap(one_geom)(idxs)  # [chunk, R]
+            k = jnp.argmin(ts, axis=0)
+            t = jnp.min(ts, axis=0)
+            better = t < bt
+            return (jnp.where(better, t, bt), jnp.where(better, idxs[k], bi)), None
+
+        (best_t, best_i), _ = jax.lax.scan(body, (best_t, best_i), idx_all)
     return best_t, best_i
 
 

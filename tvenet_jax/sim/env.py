@@ -40,7 +40,7 @@ class EnvConfig:
     max_geoms: int = 160
     spawn_points: int = 512
     far: float = 10.0
-    render_chunk: int = 16
+    render_chunk: int = 32
     physics: PhysicsConfig = PhysicsConfig()
     robot: JetbotConfig = JetbotConfig()
 

@@ -17,6 +17,29 @@ TEX_SIZE = 16  # texture tile resolution kept per geom for the JAX renderer
 PAD_Z = -50.0  # where unused slots are parked
 
 
+_TYPE_SHARE = ((BOX, 0.70), (CYLINDER, 0.22), (SPHERE, 0.07))
+
+
+def type_ranges(capacity: int) -> dict[int, tuple[int, int]]:
+    """Static slot range [start, stop) of each geom type in a table of `capacity` slots.
+
+    Slots are grouped by type (boxes, cylinders, spheres, then one plane) so the renderer can run a specialised
+    intersection per group instead of testing every type against every slot.
+    """
+    if capacity < 8:
+        raise ValueError(f"geom capacity {capacity} is too small; use at least 8 (config env.max_geoms)")
+    counts, start, out = {}, 0, {}
+    rest = capacity - 1
+    for gtype, share in _TYPE_SHARE:
+        counts[gtype] = max(1, int(round(rest * share)))
+    counts[BOX] = rest - counts[CYLINDER] - counts[SPHERE]
+    for gtype in (BOX, CYLINDER, SPHERE):
+        out[gtype] = (start, start + counts[gtype])
+        start += counts[gtype]
+    out[PLANE] = (start, start + 1)
+    return out
+
+
 @flax.struct.dataclass
 class SceneGeoms:
     """Static scene geometry, capacity G.
@@ -68,10 +91,13 @@ def aabb_half_extents(gtype, rot, size):
 
 
 def empty_geoms(capacity: int) -> SceneGeoms:
-    """An all-padding table (numpy arrays) of the given capacity."""
+    """An all-padding table (numpy arrays) of the given capacity, slots typed by `type_ranges`."""
     g = capacity
+    types = np.full((g,), BOX, np.int32)
+    for gtype, (a, b) in type_ranges(capacity).items():
+        types[a:b] = gtype
     return SceneGeoms(
-        type=np.full((g,), BOX, np.int32),
+        type=types,
         pos=np.tile(np.array([0.0, 0.0, PAD_Z], np.float32), (g, 1)),
         rot=np.tile(np.eye(3, dtype=np.float32), (g, 1, 1)),
         size=np.full((g, 3), 1e-3, np.float32),

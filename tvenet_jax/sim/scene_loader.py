@@ -96,6 +96,8 @@ def extract_geoms(
 ) -> tuple[G.SceneGeoms, int]:
     """Fill a padded SceneGeoms table from the compiled model's world-body geoms."""
     table = G.empty_geoms(capacity)
+    ranges = G.type_ranges(capacity)
+    fill = {t: a for t, (a, _) in ranges.items()}
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     n = 0
@@ -109,11 +111,6 @@ def extract_geoms(
             raise SceneError(
                 f"{where}: geom {name!r} has type {tname!r}; scenes support box, cylinder, sphere and a plane floor "
                 "(replace it with one of those)"
-            )
-        if n >= capacity:
-            raise SceneError(
-                f"{where}: scene has more than {capacity} geoms, the padded capacity; raise `env.max_geoms` "
-                "(config) or simplify the scene"
             )
         mat = int(m.geom_matid[gid])
         rgba = np.array(m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[gid], np.float32)
@@ -130,19 +127,29 @@ def extract_geoms(
                     period = 1.0 / rep
                 else:
                     period = float(2.0 * np.max(m.geom_size[gid][:2])) / rep if mj_type != 3 else 1.0 / rep
+        gtype = _MJ_TO_TYPE[mj_type]
+        if fill[gtype] >= ranges[gtype][1]:
+            total = sum(1 for i in range(m.ngeom) if int(m.geom_type[i]) == mj_type)
+            raise SceneError(
+                f"{where}: scene has {total} {G.GEOM_TYPE_NAMES[gtype]} geoms but the padded layout of capacity "
+                f"{capacity} holds {ranges[gtype][1] - ranges[gtype][0]}; raise `env.max_geoms` (config) or "
+                "simplify the scene"
+            )
+        slot = fill[gtype]
+        fill[gtype] += 1
         seg = semantic_class_of(name)
         if mj_type == mujoco.mjtGeom.mjGEOM_PLANE:
             seg = CLASS_ID["floor"]
-        table.type[n] = _MJ_TO_TYPE[mj_type]
-        table.pos[n] = d.geom_xpos[gid]
-        table.rot[n] = d.geom_xmat[gid].reshape(3, 3)
-        table.size[n] = m.geom_size[gid]
-        table.rgb[n] = rgba[:3]
-        table.tex[n] = tile
-        table.tex_period[n] = max(period, 1e-3)
-        table.seg[n] = seg
-        table.valid[n] = True
-        table.collide[n] = (
+        table.type[slot] = gtype
+        table.pos[slot] = d.geom_xpos[gid]
+        table.rot[slot] = d.geom_xmat[gid].reshape(3, 3)
+        table.size[slot] = m.geom_size[gid]
+        table.rgb[slot] = rgba[:3]
+        table.tex[slot] = tile
+        table.tex_period[slot] = max(period, 1e-3)
+        table.seg[slot] = seg
+        table.valid[slot] = True
+        table.collide[slot] = (
             bool(m.geom_contype[gid] or m.geom_conaffinity[gid]) and mj_type != mujoco.mjtGeom.mjGEOM_PLANE
         )
         n += 1

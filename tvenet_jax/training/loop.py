@@ -25,6 +25,7 @@ from tvenet_jax.agents.tvenet import (
     StepRecord,
     TVENetState,
     agent_step,
+    decide_goals,
     global_input,
     goal_polar,
     mask_actions,
@@ -179,10 +180,11 @@ class Trainer:
     # -- local segment: rollout + LP PPO ------------------------------------------------------------------
     def _segment(self, params, runner: Runner, seg_index, episode_end):
         cfg = self.cfg
-        key, k_roll, k_ppo, k_map = jax.random.split(runner.key, 4)
+        key, k_roll, k_ppo, k_map, k_goal = jax.random.split(runner.key, 5)
         cov_start = _seen_area(runner.agent, cfg.maps.res)
         h0 = runner.agent.h
-        carry = (runner.env, runner.agent, runner.prev_true, runner.variables)
+        agent, goal = decide_goals(self.acfg, self.nets, runner.variables, runner.agent, k_goal)
+        carry = (runner.env, agent, runner.prev_true, runner.variables)
         carry, (rec, reward, collided, _) = jax.lax.scan(
             lambda c, k: self._step(params, c, k), carry, jax.random.split(k_roll, cfg.local_steps)
         )
@@ -245,10 +247,10 @@ class Trainer:
         )
 
         gp = {
-            "input": rec.gp_input[0],
-            "action": rec.gp_action[0],
-            "logp": rec.gp_logp[0],
-            "value": rec.gp_value[0],
+            "input": goal.input,
+            "action": goal.action,
+            "logp": goal.logp,
+            "value": goal.value,
             "reward": cfg.rewards.coverage * (cov_end - cov_start),
         }
         pose_err = jnp.mean(jnp.linalg.norm(rec.pose_target[..., :2], axis=-1))

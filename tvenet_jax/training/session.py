@@ -7,6 +7,7 @@ is a pure function of the epoch, so a resumed run sees exactly what an uninterru
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 
@@ -96,9 +97,10 @@ class TrainingSession:
         aux_net = make_aux_model(cfg.nets.mapper, cfg.nets.aux)
         aux_vars = aux_net.init(jax.random.PRNGKey(cfg.seed + 2))
         aux_vars = transfer_encoder(runner.variables["mapper"], aux_vars)  # start from the mapper's encoder
-        aux_vars, losses, accs = jax.jit(train_aux, static_argnums=(0, 4, 5, 6))(
-            aux_net, aux_vars, rgb, seg, jax.random.PRNGKey(cfg.seed + 3), cfg.aux.steps, cfg.aux.batch_size, cfg.aux.lr
+        run = jax.jit(
+            functools.partial(train_aux, aux_net, steps=cfg.aux.steps, batch_size=cfg.aux.batch_size, lr=cfg.aux.lr)
         )
+        aux_vars, losses, accs = run(aux_vars, rgb, seg, jax.random.PRNGKey(cfg.seed + 3))
         losses, accs = np.asarray(losses), np.asarray(accs)
         k = max(1, len(losses) // 10)
         print(

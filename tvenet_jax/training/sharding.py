@@ -42,3 +42,14 @@ def shard_runner(runner):
     batched = _put(batched, PartitionSpec("envs"))
     rest = _put(runner.replace(env=None, agent=None, prev_true=None), PartitionSpec())
     return rest.replace(**batched)
+
+
+def maybe_initialize_distributed() -> None:
+    """Join a multi-host run when JAX_COORDINATOR, JAX_NUM_PROCESSES and JAX_PROCESS_ID are set (no-op otherwise)."""
+    import os
+
+    addr = os.environ.get("JAX_COORDINATOR")
+    if not addr:
+        return
+    jax.distributed.initialize(coordinator_address=addr, num_processes=int(os.environ["JAX_NUM_PROCESSES"]),
+                               process_id=int(os.environ["JAX_PROCESS_ID"]))

@@ -1,0 +1,123 @@
+"""The training program: a tiny run lowers the mapper loss; kill-and-resume equals an uninterrupted run; TMF; Aux."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from train_tiny import tiny_config
+
+from tvenet_jax.training import ppo
+from tvenet_jax.training.checkpoint import Checkpointer, load_variables
+from tvenet_jax.training.config import ConfigError, TMFConfig
+from tvenet_jax.training.logger import Logger
+from tvenet_jax.training.mapper import tmf_updates
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    from tvenet_jax.training.session import TrainingSession
+
+    cfg = tiny_config(aux=tiny_config().aux.__class__(enabled=False))
+    s = TrainingSession(cfg, tmp_path_factory.mktemp("run_a"))
+    s.prepare()
+    s.initial_runner = jax.device_get(s.runner)
+    return s
+
+
+def _rows(path):
+    return [json.loads(r) for r in path.read_text().splitlines()]
+
+
+def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
+    s = session
+    s.train()
+    rows = [r for r in _rows(s.workdir / "metrics.jsonl") if "mapper/bce" in r]
+    assert len(rows) == s.cfg.num_epochs
+    assert rows[-1]["mapper/bce"] < rows[0]["mapper/bce"]
+    assert all(np.isfinite(r["local_ppo/loss"]) for r in rows)
+    final_a = jax.device_get(s.runner)
+    # Same seed, but killed after one epoch and resumed from the checkpoint.
+    s.runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
+    s.ckpt = Checkpointer(tmp_path)
+    s.logger = Logger(tmp_path, tensorboard=False)
+    s.train(stop_after=1)
+    assert s.ckpt.latest() == 1
+    s.runner = None  # the "kill": nothing survives but the checkpoint
+    s.runner = s.ckpt.restore_runner(jax.tree_util.tree_map(jnp.asarray, s.initial_runner), s.cfg)
+    assert int(s.runner.epoch) == 1
+    s.train()
+    final_b = jax.device_get(s.runner)
+    for a, b in zip(jax.tree_util.tree_leaves(final_a.variables), jax.tree_util.tree_leaves(final_b.variables),
+                    strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(final_a.env.pose, final_b.env.pose)
+    # Export/eval path: variables come back from the checkpoint folder alone.
+    cfg, variables = load_variables(tmp_path)
+    assert cfg == s.cfg
+    np.testing.assert_array_equal(jax.tree_util.tree_leaves(variables)[0], jax.tree_util.tree_leaves(final_b.variables)[0])
+
+
+def test_checkpoint_of_another_architecture_is_a_clear_error(session, tmp_path):
+    s = session
+    ck = Checkpointer(tmp_path)
+    ck.save(1, jax.tree_util.tree_map(jnp.asarray, s.initial_runner), s.cfg)
+    other = tiny_config(maps=s.cfg.maps.__class__(map_size=96, ego_size=16))
+    with pytest.raises(ConfigError, match="another architecture.*maps.map_size"):
+        ck.restore_runner(s.initial_runner, other)
+
+
+def test_aux_stage_runs_and_transfers_the_encoder(session):
+    s = session
+    runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
+    before = jax.tree_util.tree_leaves(runner.variables["mapper"]["params"]["encoder"])
+    after_runner = s._aux_stage(runner, s.params_for_epoch(0))
+    after = jax.tree_util.tree_leaves(after_runner.variables["mapper"]["params"]["encoder"])
+    assert any(not np.array_equal(a, b) for a, b in zip(before, after, strict=True))
+    rows = _rows(s.workdir / "metrics.jsonl")
+    aux = [r for r in rows if "aux/loss_first" in r][-1]
+    assert aux["aux/loss_last"] < aux["aux/loss_first"]
+
+
+def test_tmf_schedule_shrinks_with_the_mapper_loss():
+    cfg = TMFConfig(start_updates=400, min_updates=10, power=2.0)
+    n = [int(tmf_updates(cfg, jnp.float32(x), jnp.float32(1.0))) for x in (1.0, 0.5, 0.2, 0.01)]
+    assert n == [400, 100, 16, 10]
+    assert int(tmf_updates(cfg, jnp.float32(-1.0), jnp.float32(-1.0))) == 400  # before the first measurement
+    assert int(tmf_updates(TMFConfig(enabled=False, fixed_updates=7), jnp.float32(0.1), jnp.float32(1.0))) == 7
+
+
+def test_global_policy_ppo_raises_coverage_return():
+    """The real Global Policy network and PPO update on a coverage objective: goals in the unexplored half of the
+    map cover new area (reward 1), goals in the explored half cover none; the expected return must rise."""
+    from tvenet_jax.networks.global_policy import GlobalPolicyConfig, make_global_policy
+
+    g = 32
+    net = make_global_policy(GlobalPolicyConfig(map_size=g, actor_channels=(8, 8, 8, 8),
+                                                critic_channels=(8, 8, 8, 8, 8), critic_hidden=16))
+    grid = net.cfg.grid
+    maps = jnp.zeros((16, g, g, 4)).at[:, :, : g // 2, 1].set(1.0)  # explored left half
+    variables = net.init(jax.random.PRNGKey(0), maps[:1])
+    opt = ppo.make_optimizer(ppo.PPOConfig(lr=3e-3))
+    params, opt_state = variables["params"], opt.init(variables["params"])
+    cfg = ppo.PPOConfig(lr=3e-3, epochs=4, minibatches=2, entropy_coef=0.0)
+    reward_of = lambda a: (a % grid >= grid // 2).astype(jnp.float32)  # noqa: E731
+
+    def expected_return(p):
+        logits, _ = net.apply({"params": p}, maps)
+        return float((jax.nn.softmax(logits) * reward_of(jnp.arange(grid * grid))[None]).sum(-1).mean())
+
+    start = expected_return(params)
+    key = jax.random.PRNGKey(1)
+    for _ in range(5):
+        key, k1, k2 = jax.random.split(key, 3)
+        logits, value = net.apply({"params": params}, maps)
+        actions = jax.random.categorical(k1, logits)
+        logp = jnp.take_along_axis(jax.nn.log_softmax(logits), actions[:, None], -1)[:, 0]
+        r = reward_of(actions)
+        batch = ppo.PPOBatch(inputs=maps, actions=actions, old_logp=logp, advantages=r - value, returns=r,
+                             mask=jnp.ones(16))
+        params, opt_state, _ = ppo.ppo_update(params, opt_state, batch, k2,
+                                              lambda p, x: net.apply({"params": p}, x), opt, cfg)
+    assert expected_return(params) > start + 0.1

@@ -1,0 +1,424 @@
+"""Evaluate an exploration agent on held-out scenes: map IoU, map accuracy and coverage (OccAnt's measure).
+
+    python -m train.evaluate --agent frontier --split val --episodes 4 --steps 500 --out runs/eval_frontier
+    python -m train.evaluate --agent tvenet --checkpoint runs/train/ckpt --split val --episodes 4 --out ...
+    python -m train.evaluate --agent random --scene my_flat.xml --episodes 2 --out runs/eval_mine
+
+Scenes: by default scenes 0..K-1 of the split are generated deterministically (`scenes.generate`) into
+<out>/scenes (cached); `--scene-dir` evaluates every .xml of a folder, `--scene` one MJCF file of your own.
+Episode e runs in scene e mod K from a start drawn with key fold_in(PRNGKey(seed), e), B episodes at a time
+through the vmapped env. Writes <out>/metrics.json (means and one row per episode), <out>/curve.csv (metrics
+every --every steps) and <out>/episodes/*.png (first-person RGB, ground-truth layout with the trajectory,
+predicted map), and prints a summary table. The defaults (small apartments, 64 px images, 9.6 m maps) run
+on a laptop CPU; for learned agents the image and map sizes default to the checkpoint's config.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import dataclasses  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tvenet_jax.agents.base import MapConfig  # noqa: E402
+from tvenet_jax.agents.registry import AGENTS, LEARNED, AgentUnavailableError, make_agent  # noqa: E402
+from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
+from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
+from tvenet_jax.sim import actuation  # noqa: E402
+from tvenet_jax.sim import geoms as G  # noqa: E402
+from tvenet_jax.sim.batch import make_params, stack_params  # noqa: E402
+from tvenet_jax.sim.env import EnvConfig, JetbotEnv  # noqa: E402
+from tvenet_jax.sim.physics import PhysicsConfig  # noqa: E402
+from tvenet_jax.sim.scene_loader import LoadedScene, SceneError, load_scene  # noqa: E402
+
+METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
+DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": "max"}
+MAP_MARGIN_M = 0.5  # free space kept around the apartment inside the map (odometry drift)
+
+
+# ------------------------------------------------------------------------------------------- arguments
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.splitlines()[0])
+    p.add_argument("--agent", required=True, choices=AGENTS)
+    p.add_argument("--checkpoint", type=Path, help="training checkpoint directory (tvenet, occant)")
+    p.add_argument("--split", default="val", choices=("val", "test"), help="held-out split to generate")
+    p.add_argument("--episodes", type=int, default=4)
+    p.add_argument("--steps", type=int, default=500, help="env steps per episode")
+    p.add_argument("--every", type=int, default=25, help="metrics curve period (divides --steps)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--scene", type=Path, help="evaluate on this MJCF scene instead of generated ones")
+    p.add_argument("--scene-dir", type=Path, help="evaluate on every .xml in this folder")
+    p.add_argument("--scenes", type=int, help="number of generated scenes (default: one per episode)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (start poses, noise, random agent)")
+    p.add_argument("--batch", type=int, help="episodes run together (default: min(episodes, 4))")
+    p.add_argument("--image-size", type=int, help=f"camera image side (default {DEFAULTS['image_size']})")
+    p.add_argument("--map-size", type=int, help=f"global map side M, cells (default {DEFAULTS['map_size']})")
+    p.add_argument("--ego-size", type=int, help=f"ego map side V, cells (default {DEFAULTS['ego_size']})")
+    p.add_argument("--register-mode", choices=("max", "avg"), help="map aggregation (default max)")
+    p.add_argument("--noise-scale", type=float, default=1.0, help="actuation/odometry noise (0 = none)")
+    p.add_argument("--min-rooms", type=int, default=1)
+    p.add_argument("--max-rooms", type=int, default=2)
+    p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")
+    p.add_argument("--max-area", type=float, default=35.0)
+    p.add_argument("--max-geoms", type=int, default=96, help="geom capacity of generated/loaded scenes")
+    p.add_argument("--no-png", action="store_true", help="skip the per-episode figures")
+    return p.parse_args(argv)
+
+
+def _fail(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _checkpoint_defaults(checkpoint: Path | None) -> dict:
+    """Image and map sizes of the training config next to a checkpoint (config.json in it or its parent)."""
+    if checkpoint is None:
+        return {}
+    for where in (checkpoint, checkpoint.parent):
+        if (where / "config.json").is_file():
+            from tvenet_jax.training.config import load_json
+
+            cfg = load_json(where / "config.json")
+            return {"image_size": cfg.env.image_size, "map_size": cfg.maps.map_size,
+                    "ego_size": cfg.maps.ego_size, "register_mode": cfg.maps.register_mode}
+    return {}
+
+
+def _settings(args) -> dict:
+    ckpt = _checkpoint_defaults(args.checkpoint) if args.agent in LEARNED else {}
+    out = {}
+    for name, default in DEFAULTS.items():
+        given = getattr(args, name)
+        out[name] = given if given is not None else ckpt.get(name, default)
+    return out
+
+
+def _check_args(args) -> None:
+    for name in ("episodes", "steps", "every"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.steps % args.every:
+        raise ValueError(f"--every {args.every} must divide --steps {args.steps} (e.g. --every 25)")
+    if args.batch is not None and args.batch < 1:
+        raise ValueError(f"--batch must be >= 1, got {args.batch}")
+    if args.scenes is not None and args.scenes < 1:
+        raise ValueError(f"--scenes must be >= 1, got {args.scenes}")
+    if args.scene is not None and args.scene_dir is not None:
+        raise ValueError("give either --scene or --scene-dir, not both")
+    if args.noise_scale < 0:
+        raise ValueError(f"--noise-scale must be >= 0, got {args.noise_scale}")
+
+
+# ---------------------------------------------------------------------------------------------- scenes
+
+
+def scene_paths(args) -> list[Path]:
+    """The scene files to evaluate on (generating the split's scenes into <out>/scenes if needed)."""
+    if args.scene is not None:
+        return [args.scene]
+    if args.scene_dir is not None:
+        paths = sorted(Path(args.scene_dir).glob("*.xml"))
+        if not paths:
+            raise SceneError(f"{args.scene_dir}: no .xml scenes in this folder (write some: scenes.generate)")
+        return paths
+    from tvenet_jax.training.config import SceneSetConfig
+    from tvenet_jax.training.scene_set import ensure_scenes
+
+    cfg = SceneSetConfig(min_rooms=args.min_rooms, max_rooms=args.max_rooms, min_area=args.min_area,
+                         max_area=args.max_area)
+    count = args.scenes or args.episodes
+    return ensure_scenes(cfg, args.split, count, args.out / "scenes", args.max_geoms)
+
+
+def _round_up(n: int, k: int) -> int:
+    return max(k, -(-n // k) * k)
+
+
+def _type_counts(scene: LoadedScene, collidable: bool) -> dict[int, int]:
+    g = scene.geoms
+    mask = np.asarray(g.valid).astype(bool)
+    if collidable:
+        mask &= np.asarray(g.collide).astype(bool)
+    types = np.asarray(g.type)[mask]
+    return {t: int(np.sum(types == t)) for t in (G.BOX, G.CYLINDER, G.SPHERE)}
+
+
+def _capacity(scenes: list[LoadedScene], upper: int) -> int:
+    """Smallest multiple of 16 (at most `upper`) whose typed slot ranges hold every scene's geoms."""
+    need = [_type_counts(s, collidable=False) for s in scenes]
+    for cap in range(_round_up(max(s.num_geoms for s in scenes), 16), upper, 16):
+        ranges = G.type_ranges(cap)
+        if all(n[t] <= ranges[t][1] - ranges[t][0] for n in need for t in n):
+            return cap
+    return upper
+
+
+def env_config(scenes: list[LoadedScene], image_size: int, max_geoms: int) -> EnvConfig:
+    """The smallest env that holds every scene (loaded with capacity `max_geoms`): geom capacity and physics
+    slots rounded up, so similar scene sets share compiled programs."""
+    counts = [_type_counts(s, collidable=True) for s in scenes]
+    slots = {t: max(c[t] for c in counts) for t in (G.BOX, G.CYLINDER, G.SPHERE)}
+    physics = PhysicsConfig(box_slots=_round_up(slots[G.BOX], 8),
+                            cylinder_slots=_round_up(slots[G.CYLINDER], 8),
+                            sphere_slots=_round_up(slots[G.SPHERE], 4))
+    return EnvConfig(image_size=image_size, max_geoms=_capacity(scenes, max_geoms), physics=physics)
+
+
+def check_map_fits(scenes: list[LoadedScene], map_cfg: MapConfig) -> None:
+    extent = map_cfg.map_size * map_cfg.res
+    for s in scenes:
+        x0, y0, x1, y1 = s.bounds
+        need = max(x1 - x0, y1 - y0) + 2 * MAP_MARGIN_M
+        if need > extent:
+            cells = math.ceil(need / map_cfg.res / 16) * 16
+            raise ValueError(
+                f"{s.path}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m but the map covers only "
+                f"{extent:.1f} m; pass --map-size {cells} or more"
+            )
+    if map_cfg.ego.window > map_cfg.map_size:
+        raise ValueError(f"--map-size {map_cfg.map_size} is too small for --ego-size {map_cfg.ego_size}; "
+                         f"use at least {map_cfg.ego.window}")
+
+
+# --------------------------------------------------------------------------------------------- figures
+
+_PALETTE = {0: (150, 150, 150), FREE: (245, 245, 245), OCCUPIED: (45, 45, 45)}  # BGR
+PANEL = 256
+
+
+def _label_image(labels: np.ndarray) -> np.ndarray:
+    img = np.empty(labels.shape + (3,), np.uint8)
+    for k, c in _PALETTE.items():
+        img[labels == k] = c
+    return img
+
+
+def predicted_labels(global_map: np.ndarray) -> np.ndarray:
+    """uint8[M, M] labels of a predicted map (0.5 thresholds, like the metrics)."""
+    explored = global_map[..., 1] > 0.5
+    occ = explored & (global_map[..., 0] > 0.5)
+    return np.where(occ, OCCUPIED, np.where(explored, FREE, 0)).astype(np.uint8)
+
+
+def _crop_box(scene: LoadedScene, map_cfg: MapConfig) -> tuple[int, int, int]:
+    """(i0, j0, size) of a square map window around the apartment (map frame centred on it)."""
+    x0, y0, x1, y1 = scene.bounds
+    half = 0.5 * max(x1 - x0, y1 - y0) + 0.3
+    m = map_cfg.map_size
+    size = min(m, int(math.ceil(2 * half / map_cfg.res)))
+    i0 = j0 = (m - size) // 2
+    return i0, j0, size
+
+
+def _panel(labels: np.ndarray, box, traj_cells=None) -> np.ndarray:
+    """North-up BGR panel of a label map window; traj_cells float[T, 2] continuous (i, j) map cells."""
+    i0, j0, size = box
+    img = _label_image(labels[i0:i0 + size, j0:j0 + size])[::-1]
+    img = np.ascontiguousarray(cv2.resize(img, (PANEL, PANEL), interpolation=cv2.INTER_NEAREST))
+    if traj_cells is not None and len(traj_cells):
+        scale = PANEL / size
+        px = np.stack([(traj_cells[:, 1] - j0 + 0.5) * scale,
+                       PANEL - (traj_cells[:, 0] - i0 + 0.5) * scale], -1)
+        px = np.round(px).astype(np.int32)
+        cv2.polylines(img, [px.reshape(-1, 1, 2)], False, (40, 40, 220), 2, cv2.LINE_AA)
+        cv2.circle(img, (int(px[0, 0]), int(px[0, 1])), 5, (40, 170, 40), -1)
+        cv2.circle(img, (int(px[-1, 0]), int(px[-1, 1])), 5, (200, 90, 30), -1)
+    return img
+
+
+def episode_figure(row: dict, first_rgb, last_rgb, labels, pred_map, traj_world, center, scene: LoadedScene,
+                   map_cfg: MapConfig) -> np.ndarray:
+    """Fig. 10-style BGR image: first and last RGB views, ground-truth layout with the true trajectory
+    (green start, blue end), and the predicted map."""
+    box = _crop_box(scene, map_cfg)
+    xy = np.asarray(traj_world)[:, :2] - np.asarray(center)
+    ox, oy = map_cfg.mapg.origin
+    cells = np.stack([(xy[:, 1] - oy) / map_cfg.res - 0.5, (xy[:, 0] - ox) / map_cfg.res - 0.5], -1)
+    half = PANEL // 2
+    views = [cv2.resize(np.asarray(v)[..., ::-1], (half, half), interpolation=cv2.INTER_NEAREST)
+             for v in (first_rgb, last_rgb)]
+    gt = _panel(np.asarray(labels), box, cells)
+    pred = _panel(predicted_labels(np.asarray(pred_map)), box)
+    body = np.concatenate([np.concatenate(views, 0), gt, pred], 1)
+    head = np.full((28, body.shape[1], 3), 255, np.uint8)
+    text = (f"{row['agent']} | {row['scene']} | IoU {100 * row['iou_mean']:.1f}% | "
+            f"coverage {row['coverage_m2']:.1f} m2 | acc {row['acc_m2']:.1f} m2")
+    cv2.putText(head, text, (6, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    foot = np.full((20, body.shape[1], 3), 255, np.uint8)
+    for x, label in ((4, "first / last view"), (half + 4, "ground truth + trajectory"),
+                     (half + PANEL + 4, "predicted map")):
+        cv2.putText(foot, label, (x, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
+    return np.concatenate([head, body, foot], 0)
+
+
+# --------------------------------------------------------------------------------------------- running
+
+
+@dataclasses.dataclass
+class EpisodeOut:
+    """Host-side results of one episode: final metrics, curve float[R, len(METRICS)], and figure inputs."""
+
+    row: dict
+    curve: np.ndarray
+    first_rgb: np.ndarray
+    last_rgb: np.ndarray
+    labels: np.ndarray
+    pred_map: np.ndarray
+    trajectory: np.ndarray
+    center: np.ndarray
+
+
+def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene], params: list,
+             episodes: int, steps: int, every: int, seed: int, batch: int) -> tuple[list[EpisodeOut], dict]:
+    """Run `episodes` episodes (episode e in scene e mod len(scenes), key fold_in(PRNGKey(seed), e)), `batch`
+    at a time (the last batch is padded by repeating its last episode). Returns per-episode results and
+    timings {compile_s, run_s}."""
+    rollout = make_rollout(env, agent, map_cfg, steps, every)
+    base_key = jax.random.PRNGKey(seed)
+    order = list(range(episodes))
+    chunks = [order[i:i + batch] for i in range(0, episodes, batch)]
+    outs, compiled, timing = [], None, {"compile_s": 0.0, "run_s": 0.0}
+    for chunk in chunks:
+        ids = chunk + [chunk[-1]] * (batch - len(chunk))
+        p = stack_params([params[e % len(scenes)] for e in ids])
+        keys = jax.numpy.stack([jax.random.fold_in(base_key, e) for e in ids])
+        if compiled is None:
+            t0 = time.perf_counter()
+            compiled = rollout.compile(p, keys)
+            timing["compile_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = jax.device_get(compiled(p, keys))
+        timing["run_s"] += time.perf_counter() - t0
+        maps = agent_maps(res.agent_state)
+        for b, e in enumerate(chunk):
+            scene = scenes[e % len(scenes)]
+            final = {k: float(np.asarray(getattr(res.metrics, k))[-1, b]) for k in METRICS}
+            row = {"episode": e, "scene": scene.name, "scene_path": str(scene.path), "agent": agent.name,
+                   "start_pose": [round(float(v), 4) for v in res.trajectory[0, b]], **final,
+                   "collisions": int(np.sum(res.collided[:, b])),
+                   "forward_steps": int(np.sum(res.actions[:, b] == 0))}
+            curve = np.stack([np.asarray(getattr(res.metrics, k))[:, b] for k in METRICS], -1)
+            outs.append(EpisodeOut(row=row, curve=curve, first_rgb=res.first_rgb[b], last_rgb=res.last_rgb[b],
+                                   labels=res.labels[b], pred_map=np.asarray(maps.global_map[b]),
+                                   trajectory=np.concatenate([res.trajectory[:, b], res.final_pose[b][None]]),
+                                   center=np.asarray(p.center[b])))
+    return outs, timing
+
+
+# --------------------------------------------------------------------------------------------- outputs
+
+
+def summarize(outs: list[EpisodeOut]) -> tuple[dict, dict]:
+    keys = METRICS + ("collisions",)
+    table = np.array([[o.row[k] for k in keys] for o in outs], np.float64)
+    mean = {k: float(v) for k, v in zip(keys, table.mean(0), strict=True)}
+    std = {k: float(v) for k, v in zip(keys, table.std(0), strict=True)}
+    return mean, std
+
+
+def write_outputs(out_dir: Path, outs: list[EpisodeOut], info: dict, steps: int, every: int) -> dict:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    mean, std = summarize(outs)
+    report = {**info, "mean": mean, "std": std, "per_episode": [o.row for o in outs]}
+    (out_dir / "metrics.json").write_text(json.dumps(report, indent=2))
+    curve = np.mean([o.curve for o in outs], axis=0)
+    with open(out_dir / "curve.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(("step",) + METRICS)
+        for step, vals in zip(metric_steps(steps, every), curve, strict=True):
+            w.writerow([int(step)] + [f"{v:.6g}" for v in vals])
+    return report
+
+
+def print_summary(report: dict) -> None:
+    cols = ("IoU %", "free %", "occ %", "acc m2", "cov m2", "cov %", "coll")
+    st = report["settings"]
+    print(f"\nagent {report['agent']} | {report['scene_source']} | {len(report['per_episode'])} episodes x "
+          f"{report['steps']} steps | image {st['image_size']} | map {st['map_size']} | ego {st['ego_size']}"
+          f" | noise {st['noise_scale']}")
+    print(f"{'episode':>7}  {'scene':<16}" + "".join(f"{c:>8}" for c in cols))
+
+    def fmt(r):
+        vals = (100 * r["iou_mean"], 100 * r["iou_free"], 100 * r["iou_occ"], r["acc_m2"], r["coverage_m2"],
+                100 * r["coverage_ratio"], r["collisions"])
+        return "".join(f"{v:8.1f}" for v in vals)
+
+    for r in report["per_episode"]:
+        print(f"{r['episode']:>7}  {r['scene']:<16}" + fmt(r))
+    print(f"{'mean':>7}  {'':<16}" + fmt(report["mean"]))
+    t = report["runtime"]
+    print(f"compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s ({t['env_steps_per_s']:.1f} env steps/s), "
+          f"total {t['total_s']:.1f} s\n")
+
+
+# ------------------------------------------------------------------------------------------------ main
+
+
+def main(argv: list[str] | None = None) -> int:
+    t_start = time.perf_counter()
+    args = _parse(argv)
+    try:
+        _check_args(args)
+        settings = _settings(args)
+        paths = scene_paths(args)
+        probe = [load_scene(p, capacity=args.max_geoms) for p in paths]
+        env_cfg = env_config(probe, settings["image_size"], args.max_geoms)
+        scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot) for p in paths]
+        map_cfg = MapConfig(map_size=settings["map_size"], ego_size=settings["ego_size"],
+                            register_mode=settings["register_mode"])
+        check_map_fits(scenes, map_cfg)
+        env = JetbotEnv(env_cfg)
+        noise = actuation.locobot_noise(args.noise_scale)
+        params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
+        agent = make_agent(args.agent, env, map_cfg, args.checkpoint)
+    except (SceneError, ValueError, AgentUnavailableError) as e:
+        return _fail(str(e))
+
+    batch = args.batch or min(args.episodes, 4)
+    outs, timing = evaluate(env, agent, map_cfg, scenes, params, args.episodes, args.steps, args.every,
+                            args.seed, batch)
+    if not args.no_png:
+        fig_dir = args.out / "episodes"
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        for o in outs:
+            scene = scenes[o.row["episode"] % len(scenes)]
+            img = episode_figure(o.row, o.first_rgb, o.last_rgb, o.labels, o.pred_map, o.trajectory, o.center,
+                                 scene, map_cfg)
+            cv2.imwrite(str(fig_dir / f"ep{o.row['episode']:03d}_{scene.name}.png"), img)
+    source = (f"scene {args.scene}" if args.scene else f"scenes in {args.scene_dir}" if args.scene_dir
+              else f"split {args.split} ({args.min_rooms}-{args.max_rooms} rooms, {args.min_area:g}-"
+                   f"{args.max_area:g} m2)")
+    run_s = max(timing["run_s"], 1e-9)
+    info = {
+        "agent": args.agent, "checkpoint": str(args.checkpoint) if args.checkpoint else None,
+        "split": None if (args.scene or args.scene_dir) else args.split, "scene_source": source,
+        "scenes": [s.name for s in scenes], "episodes": args.episodes, "steps": args.steps,
+        "every": args.every, "seed": args.seed, "batch": batch,
+        "settings": {**settings, "noise_scale": args.noise_scale, "max_geoms": env_cfg.max_geoms,
+                     "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
+                                       env_cfg.physics.sphere_slots]},
+        "runtime": {**timing, "env_steps_per_s": args.episodes * args.steps / run_s,
+                    "total_s": time.perf_counter() - t_start, "device": str(jax.devices()[0])},
+        "iou_units": "fraction in [0, 1]",
+    }
+    report = write_outputs(args.out, outs, info, args.steps, args.every)
+    print_summary(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

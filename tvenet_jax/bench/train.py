@@ -1,0 +1,61 @@
+"""Env frames/s of the full training epoch (rollout + local/mapper/global updates) for a few env counts.
+
+    python -m tvenet_jax.bench.train --config paper --envs 16,64 --epochs 2 [--set key=value ...]
+
+Compiles once per env count, then times `--epochs` epochs (each `local_steps * global_segments` steps per env).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import tempfile
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tvenet_jax.bench.train")
+    p.add_argument("--config", default="paper")
+    p.add_argument("--envs", default="16")
+    p.add_argument("--epochs", type=int, default=2)
+    p.add_argument("--set", dest="overrides", action="append", default=[])
+    args = p.parse_args(argv)
+
+    import jax
+
+    from train.run import load_config
+    from tvenet_jax.training.session import TrainingSession
+
+    rows = []
+    print(f"devices: {jax.devices()}  jax {jax.__version__}")
+    for n in [int(x) for x in args.envs.split(",")]:
+        cfg = load_config(args.config, args.overrides + [f"num_envs={n}", "aux.enabled=false"])
+        cfg = dataclasses.replace(cfg, total_steps=cfg.epoch_steps * (args.epochs + 1))
+        with tempfile.TemporaryDirectory() as tmp:
+            s = TrainingSession(cfg, tmp)
+            t = time.time()
+            s.prepare()
+            params = s.params_for_epoch(0)
+            compiled = s.epoch_fn.lower(s.runner, params).compile()
+            compile_s = time.time() - t
+            runner, m = compiled(s.runner, params)  # warm-up epoch
+            jax.block_until_ready(m)
+            t = time.time()
+            for _ in range(args.epochs):
+                runner, m = compiled(runner, params)
+            jax.block_until_ready(m)
+            dt = time.time() - t
+        fps = args.epochs * cfg.epoch_steps * n / dt
+        rows.append((n, cfg.epoch_steps, compile_s, dt / args.epochs, fps))
+        print(f"envs={n}: setup+compile {compile_s:.0f} s, epoch {dt / args.epochs:.2f} s, {fps:,.0f} env frames/s")
+    print("\n| envs | steps/epoch/env | setup+compile s | s/epoch | env frames/s |\n|---|---|---|---|---|")
+    for n, steps, c, e, fps in rows:
+        print(f"| {n} | {steps} | {c:.0f} | {e:.2f} | {fps:,.0f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
