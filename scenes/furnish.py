@@ -104,8 +104,10 @@ PLANS: dict[str, tuple[Want, ...]] = {
 class Furnisher:
     """Places items into rooms, numbering parts per class and never exceeding `budget` geoms."""
 
-    def __init__(self, rng: np.random.Generator, palette: Palette, budget: int, tries: int, spacing: float):
+    def __init__(self, rng: np.random.Generator, palette: Palette, budget: int, tries: int, spacing: float,
+                 type_budget: dict[type, int] | None = None):
         self.rng, self.palette, self.budget, self.tries, self.spacing = rng, palette, budget, tries, spacing
+        self.type_budget = type_budget or {}
         self.counters: dict[str, int] = {}
         self.prims: list[Primitive] = []
 
@@ -117,7 +119,13 @@ class Furnisher:
         self.prims.extend(place(item, *pose))
 
     def _room_left(self, item: Item) -> bool:
-        return len(self.prims) + len(item.parts) <= self.budget
+        if len(self.prims) + len(item.parts) > self.budget:
+            return False
+        for kind, cap in self.type_budget.items():
+            used = sum(isinstance(p, kind) for p in self.prims)
+            if used + sum(isinstance(p, kind) for p in item.parts) > cap:
+                return False
+        return True
 
     def add(self, kind: str, space: RoomSpace, seats: str = "", resamples: int = 3) -> bool:
         """Place one `kind` (re-drawing its dimensions up to `resamples` times); False when it never fits."""
@@ -177,9 +185,11 @@ def furnish(
     budget: int,
     tries: int,
     spacing: float = 0.0,
+    type_budget: dict[type, int] | None = None,
 ) -> list[Primitive]:
-    """Furniture for rooms of the given kinds: at most `budget` geoms, `spacing` m between items."""
-    f = Furnisher(rng, palette, budget, tries, spacing)
+    """Furniture for rooms of the given kinds: at most `budget` geoms (and `type_budget[cls]` primitives of each
+    class), `spacing` m between items."""
+    f = Furnisher(rng, palette, budget, tries, spacing, type_budget)
     queues: list[list[tuple[str, str]]] = []
     for kind in kinds:
         q = []

@@ -21,7 +21,7 @@ from scenes.furnish import furnish
 from scenes.layout import Plan, sample_plan, wall_segments
 from scenes.palette import Look, sample_look
 from scenes.placement import make_space
-from scenes.spec import SPLITS, Box, Doorway, Light, Primitive, Room, SceneSpec, Wall
+from scenes.spec import SPLITS, Box, Cylinder, Doorway, Light, Primitive, Room, SceneSpec, Sphere, Wall
 
 SEEDS_PER_SPLIT = 1_000_000_000
 SPLIT_SEED_BASE = {split: k * SEEDS_PER_SPLIT for k, split in enumerate(SPLITS)}
@@ -140,6 +140,17 @@ def _lights(rng: np.random.Generator, rooms: list[Room], cfg: GenConfig) -> list
     return out
 
 
+def _type_budget(arch, max_geoms: int) -> dict[type, int]:
+    """Per-primitive-type room left in the loader's padded layout (tvenet_jax.sim.geoms.type_ranges)."""
+    from tvenet_jax.sim.geoms import BOX, CYLINDER, SPHERE, type_ranges
+
+    ranges = type_ranges(max_geoms)
+    cap = {Box: ranges[BOX][1] - ranges[BOX][0], Cylinder: ranges[CYLINDER][1] - ranges[CYLINDER][0],
+           Sphere: ranges[SPHERE][1] - ranges[SPHERE][0]}
+    boxes_used = sum(isinstance(p, (Box, Wall)) for p in arch)
+    return {Box: cap[Box] - boxes_used, Cylinder: cap[Cylinder], Sphere: cap[Sphere]}
+
+
 def sample_spec(seed: int, split: str, cfg: GenConfig = GenConfig()) -> SceneSpec:
     """Sample a furnished apartment deterministically from (`split`, `seed`).
 
@@ -183,6 +194,7 @@ def sample_spec(seed: int, split: str, cfg: GenConfig = GenConfig()) -> SceneSpe
         cfg.max_geoms - len(arch),
         cfg.placement_tries,
         cfg.item_spacing,
+        _type_budget(arch, cfg.max_geoms),
     )
     lights = _lights(rng, rooms, cfg)
     amb = round(float(rng.uniform(0.2, 0.35)), 3)

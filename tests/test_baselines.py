@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from train.evaluate import env_config
 from tvenet_jax.agents import rollout as rollout_mod
 from tvenet_jax.agents.base import MapConfig
 from tvenet_jax.agents.frontier import frontier_cells, heading_controller
@@ -15,21 +16,25 @@ from tvenet_jax.agents.rollout import make_rollout, metric_steps, run_episodes
 from tvenet_jax.constants import FORWARD, TURN_LEFT, TURN_RIGHT
 from tvenet_jax.maps.frames import compose
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED
-from tvenet_jax.sim.actuation import nominal_delta
+from tvenet_jax.sim.actuation import locobot_noise, nominal_delta
 from tvenet_jax.sim.batch import make_params, stack_params
+from tvenet_jax.sim.env import JetbotEnv
 from tvenet_jax.sim.scene_loader import load_scene
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "examples" / "two_rooms.xml"  # 6.5 m x 4 m, 2 rooms
-STEPS, EVERY, BATCH = 160, 40, 2
+# tests/test_evaluate.py runs the CLI with these settings, so it reuses the random agent's compiled rollout.
+IMAGE, STEPS, EVERY, BATCH = 32, 160, 40, 2
 MAP = MapConfig(map_size=160, ego_size=64)
 
 
 @pytest.fixture(scope="module")
-def setup(small_env):
-    scene = load_scene(SCENE, capacity=small_env.cfg.max_geoms, robot=small_env.cfg.robot)
-    p = make_params(scene, small_env.cfg)
-    keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
-    return small_env, stack_params([p] * BATCH), keys
+def setup():
+    """The env, params and episode keys that `train.evaluate --scene two_rooms.xml` builds (small images)."""
+    cfg = env_config([load_scene(SCENE, capacity=96)], IMAGE, 96)
+    scene = load_scene(SCENE, capacity=cfg.max_geoms, robot=cfg.robot)
+    params = stack_params([make_params(scene, cfg, noise=locobot_noise(1.0), seed=0)] * BATCH)
+    keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(0), e) for e in range(BATCH)])
+    return JetbotEnv(cfg), params, keys
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +53,7 @@ def test_rollout_shapes_and_sane_metrics(runs, name):
     rows = STEPS // EVERY
     assert out.metrics.iou_mean.shape == (rows, BATCH)
     assert out.trajectory.shape == (STEPS, BATCH, 3) and out.actions.shape == (STEPS, BATCH)
-    assert out.first_rgb.shape == (BATCH, 32, 32, 3) and out.first_rgb.dtype == np.uint8
+    assert out.first_rgb.shape == (BATCH, IMAGE, IMAGE, 3) and out.first_rgb.dtype == np.uint8
     assert set(np.unique(out.actions)) <= {FORWARD, TURN_LEFT, TURN_RIGHT}  # STOP is never chosen
     for k in ("iou_mean", "iou_free", "iou_occ", "coverage_ratio"):
         v = np.asarray(getattr(out.metrics, k))
@@ -77,10 +82,12 @@ def test_frontier_clearly_beats_random_on_coverage(runs):
 def test_same_keys_same_episodes_and_one_compiled_program(setup, runs):
     env, params, keys = setup
     size = rollout_mod._run_static._cache_size()
-    again = jax.device_get(run_episodes(env, make_agent("random", env, MAP), params, keys, STEPS, MAP, EVERY))
+    twin = JetbotEnv(env.cfg)  # built separately, same config
+    agent = make_agent("random", twin, MAP)
+    again = jax.device_get(run_episodes(twin, agent, params, keys, STEPS, MAP, EVERY))
     np.testing.assert_array_equal(again.actions, runs["random"].actions)
     np.testing.assert_array_equal(again.trajectory, runs["random"].trajectory)
-    assert rollout_mod._run_static._cache_size() == size  # equal agents reuse the compiled rollout
+    assert rollout_mod._run_static._cache_size() == size  # equal envs and agents reuse the compiled rollout
     assert not np.array_equal(runs["random"].actions[:, 0], runs["random"].actions[:, 1])
 
 

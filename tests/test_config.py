@@ -2,8 +2,8 @@
 
 import pytest
 
-from tvenet_jax.training import config as C
 from train.run import load_config
+from tvenet_jax.training import config as C
 
 
 def test_presets_validate_and_round_trip(tmp_path):

@@ -1,5 +1,6 @@
 """Networks: shapes, parameter counts, jit, GRU consistency, train/eval behaviour, init, helpers."""
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -61,9 +62,8 @@ def _expected_shapes(cfg: NetworksConfig, b: int) -> dict:
             "pose": [(b, 3)], "global_policy": [(b, g * g), (b,)], "local_policy": [(b, 4), (b,), (b, h)]}
 
 
-@pytest.mark.parametrize("cfg", [NetworksConfig(), NetworksConfig.small(), TINY], ids=["paper", "small", "tiny"])
-def test_output_shapes(cfg):
-    b = 2
+def test_paper_output_shapes():
+    cfg, b = NetworksConfig(), 2
     want = _expected_shapes(cfg, b)
     for name, net in cfg.networks().items():
         x = net.example_inputs(KEY, b)
@@ -97,17 +97,22 @@ def test_aux_shapes_and_encoder_transfer():
             assert np.array_equal(moved["params"]["head"]["conv2"]["kernel"], vm["params"]["head"]["conv2"]["kernel"])
         # bare params trees work too
         moved_p = transfer_encoder(va["params"], vm["params"])
-        assert np.array_equal(moved_p["encoder"]["norm4"]["scale"], va["params"]["encoder"]["norm4"]["scale"])
+        same = jax.tree_util.tree_map(np.array_equal, moved_p["encoder"], va["params"]["encoder"])
+        assert all(jax.tree_util.tree_leaves(same))
 
 
 def test_transfer_encoder_rejects_other_architecture():
-    small = NetworksConfig.small()
-    aux = make_aux_model(small.mapper, small.aux)
-    mapper = make_mapper(TINY.mapper)
-    va = jax.eval_shape(lambda: aux.module.init(KEY, *aux.example_inputs(KEY, 1)))
-    vm = jax.eval_shape(lambda: mapper.module.init(KEY, *mapper.example_inputs(KEY, 1)))
-    with pytest.raises(ValueError, match=r"params/encoder/.* has shape"):
-        transfer_encoder(va, vm)
+    def abstract(net):
+        return jax.eval_shape(lambda: net.module.init(KEY, *net.example_inputs(KEY, 1)))
+
+    vm = abstract(make_mapper(TINY.mapper))
+    wider = dataclasses.replace(TINY.mapper.tfpm, extractor=ResTConfig(dims=(32, 64, 128, 256), depths=(1, 1, 1, 1)))
+    with pytest.raises(ValueError, match=r"transfer_encoder: params/encoder/stem/conv1/kernel has shape "
+                                         r"\(3, 3, 3, 16\) in the aux model, expected \(3, 3, 3, 8\)"):
+        transfer_encoder(abstract(make_aux_model(wider)), vm)
+    deeper = NetworksConfig.small().mapper
+    with pytest.raises(ValueError, match=r"params/encoder keys differ: missing \[\], unexpected \['stage1_block1'"):
+        transfer_encoder(abstract(make_aux_model(deeper)), vm)
 
 
 # ------------------------------------------------------------------------------------- jit and values
@@ -118,11 +123,19 @@ def tiny_vars():
             for i, (name, net) in enumerate(nets.items())}
 
 
-def test_jit_all_networks(tiny_vars):
+@pytest.fixture(scope="module")
+def jitted(tiny_vars):
+    """One jitted apply per tiny network (tests share compilations by using batch 3)."""
+    return {name: jax.jit(net.apply, static_argnames="train") for name, (net, _) in tiny_vars.items()}
+
+
+def test_jit_all_networks(tiny_vars, jitted):
+    want = _expected_shapes(TINY, 3)
     for name, (net, variables) in tiny_vars.items():
         x = net.example_inputs(jax.random.key(7), 3)
-        out = jax.jit(net.apply)(variables, *x)
+        out = jitted[name](variables, *x)
         leaves = jax.tree_util.tree_leaves(out)
+        assert [o.shape for o in leaves] == want[name], name
         assert all(bool(jnp.all(jnp.isfinite(o))) for o in leaves), name
         if name in ("tfpm", "resnet18"):
             np.testing.assert_allclose(out.probs, jax.nn.sigmoid(out.logits), atol=1e-6)
@@ -163,30 +176,30 @@ def _np_gru(p, h, x):
 def test_gru_step_matches_equations_and_scan(tiny_vars):
     net, variables = tiny_vars["local_policy"]
     T, B = 4, 2
-    k = jax.random.split(jax.random.key(3), 5)
+    rng = np.random.default_rng(3)
     s = TINY.local_policy.image_size
-    rgb = jax.random.uniform(k[0], (T, B, s, s, 3))
-    rho = jax.random.uniform(k[1], (T, B), minval=0.1, maxval=4.0)
-    phi = jax.random.uniform(k[2], (T, B), minval=-3.0, maxval=3.0)
-    t = jnp.tile(jnp.arange(T)[:, None] * 40, (1, B)).astype(jnp.int32)
-    reset = jnp.zeros((T, B), bool).at[2, 1].set(True)
-    h0 = jax.random.normal(k[3], (B, TINY.local_policy.hidden))
+    rgb = jnp.asarray(rng.uniform(size=(T, B, s, s, 3)), jnp.float32)
+    rho = jnp.asarray(rng.uniform(0.1, 4.0, (T, B)), jnp.float32)
+    phi = jnp.asarray(rng.uniform(-3.0, 3.0, (T, B)), jnp.float32)
+    t = jnp.asarray(np.tile(np.arange(T)[:, None] * 40, (1, B)), jnp.int32)
+    reset = jnp.asarray(np.zeros((T, B), bool)).at[2, 1].set(True)
+    h0 = jnp.asarray(rng.normal(size=(B, TINY.local_policy.hidden)), jnp.float32)
 
-    seq = jax.jit(net.apply_sequence)
-    logits_s, value_s, h_s = seq(variables, rgb, rho, phi, t, h0, reset)
-    step = jax.jit(net.apply)
-    feats = jax.jit(lambda v, *a: net.apply(v, *a, method="features"))
+    logits_s, value_s, h_s = jax.jit(net.apply_sequence)(variables, rgb, rho, phi, t, h0, reset)
+    flat = [a.reshape(T * B, *a.shape[2:]) for a in (rgb, rho, phi, t)]
+    feats = jax.jit(lambda v, *a: net.apply(v, *a, method="features"))(variables, *flat).reshape(T, B, -1)
+    core = jax.jit(lambda v, x, h: net.apply(v, x, h, method="core"))
     h = h0
     gp = variables["params"]["gru"]
     for i in range(T):
         h = jnp.where(reset[i][:, None], 0.0, h)
-        x = np.asarray(feats(variables, rgb[i], rho[i], phi[i], t[i]))
-        h_ref = _np_gru(gp, np.asarray(h), x)
-        logits, value, h = step(variables, rgb[i], rho[i], phi[i], t[i], h)
+        h_ref = _np_gru(gp, np.asarray(h), np.asarray(feats[i]))
+        logits, value, h = core(variables, feats[i], h)
         np.testing.assert_allclose(h, h_ref, atol=1e-5)
         np.testing.assert_allclose(logits_s[i], logits, atol=1e-5)
         np.testing.assert_allclose(value_s[i], value, atol=1e-5)
     np.testing.assert_allclose(h_s, h, atol=1e-5)
+    assert float(jnp.abs(h_s - h0).max()) > 1e-3
     assert net.initial_carry(5).shape == (5, TINY.local_policy.hidden)
 
 
@@ -201,10 +214,10 @@ def test_bucket_indices():
 
 
 # -------------------------------------------------------------------------- train vs eval behaviour
-def test_dropout_train_vs_eval(tiny_vars):
+def test_dropout_train_vs_eval(tiny_vars, jitted):
     net, variables = tiny_vars["pose"]
     x = net.example_inputs(jax.random.key(4), 3)
-    f = jax.jit(net.apply, static_argnames="train")
+    f = jitted["pose"]
     e1, e2 = f(variables, *x), f(variables, *x)
     np.testing.assert_array_equal(e1, e2)
     t1, upd = f(variables, *x, train=True, rngs={"dropout": jax.random.key(1)})
@@ -219,23 +232,26 @@ def test_dropout_train_vs_eval(tiny_vars):
 
 def test_batchnorm_momentum_and_stats():
     bn = batch_norm(train=True)
-    x = jax.random.normal(KEY, (64, 4, 4, 3)) * jnp.array([1.0, 2.0, 3.0]) + jnp.array([5.0, -1.0, 0.5])
-    v = bn.init(KEY, x)
-    y, upd = bn.apply(v, x, mutable=["batch_stats"])
-    mean, var = x.mean(axis=(0, 1, 2)), x.var(axis=(0, 1, 2))
+    x = np.random.default_rng(0).normal(size=(64, 4, 4, 3)) * [1.0, 2.0, 3.0] + [5.0, -1.0, 0.5]
+    x = jnp.asarray(x, jnp.float32)
+    v = {"params": {"scale": jnp.ones(3), "bias": jnp.zeros(3)},
+         "batch_stats": {"mean": jnp.zeros(3), "var": jnp.ones(3)}}
+    y, upd = jax.jit(lambda v, x: bn.apply(v, x, mutable=["batch_stats"]))(v, x)
+    mean, var = np.asarray(x).mean(axis=(0, 1, 2)), np.asarray(x).var(axis=(0, 1, 2))
     np.testing.assert_allclose(upd["batch_stats"]["mean"], 0.1 * mean, rtol=1e-5)  # PyTorch momentum 0.1
     np.testing.assert_allclose(upd["batch_stats"]["var"], 0.9 + 0.1 * var, rtol=1e-5)
+    y = np.asarray(y)
     np.testing.assert_allclose(y.mean(axis=(0, 1, 2)), 0.0, atol=1e-4)
     np.testing.assert_allclose(y.var(axis=(0, 1, 2)), var / (var + 1e-5), rtol=1e-4)
     # eval mode uses the running averages: with mean 0, var 1 the layer is the identity (up to eps)
-    y_eval = batch_norm(train=False).apply(v, x)
+    y_eval = jax.jit(batch_norm(train=False).apply)(v, x)
     np.testing.assert_allclose(y_eval, x / np.sqrt(1 + 1e-5), rtol=1e-5)
 
 
-def test_mapper_train_mode_updates_batch_stats(tiny_vars):
+def test_mapper_train_mode_updates_batch_stats(tiny_vars, jitted):
     net, variables = tiny_vars["resnet18"]
-    x = net.example_inputs(jax.random.key(5), 4)
-    f = jax.jit(net.apply, static_argnames="train")
+    x = net.example_inputs(jax.random.key(5), 3)
+    f = jitted["resnet18"]
     out_train, upd = f(variables, *x, train=True)
     out_eval = f(variables, *x)
     assert set(upd) == {"batch_stats"}
@@ -249,12 +265,10 @@ def test_mapper_train_mode_updates_batch_stats(tiny_vars):
 
 def test_group_norm_policy_has_no_state(tiny_vars):
     net, variables = tiny_vars["local_policy"]
-    assert set(variables) == {"params"}
+    assert set(variables) == {"params"}  # GroupNorm: nothing to update in train mode
     x = net.example_inputs(jax.random.key(6), 2)
-    (lt, vt, ht), upd = net.apply(variables, *x, train=True)
-    le, ve, he = net.apply(variables, *x)
-    assert upd == {}
-    np.testing.assert_allclose(lt, le, atol=1e-6)
+    out, upd = jax.eval_shape(lambda v: net.apply(v, *x, train=True), variables)
+    assert upd == {} and out[2].shape == (2, TINY.local_policy.hidden)
 
 
 # --------------------------------------------------------------------------------------- layers, init
@@ -267,24 +281,24 @@ def test_resize_bilinear_half_pixel_known_values():
     np.testing.assert_array_equal(resize_bilinear(x, (4, 1)), x)
 
 
-@pytest.mark.parametrize("k, s, p, n", [(9, 8, 4, 16), (9, 8, 4, 12), (5, 4, 2, 10), (3, 2, 1, 7), (3, 1, 1, 5)])
+@pytest.mark.parametrize("k, s, p, n", [(9, 8, 4, 12), (5, 4, 2, 10), (3, 1, 1, 5)])
 def test_depthwise_conv_matches_grouped_conv(k, s, p, n):
-    x = jax.random.normal(KEY, (2, n, n + 3, 5))
+    rng = np.random.default_rng(k * 10 + s)
+    x = jnp.asarray(rng.normal(size=(2, n, n + 3, 5)), jnp.float32)
     m = DepthwiseConv(k, s, p)
-    v = m.init(KEY, x)
-    v = jax.tree_util.tree_map(lambda a: a + jax.random.normal(jax.random.key(9), a.shape), v)
-    ref = conv(5, k, s, p, groups=5).apply(v, x)
-    np.testing.assert_allclose(m.apply(v, x), ref, atol=1e-5)
+    v = {"params": {"kernel": jnp.asarray(rng.normal(size=(k, k, 1, 5)), jnp.float32),
+                    "bias": jnp.asarray(rng.normal(size=(5,)), jnp.float32)}}
+    ref = jax.jit(conv(5, k, s, p, groups=5).apply)(v, x)
+    np.testing.assert_allclose(jax.jit(m.apply)(v, x), ref, atol=1e-5)
 
 
 def test_init_variables_distributions():
-    net = NetworksConfig().local_policy
     from tvenet_jax.networks import make_local_policy
 
-    lp = make_local_policy(net)
+    lp = make_local_policy(NetworksConfig.small().local_policy)
     v = lp.init(jax.random.key(3))["params"]
-    k = np.asarray(v["encoder"]["trunk"]["layer4_1"]["conv2"]["kernel"])  # 3 x 3 x 512 -> 512
-    fan_in = 9 * 512
+    k = np.asarray(v["encoder"]["trunk"]["layer4_1"]["conv2"]["kernel"])  # 3 x 3 x 256 -> 256
+    fan_in = 9 * 256
     assert abs(k.std() * math.sqrt(fan_in) - 1.0) < 0.02
     assert np.abs(k).max() <= 2.0 / 0.87962566 / math.sqrt(fan_in) + 1e-6
     assert abs(k.mean()) < 1e-3

@@ -44,8 +44,14 @@ def test_lambda_one_gives_bootstrapped_reward_to_go():
 def test_ppo_loss_matches_hand_computation():
     logits = jnp.log(jnp.array([[0.5, 0.5], [0.2, 0.8]]))
     values = jnp.array([1.0, 0.0])
-    batch = ppo.PPOBatch(inputs=None, actions=jnp.array([0, 1]), old_logp=jnp.log(jnp.array([0.25, 0.8])),
-                         advantages=jnp.array([2.0, -1.0]), returns=jnp.array([0.0, 1.0]), mask=jnp.ones(2))
+    batch = ppo.PPOBatch(
+        inputs=None,
+        actions=jnp.array([0, 1]),
+        old_logp=jnp.log(jnp.array([0.25, 0.8])),
+        advantages=jnp.array([2.0, -1.0]),
+        returns=jnp.array([0.0, 1.0]),
+        mask=jnp.ones(2),
+    )
     cfg = ppo.PPOConfig(clip=0.2, value_coef=0.5, entropy_coef=0.01)
     loss, stats = ppo.ppo_loss(logits, values, batch, cfg, normalize_adv=False)
     # sample 0: ratio 2 -> clipped 1.2 * 2 = 2.4 (min(4, 2.4)); sample 1: ratio 1 -> -1
@@ -66,8 +72,14 @@ def test_ppo_update_improves_a_bandit():
     cfg = ppo.PPOConfig(epochs=4, minibatches=2, entropy_coef=0.0, value_coef=0.0)
     actions = jnp.array([0, 1, 2, 0, 1, 2, 0, 1])
     adv = jnp.where(actions == 2, 1.0, -0.5)
-    batch = ppo.PPOBatch(inputs=jnp.zeros(8), actions=actions, old_logp=jnp.full(8, -np.log(3.0)),
-                         advantages=adv, returns=jnp.zeros(8), mask=jnp.ones(8))
+    batch = ppo.PPOBatch(
+        inputs=jnp.zeros(8),
+        actions=actions,
+        old_logp=jnp.full(8, -np.log(3.0)),
+        advantages=adv,
+        returns=jnp.zeros(8),
+        mask=jnp.ones(8),
+    )
     evaluate = lambda p, x: (jnp.broadcast_to(p["w"], (x.shape[0], 3)), jnp.zeros(x.shape[0]))  # noqa: E731
     new, _, stats = ppo.ppo_update(params, opt.init(params), batch, jax.random.PRNGKey(0), evaluate, opt, cfg)
     probs = jax.nn.softmax(new["w"])

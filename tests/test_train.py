@@ -49,21 +49,24 @@ def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     assert int(s.runner.epoch) == 1
     s.train()
     final_b = jax.device_get(s.runner)
-    for a, b in zip(jax.tree_util.tree_leaves(final_a.variables), jax.tree_util.tree_leaves(final_b.variables),
-                    strict=True):
+    for a, b in zip(
+        jax.tree_util.tree_leaves(final_a.variables), jax.tree_util.tree_leaves(final_b.variables), strict=True
+    ):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(final_a.env.pose, final_b.env.pose)
     # Export/eval path: variables come back from the checkpoint folder alone.
     cfg, variables = load_variables(tmp_path)
     assert cfg == s.cfg
-    np.testing.assert_array_equal(jax.tree_util.tree_leaves(variables)[0], jax.tree_util.tree_leaves(final_b.variables)[0])
+    np.testing.assert_array_equal(
+        jax.tree_util.tree_leaves(variables)[0], jax.tree_util.tree_leaves(final_b.variables)[0]
+    )
 
 
 def test_checkpoint_of_another_architecture_is_a_clear_error(session, tmp_path):
     s = session
     ck = Checkpointer(tmp_path)
     ck.save(1, jax.tree_util.tree_map(jnp.asarray, s.initial_runner), s.cfg)
-    other = tiny_config(maps=s.cfg.maps.__class__(map_size=96, ego_size=16))
+    other = tiny_config(maps=s.cfg.maps.__class__(map_size=96, ego_size=24))
     with pytest.raises(ConfigError, match="another architecture.*maps.map_size"):
         ck.restore_runner(s.initial_runner, other)
 
@@ -94,8 +97,9 @@ def test_global_policy_ppo_raises_coverage_return():
     from tvenet_jax.networks.global_policy import GlobalPolicyConfig, make_global_policy
 
     g = 32
-    net = make_global_policy(GlobalPolicyConfig(map_size=g, actor_channels=(8, 8, 8, 8),
-                                                critic_channels=(8, 8, 8, 8, 8), critic_hidden=16))
+    net = make_global_policy(
+        GlobalPolicyConfig(map_size=g, actor_channels=(8, 8, 8, 8), critic_channels=(8, 8, 8, 8, 8), critic_hidden=16)
+    )
     grid = net.cfg.grid
     maps = jnp.zeros((16, g, g, 4)).at[:, :, : g // 2, 1].set(1.0)  # explored left half
     variables = net.init(jax.random.PRNGKey(0), maps[:1])
@@ -116,8 +120,10 @@ def test_global_policy_ppo_raises_coverage_return():
         actions = jax.random.categorical(k1, logits)
         logp = jnp.take_along_axis(jax.nn.log_softmax(logits), actions[:, None], -1)[:, 0]
         r = reward_of(actions)
-        batch = ppo.PPOBatch(inputs=maps, actions=actions, old_logp=logp, advantages=r - value, returns=r,
-                             mask=jnp.ones(16))
-        params, opt_state, _ = ppo.ppo_update(params, opt_state, batch, k2,
-                                              lambda p, x: net.apply({"params": p}, x), opt, cfg)
+        batch = ppo.PPOBatch(
+            inputs=maps, actions=actions, old_logp=logp, advantages=r - value, returns=r, mask=jnp.ones(16)
+        )
+        params, opt_state, _ = ppo.ppo_update(
+            params, opt_state, batch, k2, lambda p, x: net.apply({"params": p}, x), opt, cfg
+        )
     assert expected_return(params) > start + 0.1

@@ -26,7 +26,7 @@ from tvenet_jax.training.ppo import PPOConfig
 
 
 def tiny_config(**kw) -> TrainConfig:
-    s, v, dims = 32, 16, (16, 32, 64, 128)
+    s, v, dims = 32, 24, (16, 32, 64, 128)
     nets = NetworksConfig(
         mapper=MapperConfig(
             kind="tfpm",
@@ -34,16 +34,26 @@ def tiny_config(**kw) -> TrainConfig:
             resnet18=ResNetMapperConfig(image_size=s, map_size=v, widths=dims, groups=8),
         ),
         pose=PoseConfig(map_size=v, channels=(16, 16, 8), hidden=64, head_hidden=16),
-        global_policy=GlobalPolicyConfig(map_size=32, actor_channels=(8, 8, 8, 8), critic_channels=(8, 8, 8, 8, 8),
-                                         critic_hidden=16),
+        global_policy=GlobalPolicyConfig(
+            map_size=32, actor_channels=(8, 8, 8, 8), critic_channels=(8, 8, 8, 8, 8), critic_hidden=16
+        ),
         local_policy=LocalPolicyConfig(image_size=s, widths=dims, groups=8, feature_dim=32, hidden=32),
         aux=AuxConfig(fpn_dim=16),
     )
     cfg = TrainConfig(
-        seed=0, num_envs=2, total_steps=60, episode_steps=40, local_steps=5, mapper_every=2, global_segments=4,
-        env=EnvConfig(image_size=s, max_geoms=96, spawn_points=64,
-                      physics=PhysicsConfig(box_slots=48, cylinder_slots=32, sphere_slots=8, substeps=4,
-                                            timestep=0.1)),
+        seed=0,
+        num_envs=2,
+        total_steps=60,
+        episode_steps=40,
+        local_steps=5,
+        mapper_every=2,
+        global_segments=4,
+        env=EnvConfig(
+            image_size=s,
+            max_geoms=96,
+            spawn_points=64,
+            physics=PhysicsConfig(box_slots=48, cylinder_slots=32, sphere_slots=8, substeps=4, timestep=0.1),
+        ),
         maps=MapConfig(map_size=64, ego_size=v),
         nets=nets,
         scenes=SceneSetConfig(train_count=2, val_count=1, min_rooms=1, max_rooms=1, min_area=15.0, max_area=18.0),

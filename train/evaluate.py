@@ -144,6 +144,15 @@ def scene_paths(args) -> list[Path]:
     return ensure_scenes(cfg, args.split, count, args.out / "scenes", args.max_geoms)
 
 
+def _load(path: Path, capacity: int) -> LoadedScene:
+    try:
+        return load_scene(path, capacity=capacity)
+    except SceneError as e:
+        if "max_geoms" in str(e):
+            raise SceneError(f"{e} (here: pass a larger --max-geoms)") from e
+        raise
+
+
 def _round_up(n: int, k: int) -> int:
     return max(k, -(-n // k) * k)
 
@@ -292,7 +301,7 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
     order = list(range(episodes))
     chunks = [order[i:i + batch] for i in range(0, episodes, batch)]
     outs, compiled, timing = [], None, {"compile_s": 0.0, "run_s": 0.0}
-    for chunk in chunks:
+    for n, chunk in enumerate(chunks):
         ids = chunk + [chunk[-1]] * (batch - len(chunk))
         p = stack_params([params[e % len(scenes)] for e in ids])
         keys = jax.numpy.stack([jax.random.fold_in(base_key, e) for e in ids])
@@ -302,7 +311,9 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
             timing["compile_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         res = jax.device_get(compiled(p, keys))
-        timing["run_s"] += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        timing["run_s"] += dt
+        print(f"batch {n + 1}/{len(chunks)}: episodes {chunk[0]}-{chunk[-1]} in {dt:.1f} s", flush=True)
         maps = agent_maps(res.agent_state)
         for b, e in enumerate(chunk):
             scene = scenes[e % len(scenes)]
@@ -375,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
         _check_args(args)
         settings = _settings(args)
         paths = scene_paths(args)
-        probe = [load_scene(p, capacity=args.max_geoms) for p in paths]
+        probe = [_load(p, args.max_geoms) for p in paths]
         env_cfg = env_config(probe, settings["image_size"], args.max_geoms)
         scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot) for p in paths]
         map_cfg = MapConfig(map_size=settings["map_size"], ego_size=settings["ego_size"],

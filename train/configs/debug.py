@@ -24,7 +24,7 @@ def get_config():
             image_size=64,
             max_geoms=96,
             spawn_points=64,
-            physics=PhysicsConfig(box_slots=48, cylinder_slots=32, sphere_slots=8),
+            physics=PhysicsConfig.for_capacity(96),
         ),
         maps=MapConfig(map_size=128, ego_size=32),
         scenes=SceneSetConfig(train_count=2, val_count=1, min_rooms=1, max_rooms=1, min_area=15.0, max_area=20.0),

@@ -29,7 +29,7 @@ def get_config() -> TrainConfig:
             image_size=64,
             max_geoms=96,
             spawn_points=256,
-            physics=PhysicsConfig(box_slots=64, cylinder_slots=32, sphere_slots=8),
+            physics=PhysicsConfig.for_capacity(96),
         ),
         maps=MapConfig(map_size=192, ego_size=32),
         nets=NetworksConfig.small(),

@@ -6,8 +6,9 @@ odometry pose. Each step:
    depth far away, are not frontiers), pooled onto the planning grid; clusters of fewer than `min_cluster`
    planning cells are dropped;
 2. the long-term goal is kept until it stops being a frontier, is reached, becomes unreachable, times out or
-   the robot keeps colliding; then the nearest frontier by geodesic distance (at least `min_goal_m` away when
-   one is) is picked, and goals given up on are excluded for the rest of the episode;
+   the robot keeps colliding; then the cheapest reachable frontier is picked (geodesic path length plus the
+   turn towards it, in steps; at least `min_goal_m` away when there is one), and goals given up on are
+   excluded for the rest of the episode;
 3. `plan_step` (unexplored = free) gives a short-term goal `step_m` along the path, and a deterministic
    controller turns towards it when the heading error exceeds `turn_deg`, else moves forward.
 Collisions after FORWARD mark the cells ahead as blocked for planning (they never enter the scored map).
@@ -165,7 +166,7 @@ class FrontierAgent:
     def _mark_bumps(self, bumps, pose, hit):
         """Block the cells just ahead of the robot (odometry pose, map frame) after a FORWARD collision."""
         mapg = self.map_cfg.mapg
-        ahead = jnp.float32(0.17)
+        ahead = jnp.float32(0.17)  # just beyond the 0.09 m robot radius
         lateral = jnp.linspace(-0.08, 0.08, 5, dtype=jnp.float32)
         pts = body_to_world(pose, jnp.stack([jnp.full_like(lateral, ahead), lateral], axis=-1))
         ij = world_to_cell_index(pts, mapg)
@@ -226,7 +227,7 @@ class FrontierAgent:
         goal_full = goal * k + k // 2
         plan = plan_step(pmap, pose, goal_full, mc.mapg, c.inflate_m, c.step_m, k, c.num_iters or None)
         steer = heading_controller(pose, plan.stg_xy, math.radians(c.turn_deg))
-        # Without a goal: spin in place to look around, and every few turns in a row make random moves
+        # Without a goal: spin in place to look around; after a full turn without one, a few random moves
         # (they free a robot boxed in by inflated obstacles).
         moving = has_goal & plan.found & (plan.stg_dist_m > 0)
         idle = jnp.where(moving, 0, ast.idle + 1)

@@ -26,7 +26,7 @@ from tvenet_jax.sim.env import EnvParams, JetbotEnv
 
 @flax.struct.dataclass
 class RolloutResult:
-    """A batch of B episodes of T steps, every `every` steps R = T / every metric rows.
+    """A batch of B episodes of T steps, with R = T / every rows of metrics.
 
     metrics: base.StepMetrics with leaves float32[R, B]; agent_state: final agent states (leading axis B);
     trajectory: float32[T, B, 3] true world poses at which observations 0..T-1 were made; final_pose
@@ -93,7 +93,25 @@ def _episode(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: 
     )
 
 
-def _run(env, agent, map_cfg, steps, every, params: EnvParams, keys) -> RolloutResult:
+class _EnvKey:
+    """A JetbotEnv hashed by what its programs depend on (class, config, calibration), so equal envs built
+    separately (e.g. by the CLI and by a test) share compiled rollouts."""
+
+    __slots__ = ("env", "_key")
+
+    def __init__(self, env: JetbotEnv):
+        self.env = env
+        self._key = (type(env), env.cfg, np.asarray(env.gain).tobytes())
+
+    def __hash__(self):
+        return hash(self._key)
+
+    def __eq__(self, other):
+        return isinstance(other, _EnvKey) and self._key == other._key
+
+
+def _run(env_key: _EnvKey, agent, map_cfg, steps, every, params: EnvParams, keys) -> RolloutResult:
+    env = env_key.env
     out = jax.vmap(lambda p, k: _episode(env, agent, map_cfg, steps, every, p, k))(params, keys)
     time_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
     return out.replace(
@@ -103,7 +121,7 @@ def _run(env, agent, map_cfg, steps, every, params: EnvParams, keys) -> RolloutR
     )
 
 
-# Hashable agents (static configs) share compiled programs through jit's cache on the static arguments.
+# Hashable agents share compiled programs through jit's cache on the static arguments.
 _run_static = jax.jit(_run, static_argnums=(0, 1, 2, 3, 4))
 
 
@@ -131,11 +149,11 @@ def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, eve
 
     The agent follows `base.Agent` (for one env); everything is vmapped over the batch. Each episode starts
     with `env.reset(params, key)` from the episode's key, so episodes are reproducible from their keys.
-    Equal hashable agents (the baselines) reuse one compiled program per env; an unhashable agent (one that
-    holds network weights) gets its own program per call of `make_rollout`.
+    Hashable agents (the baselines) share compiled programs between calls and between envs of equal config;
+    an unhashable agent (one that holds network weights) gets a new program per call of `make_rollout`.
     """
     _check(steps, every)
-    static = (env, agent, map_cfg, int(steps), int(every))
+    static = (_EnvKey(env), agent, map_cfg, int(steps), int(every))
     try:
         hash(static)
     except TypeError:

@@ -46,6 +46,7 @@ class AgentConfig:
     register_pose: str = "estimated"
     cam_forward: float = 0.05
     far: float = 10.0
+    max_pose_correction: float = 0.1  # metres / radians per step
 
 
 class Nets:
@@ -152,6 +153,8 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     delta = state.obs.odom_delta
     prev_warped = warp_ego_by_delta(ast.prev_ego, delta, cfg.maps.ego)
     correction = nets.pose.apply(variables["pose"], ego[None], prev_warped[None])[0]
+    # A fresh pose estimator outputs noise; bound its correction to what one step's odometry error can be.
+    correction = jnp.clip(correction, -cfg.max_pose_correction, cfg.max_pose_correction)
     pose_odom = compose(ast.maps.pose, delta)
     first = ast.t == 0
     pose_est = compose(pose_odom, correction) if cfg.register_pose == "estimated" else pose_odom

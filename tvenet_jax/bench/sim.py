@@ -3,13 +3,14 @@
     python -m tvenet_jax.bench.sim --envs 1,64,1024 --steps 20 [--image-size 128] [--scenes 16]
         [--split train] [--gl-frames 200] [--repeats 3] [--profile DIR]
 
-Env i of a batch runs generated scene i mod K (K = --scenes, generated into a temporary folder; scenes whose
-collidable geoms do not fit the production physics template are skipped and the next index is tried). For
-each env count it times, after a warm-up (compile) call, `--repeats` calls of one jitted program that runs
-`--steps` steps under `lax.scan`: (a) step + render (what training does), (b) render only, (c) physics only,
-with FORWARD / TURN actions; frames/s = envs * steps / seconds (median call). `--gl-frames M` also times
-MuJoCo's OpenGL renderer (RGB + depth at the same size, `GLRenderer`, EGL) over the same scenes for the ratio;
-`--gl-frames 0` skips it. An env count that does not fit in memory is reported and the next one is tried.
+Env i of a batch runs generated scene i mod K (K = --scenes, generated into a temporary folder; scenes that
+do not fit the production capacities, padded geom layout or physics slots, are skipped and the next index is
+tried). For each env count it times, after a warm-up (compile) call, `--repeats` calls of one jitted program
+that runs `--steps` steps under `lax.scan`: (a) step + render (what training does), (b) render only, (c)
+physics only, with FORWARD / TURN actions; frames/s = envs * steps / seconds (median call). `--gl-frames M`
+also times MuJoCo's OpenGL renderer (RGB + depth at the same size, `GLRenderer`, EGL) over the same scenes for
+the ratio; `--gl-frames 0` skips it. An env count that does not fit in memory is reported and the next one
+is tried.
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def _source_rev() -> str:
 
 
 def _load_scenes(args, cfg, tmp: Path):
-    """K (LoadedScene, EnvParams) pairs of generated apartments that fit the physics template."""
+    """K (LoadedScene, EnvParams) pairs of generated apartments that fit the config's capacities."""
     from scenes.config import GenConfig
     from scenes.generate import sample_spec, scene_seed
     from scenes.mjcf import write_scene
@@ -121,13 +122,15 @@ def _load_scenes(args, cfg, tmp: Path):
     for s in skipped:
         print(f"  skipped {s}")
     if not out:
-        raise SystemExit("error: no generated scene fits the physics template (see the skipped scenes above)")
+        raise SystemExit(
+            "error: no generated scene fits the config's capacities (see the skipped scenes above)"
+        )
     if len(out) < args.scenes:
         print(f"  only {len(out)} of {args.scenes} scenes fit; using those")
     return out
 
 
-def _programs(env, steps: int):
+def _programs(env):
     """Jitted (step+render, render, physics) programs; each runs `steps` steps of a batch under lax.scan."""
     import jax
     import jax.numpy as jnp
@@ -186,7 +189,7 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
         return row
     frames = n_envs * args.steps
     errors = []
-    for name, fn in _programs(env, args.steps).items():
+    for name, fn in _programs(env).items():
         try:
             t0 = time.perf_counter()
             jax.block_until_ready(fn(params, state, actions))  # compile + warm-up
@@ -258,14 +261,11 @@ def _table(rows: list[Row], gl_fps: float | None, args) -> str:
             f"| {ratio(r.step_render)} | {ratio(r.render)} |"
         )
     lines += [f"\nenvs={r.envs} failed: {r.error}" for r in rows if r.error]
-    gl = (
-        "skipped (--gl-frames 0)"
-        if args.gl_frames == 0
-        else ("unavailable" if gl_fps is None else _fmt(gl_fps))
-    )
-    lines.append(
-        f"\nMuJoCo OpenGL (RGB + depth, {args.image_size}², one renderer per scene, loop): {gl} frames/s"
-    )
+    if args.gl_frames == 0:
+        gl = "skipped (--gl-frames 0)"
+    else:
+        gl = "unavailable (no GL context)" if gl_fps is None else f"{_fmt(gl_fps)} frames/s"
+    lines.append(f"\nMuJoCo OpenGL (RGB + depth, {args.image_size}², one renderer per scene, loop): {gl}")
     return "\n".join(lines)
 
 

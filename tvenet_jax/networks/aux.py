@@ -104,7 +104,8 @@ def transfer_encoder(aux_variables: dict, mapper_variables: dict) -> dict:
     """
     if "params" in mapper_variables:
         out = dict(mapper_variables)
-        for col, tree in mapper_variables.items():
+        for col in sorted(mapper_variables, key=lambda c: c != "params"):  # report params mismatches first
+            tree = mapper_variables[col]
             if "encoder" in tree:
                 if col not in aux_variables or "encoder" not in aux_variables[col]:
                     raise ValueError(f"transfer_encoder: aux variables lack {col}/encoder")

@@ -44,11 +44,20 @@ class TensorSpec:
         return self.shape
 
     def random(self, key: jax.Array, batch: int) -> jax.Array:
-        """A random batch `[batch, *shape]` in `[low, high)` of this spec's dtype."""
+        """A random batch `[batch, *shape]` in `[low, high)` of this spec's dtype.
+
+        With a concrete key the numbers come from NumPy (no XLA compilation per shape, see `init_variables`).
+        """
         shape = (batch, *self.shape)
-        if self.dtype.startswith("int"):
-            return jax.random.randint(key, shape, int(self.low), int(self.high), dtype=jnp.dtype(self.dtype))
-        return jax.random.uniform(key, shape, jnp.float32, self.low, self.high)
+        is_int = self.dtype.startswith("int")
+        if isinstance(key, jax.core.Tracer):
+            if is_int:
+                return jax.random.randint(key, shape, int(self.low), int(self.high), dtype=jnp.dtype(self.dtype))
+            return jax.random.uniform(key, shape, jnp.float32, self.low, self.high)
+        gen = _numpy_rng(key)
+        if is_int:
+            return jnp.asarray(gen.integers(int(self.low), int(self.high), shape), jnp.dtype(self.dtype))
+        return jnp.asarray(gen.uniform(self.low, self.high, shape), jnp.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +96,12 @@ class Network:
         """Random inputs matching `inputs` (images in [0, 1], maps in [0, 1], scalars in their ranges)."""
         keys = jax.random.split(key, len(self.inputs))
         return tuple(spec.random(k, batch) for spec, k in zip(self.inputs, keys, strict=True))
+
+
+def _numpy_rng(key: jax.Array) -> np.random.Generator:
+    """NumPy PCG64 generator seeded by the bits of a concrete JAX key (typed or raw uint32)."""
+    data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+    return np.random.default_rng(np.asarray(data).astype(np.uint64).ravel().tolist())
 
 
 _ORTHOGONAL_PARENTS = ("hr", "hz", "hn")  # Flax GRUCell's recurrent kernels
@@ -137,8 +152,7 @@ def init_variables(module: nn.Module, key: jax.Array, *example_inputs: Any) -> d
         norm = jax.random.normal(k_norm, (max(n_norm, 1),))
     else:
         xp = np
-        bits = np.asarray(jax.random.key_data(key)).astype(np.uint64).ravel()
-        gen = np.random.default_rng(bits.tolist())
+        gen = _numpy_rng(key)
         trunc = gen.standard_normal(max(n_trunc, 1), np.float32)
         bad = np.abs(trunc) > 2.0
         while bad.any():  # rejection sampling of the truncated normal

@@ -93,14 +93,14 @@ class LocalPolicy(nn.Module):
                                 self.phi_embed(cfg.phi_buckets.index(phi)),
                                 self.t_embed(cfg.t_buckets.index(t))], axis=-1)
 
-    def core(self, x: jax.Array, h: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """One GRU step on features x -> (logits, value, h_new)."""
+    def core(self, x: jax.Array, h: jax.Array, train: bool = False) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """One GRU step on features x -> (logits, value, h_new) (`train` is accepted for the Network API)."""
         check_input("local_policy", "h", h, (self.cfg.hidden,), "GRU hidden state; see initial_carry")
         h_new, _ = self.gru(h, x)
         return self.actor(h_new), self.critic(h_new)[:, 0], h_new
 
     def __call__(self, rgb, rho, phi, t, h, train: bool = False):
-        return self.core(self.features(rgb, rho, phi, t, train), h)
+        return self.core(self.features(rgb, rho, phi, t, train), h, train)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,7 +29,7 @@ class PoseConfig:
     dropout: float = 0.5
 
     def __post_init__(self):
-        require(self.map_size >= 16, f"PoseConfig.map_size={self.map_size} must be >= 16 (three valid convs)")
+        require(self.map_size >= 22, f"PoseConfig.map_size={self.map_size} must be >= 22 (three valid 4x4/2 convs)")
         require(len(self.channels) == 3, f"PoseConfig.channels needs 3 widths, got {self.channels}")
         require(0.0 <= self.dropout < 1.0, f"PoseConfig.dropout={self.dropout} must be in [0, 1)")
 

@@ -31,13 +31,20 @@ SLOT_TYPES = (
 class PhysicsConfig:
     """Static physics settings (they shape the compiled program)."""
 
-    box_slots: int = 96
-    cylinder_slots: int = 24
-    sphere_slots: int = 8
+    box_slots: int = 113  # = the geom layout of capacity 160 (geoms.type_ranges), so any loadable scene fits
+    cylinder_slots: int = 35
+    sphere_slots: int = 11
     timestep: float = 0.05
     substeps: int = 8  # physics steps per action
     solver_iterations: int = 2
     ls_iterations: int = 4
+
+    @classmethod
+    def for_capacity(cls, capacity: int, **kw) -> PhysicsConfig:
+        """Slots for every geom a table of `capacity` can hold (a scene that loads always fits)."""
+        r = G.type_ranges(capacity)
+        n = {t: b - a for t, (a, b) in r.items()}
+        return cls(box_slots=n[G.BOX], cylinder_slots=n[G.CYLINDER], sphere_slots=n[G.SPHERE], **kw)
 
     @property
     def slot_counts(self) -> dict[int, int]:

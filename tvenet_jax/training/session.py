@@ -142,7 +142,7 @@ class TrainingSession:
             self.logger.write(step, flat)
             bar.set_postfix(
                 {
-                    "fps": f"{flat['perf/env_frames_per_s']:.0f}",
+                    "fps": f"{flat['perf/env_frames_per_s']:.1f}",
                     "map": f"{flat['mapper/bce']:.3f}",
                     "gret": f"{flat['global_return']:.3f}",
                     "cov": f"{flat['coverage_m2']:.1f}",

@@ -1,0 +1,322 @@
+"""The on-robot runtime: jax-free imports, NumPy maps and A* equal the JAX agent's, the safety path stops the
+motors, and the virtual Jetbot loop moves the robot and grows the map."""
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from tvenet_jax.deploy import mapping, planner  # noqa: E402
+from tvenet_jax.deploy.hardware import CameraLost, JetbotMotors, MotionCalibration, SafetyStop  # noqa: E402
+from tvenet_jax.deploy.loop import run_loop  # noqa: E402
+from tvenet_jax.deploy.settings import AgentSettings  # noqa: E402
+
+
+def tiny_train_config():
+    """tests/train_tiny.py's config with V = 24 (the pose estimator's three valid convs need V >= 22) and
+    S = 64 (at S = 32 ResT's last stage has one token, and the torch mirror's InstanceNorm2d over a 1 x 1
+    attention map raises where Flax returns zeros)."""
+    from train_tiny import tiny_config
+
+    cfg, v, s = tiny_config(), 24, 64
+    n = cfg.nets
+    mapper = dataclasses.replace(n.mapper, tfpm=dataclasses.replace(n.mapper.tfpm, map_size=v, image_size=s),
+                                 resnet18=dataclasses.replace(n.mapper.resnet18, map_size=v, image_size=s))
+    nets = dataclasses.replace(n, mapper=mapper, pose=dataclasses.replace(n.pose, map_size=v),
+                               local_policy=dataclasses.replace(n.local_policy, image_size=s))
+    return dataclasses.replace(cfg, nets=nets, maps=dataclasses.replace(cfg.maps, ego_size=v),
+                               env=dataclasses.replace(cfg.env, image_size=s)).validate()
+
+
+@pytest.fixture(scope="module")
+def tiny_export(tmp_path_factory):
+    """Export folder of random-weight tiny networks whose mapper sees everything as explored free space, with
+    odometry registration (the random pose net would add arbitrary corrections)."""
+    from tvenet_jax.bench.deploy import random_modules, write_export
+
+    cfg = tiny_train_config()
+    modules = random_modules(cfg, seed=0)
+    head = modules["tfpm"].head.conv2
+    with torch.no_grad():
+        head.weight.mul_(1e-3)
+        head.bias.copy_(torch.tensor([-4.0, 4.0]))  # occupied ~0.02, explored ~0.98
+    settings = dataclasses.replace(AgentSettings.from_train_config(cfg), register_pose="odometry")
+    out = write_export(modules, settings, tmp_path_factory.mktemp("export"), sim=dataclasses.asdict(cfg.env))
+    return cfg, out
+
+
+@pytest.fixture(scope="module")
+def agent(tiny_export):
+    from tvenet_jax.deploy.runtime import Agent
+
+    return Agent(tiny_export[1])
+
+
+def test_runtime_modules_import_without_jax():
+    code = ("import sys\n"
+            "import tvenet_jax.deploy.runtime, tvenet_jax.deploy.hardware, tvenet_jax.deploy.loop\n"
+            "import tvenet_jax.deploy.virtual, tvenet_jax.deploy.record, tvenet_jax.deploy.__main__\n"
+            "bad = sorted(m for m in ('jax', 'flax', 'mujoco', 'orbax') if m in sys.modules)\n"
+            "assert not bad, bad\n"
+            "assert 'torch' in sys.modules and 'cv2' in sys.modules\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+
+
+@pytest.mark.parametrize("mode", ["max", "avg"])
+def test_numpy_registration_matches_jax(mode):
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.maps.frames import EgoGeometry, MapGeometry
+    from tvenet_jax.maps.registration import register, warp_ego_by_delta
+
+    rng = np.random.default_rng(0)
+    m, v = 96, 16
+    layout = mapping.MapLayout(m, v, 0.05)
+    mapg, ego = MapGeometry.centered(m, 0.05, (0.0, 0.0)), EgoGeometry(v, 0.05)
+    g0 = (rng.uniform(0, 1, (m, m, 2)) * (rng.uniform(size=(m, m, 1)) > 0.5)).astype(np.float32)
+    e = rng.uniform(0, 1, (v, v, 2)).astype(np.float32)
+    ref_register = jax.jit(lambda g, e, p: register(g, e, p, mapg, ego, mode))
+    for pose in ([0.37, -0.81, 2.2], [0.0, 0.0, 0.0], [-2.3, 2.2, -1.0]):  # the last one at the map's edge
+        pose = np.array(pose)
+        ref = np.asarray(ref_register(g0, e, jnp.asarray(pose, jnp.float32)))
+        got = mapping.register(g0.copy(), e, pose, layout, mode)
+        np.testing.assert_allclose(got, ref, atol=1e-5)
+    delta = np.array([0.25, 0.02, 0.17])
+    ref = np.asarray(jax.jit(lambda e, d: warp_ego_by_delta(e, d, ego))(e, jnp.asarray(delta, jnp.float32)))
+    np.testing.assert_allclose(mapping.warp_ego_by_delta(e, delta, layout), ref, atol=1e-5)
+
+
+def test_numpy_poses_and_global_view_match_jax():
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents import base, tvenet
+    from tvenet_jax.maps import frames
+    from tvenet_jax.networks.factory import NetworksConfig
+
+    rng = np.random.default_rng(1)
+    p, d = np.array([0.3, -1.2, 2.9]), np.array([0.25, 0.01, 0.3])
+    np.testing.assert_allclose(mapping.compose(p, d), np.asarray(jax.jit(frames.compose)(p, d)), atol=1e-6)
+    q = mapping.compose(p, d)
+    np.testing.assert_allclose(mapping.relative(p, q), d, atol=1e-12)
+    m = 96
+    acfg = tvenet.AgentConfig(maps=base.MapConfig(map_size=m, ego_size=16), nets=NetworksConfig.tiny())  # G=32, k=3
+    gm = (rng.uniform(size=(m, m, 2)) > 0.4).astype(np.float32) * rng.uniform(size=(m, m, 2)).astype(np.float32)
+    visited = (rng.uniform(size=(m, m)) > 0.98).astype(np.float32)
+    ms = base.MapState(global_map=jnp.asarray(gm), visited=jnp.asarray(visited), pose=jnp.asarray(p, jnp.float32),
+                       seen_gt=jnp.zeros((m, m), bool))
+    got = mapping.global_input(gm, visited, p, mapping.MapLayout(m, 16), 32)
+    np.testing.assert_allclose(got, np.asarray(jax.jit(lambda x: tvenet.global_input(acfg, x))(ms)), atol=1e-6)
+    assert got[..., 2].sum() == 1.0
+    grid = acfg.nets.global_policy.grid
+    ref = np.asarray(jax.jit(jax.vmap(lambda k: tvenet.goal_cell_of(acfg, k)))(jnp.arange(grid * grid)))
+    assert [mapping.goal_cell_of(k, m, grid) for k in range(grid * grid)] == [tuple(map(int, c)) for c in ref]
+
+
+@pytest.mark.parametrize("downsample", [1, 4])
+def test_astar_matches_the_jax_distance_field(downsample):
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.maps.frames import MapGeometry
+    from tvenet_jax.planning.distance_field import plan_step
+
+    rng = np.random.default_rng(2)
+    m = 96
+    gm = np.zeros((m, m, 2), np.float32)
+    gm[..., 1] = rng.uniform(size=(m, m)) > 0.1  # mostly explored
+    gm[..., 0] = rng.uniform(size=(m, m)) > 0.985
+    gm[30:33, 8:88, :] = 1.0  # a wall with gaps at both ends
+    gm[60:64, :, :] = 1.0  # a wall that closes off the top rows
+    mapg = MapGeometry.centered(m, 0.05, (0.0, 0.0))
+    pose = np.array([0.12, -0.55, 0.3])
+    ref_plan = jax.jit(lambda g, p, c: plan_step(g, p, c, mapg, 0.12, 0.5, downsample))
+    found = []
+    for goal in [(10, 10), (50, 70), (80, 40), (31, 50)]:
+        got = planner.plan_short_term_goal(gm, pose, goal, 0.05, 0.12, 0.5, downsample)
+        ref = ref_plan(gm, jnp.asarray(pose, jnp.float32), jnp.asarray(goal, jnp.int32))
+        assert got.found == bool(ref.found)
+        assert got.goal_cell == tuple(int(c) for c in np.asarray(ref.goal_cell))
+        found.append(got.found)
+        if not got.found:
+            assert got.stg_cell == got.start_cell and got.stg_dist_m == 0.0
+            continue
+        assert got.length_m == pytest.approx(float(ref.goal_dist_m), abs=1e-4)
+        assert 0.0 < got.stg_dist_m <= 0.5 + 1e-6 or got.length_m < 1e-9
+        free = planner.planning_grid(gm, downsample, 0.12, 0.05)
+        free[got.start_cell] = True
+        path = np.asarray(got.path)
+        assert free[path[:, 0], path[:, 1]].all()
+        steps = np.diff(path, axis=0)
+        assert np.abs(steps).max() == 1
+        for (i, j), (di, dj) in zip(path[:-1], steps, strict=True):
+            if di and dj:
+                assert free[i + di, j] and free[i, j + dj]  # no corner cutting
+    assert any(found) and not all(found)  # the walls make one goal unreachable
+
+
+def _settings(**kw):
+    base = dict(mapper="tfpm", image_size=32, lp_image_size=32, map_size=64, ego_size=16, res=0.05,
+                register_mode="max", global_map_size=32, goal_grid=4, local_steps=5, planner_downsample=2,
+                step_m=0.5, robot_radius=0.12, register_pose="odometry", allow_stop=False, lp_hidden=8,
+                cam_height=0.21, cam_forward=0.05, hfov_deg=90.0)
+    return AgentSettings(**{**base, **kw})
+
+
+def test_settings_round_trip_and_clear_errors():
+    s = _settings()
+    assert AgentSettings.from_dict(s.to_dict()) == s
+    d = s.to_dict()
+    del d["map_size"]
+    with pytest.raises(ValueError, match="missing agent settings.*map_size"):
+        AgentSettings.from_dict(d)
+    with pytest.raises(ValueError, match="register_mode"):
+        _settings(register_mode="mean")
+    assert s.nominal_deltas[1] == (0.0, 0.0, pytest.approx(math.radians(10)))
+
+
+class FakeCamera:
+    def __init__(self, frames: int, size: int = 32):
+        self.left, self.size = frames, size
+
+    def read(self, timeout_s=1.0):
+        if self.left == 0:
+            return None
+        self.left -= 1
+        return np.full((self.size + 8, self.size + 20, 3), 100, np.uint8)
+
+    def close(self):
+        pass
+
+
+class FakeMotors:
+    """Records the calls; `running` is True between a motion start and a stop."""
+
+    def __init__(self, execute_s: float = 0.0):
+        self.calls, self.running, self.execute_s = [], False, execute_s
+
+    def execute(self, action):
+        import time
+
+        self.calls.append(("execute", action))
+        self.running = True
+        time.sleep(self.execute_s)
+        self.running = False if self.execute_s == 0 else self.running
+
+    def stop(self):
+        self.calls.append(("stop",))
+        self.running = False
+
+    def close(self):
+        self.stop()
+
+
+def test_camera_loss_stops_the_motors(agent):
+    agent.reset()
+    motors = FakeMotors()
+    result = run_loop(agent, FakeCamera(frames=3), motors, steps=10, log=None)
+    assert result.steps == 3 and result.reason == "camera lost"
+    assert [c[0] for c in motors.calls] == ["execute"] * 3 + ["stop"]
+    assert not motors.running
+
+
+def test_exceptions_and_overrunning_motions_stop_the_motors(agent, monkeypatch):
+    agent.reset()
+    act = agent.act
+
+    def broken(inp, odom_delta=None):
+        if agent.t == 2:
+            raise RuntimeError("inference failed")
+        return act(inp, odom_delta)
+
+    motors = FakeMotors()
+    with monkeypatch.context() as mp:
+        mp.setattr(agent, "act", broken)
+        with pytest.raises(RuntimeError, match="inference failed"):
+            run_loop(agent, FakeCamera(frames=10), motors, steps=10, log=None)
+    assert motors.calls[-1] == ("stop",) and len(motors.calls) == 3
+
+    agent.reset()
+    slow = FakeMotors(execute_s=0.6)  # the wheels would keep turning for 0.6 s
+    result = run_loop(agent, FakeCamera(frames=10), slow, steps=10, motion_timeout_s=0.15, log=None)
+    assert result.reason == "motion timeout" and result.steps == 1
+    assert slow.calls[:2] == [("execute", slow.calls[0][1]), ("stop",)]  # stopped during the motion
+    assert not slow.running
+
+
+def test_jetbot_motors_command_calibrated_motions():
+    class Robot:
+        def __init__(self):
+            self.log = []
+
+        def set_motors(self, left, right):
+            self.log.append((left, right))
+
+        def stop(self):
+            self.log.append("stop")
+
+    slept = []
+    cal = MotionCalibration(forward_speed=0.4, forward_s=1.0, turn_speed=0.3, turn_s=0.2, settle_s=0.0)
+    cal = cal.rescaled(measured_forward_m=0.2, measured_turn_deg=8.0)
+    assert cal.forward_s == pytest.approx(1.25) and cal.turn_s == pytest.approx(0.25)
+    robot = Robot()
+    motors = JetbotMotors(cal, robot=robot, sleep=slept.append)
+    for a in (0, 1, 2, 3):
+        motors.execute(a)
+    assert robot.log == [(0.4, 0.4), "stop", (-0.3, 0.3), "stop", (0.3, -0.3), "stop"]
+    assert slept == [1.25, 0.0, 0.25, 0.0, 0.25, 0.0, 0.0]
+    with pytest.raises(ValueError, match="invalid action"):
+        motors.execute(7)
+    robot.log.clear()
+    with pytest.raises(CameraLost), SafetyStop(motors, log=lambda _m: None):
+        raise CameraLost("no frame")
+    assert robot.log == ["stop"]
+
+
+def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
+    from scenes.config import GenConfig
+    from scenes.generate import sample_spec, scene_seed
+    from scenes.mjcf import write_scene
+
+    from tvenet_jax.deploy.record import Recorder
+    from tvenet_jax.deploy.virtual import VirtualJetbot
+
+    cfg, _ = tiny_export
+    gen = GenConfig(min_rooms=1, max_rooms=1, min_area=15.0, max_area=18.0, max_geoms=cfg.env.max_geoms)
+    scene = write_scene(sample_spec(scene_seed("val", 0), "val", gen), tmp_path)
+    agent.reset(seed=3)
+    bot = VirtualJetbot(scene, agent.manifest["sim"], seed=0, noise_scale=0.0)
+    explored, poses = [], []
+
+    class Tracking:
+        def read(self, timeout_s=1.0):
+            explored.append(agent.explored_cells())
+            poses.append(bot.true_pose())
+            return bot.camera.read(timeout_s)
+
+    rec = Recorder(tmp_path / "run")
+    result = run_loop(agent, Tracking(), bot.motors, steps=6, recorder=rec, log=None, keep_outputs=True)
+    rec.close()
+    poses.append(bot.true_pose())
+    assert result.reason == "done" and result.steps == 6 and bot.motors.stops >= 1
+    assert explored[0] == 0 and explored[-1] > explored[1] > 0  # the map grows as the robot moves
+    for out, before, after in zip(result.outputs, poses[:-1], poses[1:], strict=True):
+        moved = mapping.relative(before, after)
+        if out.action == 0:  # FORWARD: 0.25 m ahead unless it hit something
+            assert moved[0] == pytest.approx(0.25, abs=0.02) or bot.collisions > 0
+        else:  # turns rotate 10 degrees in place
+            sign = 1.0 if out.action == 1 else -1.0
+            assert moved[2] == pytest.approx(sign * math.radians(10), abs=math.radians(1.5))
+            assert np.hypot(*moved[:2]) < 0.02
+    # Odometry from the commanded motion tracks the noise-free robot.
+    if bot.collisions == 0:  # the agent's last estimate is for the last frame, before the last action
+        np.testing.assert_allclose(agent.pose, poses[-2], atol=0.03)
+    assert len(list((tmp_path / "run" / "frames").glob("*.png"))) == 6
+    assert len((tmp_path / "run" / "trajectory.jsonl").read_text().splitlines()) == 6

@@ -1,0 +1,134 @@
+"""`python -m tvenet_jax.export`: a checkpoint becomes .pt / .onnx / .ts files with Flax parity, and the runtime
+loads them; bad folders and architecture mismatches are clear errors."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("onnxruntime")
+
+from test_deploy import tiny_train_config  # noqa: E402
+
+NETS = ("tfpm", "pose", "global_policy", "local_policy")
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A checkpoint of freshly initialised tiny networks in the layout training writes (Checkpointer.save)."""
+    import flax.struct
+    import jax
+
+    from tvenet_jax.agents.tvenet import Nets
+    from tvenet_jax.training.checkpoint import Checkpointer
+
+    @flax.struct.dataclass
+    class Runner:  # Checkpointer.save stores the runner and its `variables`; load_variables reads the latter
+        variables: dict
+
+    cfg = tiny_train_config()
+    variables = Nets(cfg.nets).init(jax.random.key(0))
+    workdir = tmp_path_factory.mktemp("run")
+    Checkpointer(workdir).save(7, Runner(variables), cfg)
+    return cfg, variables, workdir
+
+
+@pytest.fixture(scope="module")
+def exported(checkpoint, tmp_path_factory):
+    import contextlib
+    import io
+
+    from tvenet_jax.export.__main__ import main
+
+    out = tmp_path_factory.mktemp("export")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["--checkpoint", str(checkpoint[2]), "--out", str(out), "--frames", "2"])
+    return code, buf.getvalue(), out
+
+
+def test_export_writes_files_settings_and_parity(checkpoint, exported):
+    from tvenet_jax.deploy.settings import AgentSettings
+
+    cfg, _, _ = checkpoint
+    code, stdout, out = exported
+    assert code == 0, stdout
+    assert "export: ok" in stdout
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert sorted(manifest["networks"]) == sorted(NETS)
+    for name in NETS:
+        entry = manifest["networks"][name]
+        for f in entry["files"].values():
+            assert (out / f).is_file() and (out / f).stat().st_size > 0
+        assert set(entry["files"]) == {"state_dict", "onnx", "torchscript"}
+        for check in ("random", "examples"):
+            assert entry["parity"][check]["ok"] and entry["parity"][check]["max_abs_err"] <= 1e-4
+            assert entry["parity"]["torchscript"][check]["max_abs_err"] <= 1e-4
+            assert {"torch", "onnx"} <= set(entry["parity"][check])
+        assert entry["parity"]["examples"]["batch"] == 2  # the two rendered frames
+    assert AgentSettings.from_dict(manifest["agent"]) == AgentSettings.from_train_config(cfg)
+    assert manifest["checkpoint"]["step"] == 7
+    assert manifest["sim"]["image_size"] == cfg.env.image_size
+    assert manifest["parity_frames"]["count"] == 2
+
+
+def test_runtime_runs_the_export_like_flax(checkpoint, exported):
+    """The runtime's TorchScript mapper and local policy give Flax's outputs on a rendered frame."""
+    import jax
+
+    from tvenet_jax.deploy.runtime import Agent, image_tensor
+    from tvenet_jax.networks.factory import make_network
+
+    cfg, variables, _ = checkpoint
+    _, _, out = exported
+    agent = Agent(out)
+    from tvenet_jax.export.__main__ import render_frames
+
+    frames, _ = render_frames(cfg, 1, json.loads((out / "manifest.json").read_text())["parity_frames"]["scene"],
+                              out, seed=5)
+    rgb = frames[0]
+    inp = agent.prepare(rgb)
+    np.testing.assert_array_equal(inp.mapper_rgb, image_tensor(rgb, cfg.env.image_size))
+    ego = agent.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0)
+    ref = make_network("tfpm", cfg.nets).apply(variables["mapper"], rgb[None].astype(np.float32) / 255.0).probs[0]
+    np.testing.assert_allclose(ego, np.asarray(ref), atol=1e-4)
+    step = agent.act(inp)
+    h_ref = jax.jit(make_network("local_policy", cfg.nets).apply)(
+        variables["local_policy"], rgb[None].astype(np.float32) / 255.0, np.float32([step.rho]),
+        np.float32([step.phi]), np.int32([0]), np.zeros((1, cfg.nets.local_policy.hidden), np.float32))[2]
+    np.testing.assert_allclose(agent.h, np.asarray(h_ref), atol=1e-4)
+    assert step.action != 3 and abs(step.probs.sum() - 1.0) < 1e-5
+
+
+def test_missing_folder_is_a_clear_error(tmp_path):
+    missing = tmp_path / "no_such_run"
+    res = subprocess.run([sys.executable, "-m", "tvenet_jax.export", "--checkpoint", str(missing), "--out",
+                          str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 1
+    assert str(missing) in res.stderr and "not found" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_other_architecture_and_parity_failures_are_errors(checkpoint, tmp_path, capsys):
+    import dataclasses
+
+    from tvenet_jax.export.__main__ import main
+    from tvenet_jax.training import config as C
+
+    cfg, _, workdir = checkpoint
+    other = tmp_path / "other"
+    shutil.copytree(workdir, other)
+    nets = dataclasses.replace(cfg.nets, local_policy=dataclasses.replace(cfg.nets.local_policy, hidden=48))
+    C.save_json(dataclasses.replace(cfg, nets=nets), other / "checkpoints" / "config.json")
+    assert main(["--checkpoint", str(other), "--out", str(tmp_path / "o1")]) == 1
+    err = capsys.readouterr().err
+    assert str(other) in err and "architecture" in err
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["--checkpoint", str(empty), "--out", str(tmp_path / "o2")]) == 1
+    assert "no config.json" in capsys.readouterr().err

@@ -1,0 +1,95 @@
+"""Run an exported agent on the Jetbot or on the virtual one.
+
+    python -m tvenet_jax.deploy --backend virtual --scene scenes/examples/studio.xml --export DIR --steps 50 --out RUN
+    python -m tvenet_jax.deploy --backend jetbot --export DIR --steps 500 --out RUN [--camera csi]
+
+Prints one line per step (action, its distribution, the pose estimate, and the prepare / inference / record /
+image-write times of the paper's Table 1) and the medians at the end; with --out writes the trajectory, the maps
+and picture panels (see `tvenet_jax.deploy.record`). Exit status 0 when all steps ran, 2 when the safety path
+stopped the run (camera lost, motion timeout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tvenet_jax.deploy.hardware import CameraSource, JetbotMotors, MotionCalibration, csi_pipeline
+from tvenet_jax.deploy.loop import format_table, run_loop
+from tvenet_jax.deploy.record import Recorder
+from tvenet_jax.deploy.runtime import Agent
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m tvenet_jax.deploy", description=__doc__.split("\n\n")[0])
+    p.add_argument("--backend", choices=("virtual", "jetbot"), required=True)
+    p.add_argument("--export", required=True, help="folder written by `python -m tvenet_jax.export`")
+    p.add_argument("--steps", type=int, required=True)
+    p.add_argument("--scene", help="MJCF scene (virtual backend)")
+    p.add_argument("--out", help="write trajectory, maps and pictures here")
+    p.add_argument("--engine", choices=("torchscript", "onnx"), default="torchscript")
+    p.add_argument("--threads", type=int, default=None, help="inference threads (default: torch's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise-scale", type=float, default=1.0, help="virtual: actuation/odometry noise scale")
+    p.add_argument("--camera", default="csi", help="jetbot: 'csi', a device index, or a GStreamer pipeline")
+    p.add_argument("--frame-timeout", type=float, default=2.0, help="seconds without a frame = camera lost")
+    p.add_argument("--motion-timeout", type=float, default=3.0, help="seconds one motion may take (watchdog)")
+    cal = MotionCalibration()
+    for name in ("forward_speed", "forward_s", "turn_speed", "turn_s", "left_trim", "right_trim", "settle_s"):
+        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(cal, name),
+                       help=f"jetbot motion calibration (default {getattr(cal, name)})")
+    args = p.parse_args(argv)
+    if args.backend == "virtual" and not args.scene:
+        p.error("--backend virtual needs --scene FILE.xml")
+    if args.steps < 1:
+        p.error(f"--steps {args.steps}: need at least 1 step")
+    return args
+
+
+def _devices(args, agent: Agent):
+    if args.backend == "virtual":
+        from tvenet_jax.deploy.virtual import VirtualJetbot
+
+        bot = VirtualJetbot(args.scene, agent.manifest.get("sim"), seed=args.seed, noise_scale=args.noise_scale,
+                            image_size=agent.settings.image_size)
+        return bot.camera, bot.motors, bot
+    source = csi_pipeline() if args.camera == "csi" else (int(args.camera) if args.camera.isdigit() else args.camera)
+    cal = MotionCalibration(**{k: getattr(args, k) for k in ("forward_speed", "forward_s", "turn_speed", "turn_s",
+                                                                "left_trim", "right_trim", "settle_s")})
+    motors = JetbotMotors(cal)
+    try:
+        camera = CameraSource(source)
+    except Exception:
+        motors.stop()
+        raise
+    return camera, motors, None
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    try:
+        agent = Agent(args.export, engine=args.engine, seed=args.seed, num_threads=args.threads)
+    except (FileNotFoundError, ValueError, ImportError) as e:
+        print(f"deploy: error: {e}", file=sys.stderr)
+        return 1
+    camera, motors, bot = _devices(args, agent)
+    recorder = Recorder(args.out) if args.out else None
+    try:
+        result = run_loop(agent, camera, motors, args.steps, recorder, args.frame_timeout, args.motion_timeout)
+    finally:
+        camera.close()
+        motors.close()
+        if recorder is not None:
+            recorder.close()
+    print(format_table({f"{args.backend} ({args.engine})": result.medians()},
+                       f"Time per step (s), median over {max(result.steps - 1, 1)} steps"))
+    summary = f"deploy: {result.steps} steps, {result.reason}; explored {agent.explored_cells()} cells"
+    if bot is not None:
+        tp = bot.true_pose()
+        summary += f"; true pose ({tp[0]:+.2f}, {tp[1]:+.2f}, {tp[2]:+.2f}), {bot.collisions} collisions"
+    print(summary)
+    return 0 if result.reason == "done" else 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,101 @@
+"""Inference engines over the exported networks: TorchScript (torch only, the default) or ONNX (onnxruntime).
+
+The runtime cannot load the `.pt` state dicts into `tvenet_jax.export.torch_modules`, because those mirrors
+import the networks' configs, which import jax and flax. The export command therefore also writes each mirror
+traced to TorchScript (`<name>.ts`), which needs nothing but torch to run; the `.onnx` files serve runtimes
+without torch (e.g. onnxruntime with TensorRT on a Jetson).
+Engines take and return NumPy arrays in the export layout (NCHW images, see manifest.json).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ENGINES = ("torchscript", "onnx")
+TORCHSCRIPT_SUFFIX = ".ts"
+
+
+class TorchScriptEngine:
+    """A TorchScript module; `__call__(*arrays) -> list[np.ndarray]`.
+
+    Runs without the profiling executor's optimisation passes: on the 2-core dev CPU they made no difference
+    in steady state but re-optimised after a few calls, and at 2 threads under load some optimised graphs
+    ran 30x slower; plain execution has the same latency from the first call.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch.jit deprecation notes
+            self.module = torch.jit.load(str(self.path), map_location="cpu").eval()
+
+    def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        with torch.inference_mode(), torch.jit.optimized_execution(False):
+            out = self.module(*[torch.from_numpy(np.ascontiguousarray(a)) for a in inputs])
+        out = out if isinstance(out, (tuple, list)) else (out,)
+        return [o.numpy() for o in out]
+
+
+class OnnxEngine:
+    """An onnxruntime session (imported lazily: onnxruntime is optional on the robot)."""
+
+    def __init__(self, path: str | Path, num_threads: int | None = None, providers: list[str] | None = None):
+        try:
+            import onnxruntime as ort
+        except ImportError as e:
+            raise ImportError("engine 'onnx' needs onnxruntime (pip install onnxruntime, or onnxruntime-gpu on a "
+                              "Jetson); or use --engine torchscript") from e
+        self.path = Path(path)
+        opts = ort.SessionOptions()
+        opts.log_severity_level = 3
+        if num_threads:
+            opts.intra_op_num_threads = int(num_threads)
+        self.session = ort.InferenceSession(str(self.path), opts, providers=providers or ["CPUExecutionProvider"])
+        self.names = [i.name for i in self.session.get_inputs()]
+
+    def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        return self.session.run(None, {n: np.ascontiguousarray(a) for n, a in zip(self.names, inputs, strict=True)})
+
+
+def read_manifest(export_dir: str | Path) -> dict:
+    path = Path(export_dir) / "manifest.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no manifest.json; export a checkpoint first with `python -m "
+                                f"tvenet_jax.export --checkpoint DIR --out {export_dir}`")
+    return json.loads(path.read_text())
+
+
+def load_engine(export_dir: str | Path, manifest: dict, name: str, kind: str = "torchscript",
+                num_threads: int | None = None):
+    """The engine of network `name` of an export folder."""
+    if kind not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {kind!r}")
+    entry = manifest.get("networks", {}).get(name)
+    if entry is None:
+        raise ValueError(f"{Path(export_dir) / 'manifest.json'}: no network {name!r} (has "
+                         f"{sorted(manifest.get('networks', {}))}); re-export the checkpoint")
+    files = entry.get("files", {})
+    key = "torchscript" if kind == "torchscript" else "onnx"
+    if key not in files:
+        raise ValueError(f"{Path(export_dir) / 'manifest.json'}: network {name!r} has no {key} file; re-export "
+                         "with `python -m tvenet_jax.export`")
+    path = Path(export_dir) / files[key]
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: listed in manifest.json but missing; copy the whole export folder")
+    return TorchScriptEngine(path) if kind == "torchscript" else OnnxEngine(path, num_threads)
+
+
+def save_torchscript(module: torch.nn.Module, example_inputs, path: str | Path) -> Path:
+    """Trace an eval-mode module on example tensors and save it (`torch.jit.load` reads it back)."""
+    path = Path(path)
+    module = module.eval()
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # deprecation notes and tracer warnings about shape-derived Python ints
+        traced = torch.jit.trace(module, tuple(example_inputs), check_trace=False)
+        torch.jit.save(traced, str(path))
+    return path

@@ -1,0 +1,207 @@
+"""The TVENet agent on the robot: exported networks + NumPy maps + host A*, one step per camera frame.
+
+Mirrors `tvenet_jax.agents.tvenet` (the JAX agent) step by step:
+1. every `local_steps` steps (before perceiving) the Global Policy samples a long-term goal cell from the
+   G x G view of the current maps;
+2. the mapper predicts the ego map from RGB; odometry (here: the commanded motion of the last action, 0.25 m /
+   10 deg) composes the pose, the pose estimator corrects it from the current ego map and the previous one
+   warped by odometry; the ego map is registered into the global map with the corrected pose;
+3. A* on the global map gives the short-term goal `step_m` along the path;
+4. the Local Policy (RGB, distance and angle to the short-term goal, step, GRU state) gives the action
+   distribution, and the action is *sampled* from it, as the paper does on the Jetbot.
+Imports only torch, NumPy and OpenCV (never jax).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from tvenet_jax.deploy import mapping
+from tvenet_jax.deploy.engines import load_engine, read_manifest
+from tvenet_jax.deploy.planner import PlanResult, plan_short_term_goal
+from tvenet_jax.deploy.settings import AgentSettings
+
+
+@dataclasses.dataclass
+class PreparedInput:
+    """Network inputs of one frame: mapper_rgb / lp_rgb float32[1, 3, S, S] in [0, 1] (NCHW)."""
+
+    mapper_rgb: np.ndarray
+    lp_rgb: np.ndarray
+
+
+@dataclasses.dataclass
+class StepOutput:
+    """One agent step.
+
+    action int: sampled action id; probs float32[A]: the action distribution it was drawn from; value float;
+    t int: step index; pose float64[3]: estimated map-frame pose (x, y, yaw) after registration; cell (i, j): its
+    map cell; ego float32[V, V, 2]: predicted ego map; goal_cell (i, j): long-term goal; new_goal: the goal was
+    chosen this step; plan: the planner's result; rho, phi: polar short-term goal; timings: seconds per stage
+    (mapper, pose, register, global, plan, local).
+    """
+
+    action: int
+    probs: np.ndarray
+    value: float
+    t: int
+    pose: np.ndarray
+    cell: tuple[int, int]
+    ego: np.ndarray
+    goal_cell: tuple[int, int]
+    new_goal: bool
+    plan: PlanResult
+    rho: float
+    phi: float
+    timings: dict[str, float]
+
+
+def softmax(logits: np.ndarray) -> np.ndarray:
+    z = np.asarray(logits, np.float64) - np.max(logits)
+    p = np.exp(z)
+    return p / p.sum()
+
+
+def to_square(rgb: np.ndarray) -> np.ndarray:
+    """Centre crop of an [H, W, 3] image to its shorter side."""
+    h, w = rgb.shape[:2]
+    s = min(h, w)
+    return rgb[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
+
+
+def image_tensor(rgb: np.ndarray, size: int) -> np.ndarray:
+    """uint8 RGB [H, W, 3] -> float32[1, 3, size, size] in [0, 1] (centre crop, area resize)."""
+    sq = to_square(rgb)
+    if sq.shape[0] != size:
+        interp = cv2.INTER_AREA if sq.shape[0] > size else cv2.INTER_LINEAR
+        sq = cv2.resize(sq, (size, size), interpolation=interp)
+    return np.ascontiguousarray(sq.transpose(2, 0, 1)[None], dtype=np.float32) / np.float32(255.0)
+
+
+class Agent:
+    """Loads an export folder (`python -m tvenet_jax.export`) and runs the agent loop on the host.
+
+    engine: 'torchscript' (default, torch only) or 'onnx' (onnxruntime); seed: action/goal sampling;
+    num_threads: torch (and onnxruntime) intra-op threads, None leaves torch's default.
+    """
+
+    def __init__(self, export_dir: str | Path, engine: str = "torchscript", seed: int = 0,
+                 num_threads: int | None = None):
+        self.export_dir = Path(export_dir)
+        if not self.export_dir.is_dir():
+            raise FileNotFoundError(f"{self.export_dir}: export folder not found; create it with `python -m "
+                                    "tvenet_jax.export --checkpoint DIR --out DIR`")
+        self.manifest = read_manifest(self.export_dir)
+        if "agent" not in self.manifest:
+            raise ValueError(f"{self.export_dir / 'manifest.json'}: no 'agent' section (written by export_all "
+                             "alone?); export with `python -m tvenet_jax.export` to get the runtime settings")
+        self.settings = s = AgentSettings.from_dict(self.manifest["agent"])
+        if num_threads:
+            torch.set_num_threads(int(num_threads))
+        load = lambda n: load_engine(self.export_dir, self.manifest, n, engine, num_threads)  # noqa: E731
+        self.mapper, self.pose_net = load(s.mapper), load("pose")
+        self.global_policy, self.local_policy = load("global_policy"), load("local_policy")
+        self.layout = mapping.MapLayout(s.map_size, s.ego_size, s.res)
+        self.engine = engine
+        self.seed = seed
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode: empty maps, the robot at the map centre with yaw 0."""
+        s = self.settings
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
+        self.global_map = np.zeros((s.map_size, s.map_size, 2), np.float32)
+        self.visited = np.zeros((s.map_size, s.map_size), np.float32)
+        self.pose = np.zeros(3)
+        self.prev_ego = np.zeros((s.ego_size, s.ego_size, 2), np.float32)
+        self.h = np.zeros((1, s.lp_hidden), np.float32)
+        self.goal_cell = (s.map_size // 2, s.map_size // 2)
+        self.t = 0
+        self.last_action: int | None = None
+
+    def prepare(self, rgb: np.ndarray) -> PreparedInput:
+        """Camera frame uint8 RGB [H, W, 3] (any size; centre-cropped to square) -> network inputs."""
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"frame must be uint8 RGB [H, W, 3], got {rgb.dtype} {rgb.shape}")
+        s = self.settings
+        mapper_rgb = image_tensor(rgb, s.image_size)
+        lp_rgb = mapper_rgb if s.lp_image_size == s.image_size else image_tensor(rgb, s.lp_image_size)
+        return PreparedInput(mapper_rgb, lp_rgb)
+
+    def commanded_delta(self) -> np.ndarray:
+        """Odometry of the last action from its commanded motion (zero before the first action)."""
+        if self.last_action is None:
+            return np.zeros(3)
+        return np.asarray(self.settings.nominal_deltas[self.last_action], np.float64)
+
+    def _decide_goal(self) -> None:
+        s = self.settings
+        view = mapping.global_input(self.global_map, self.visited, self.pose, self.layout, s.global_map_size)
+        logits, _ = self.global_policy(view.transpose(2, 0, 1)[None])
+        index = int(self.rng.choice(logits.shape[-1], p=softmax(logits[0])))
+        self.goal_cell = mapping.goal_cell_of(index, s.map_size, s.goal_grid)
+
+    def act(self, inp: PreparedInput, odom_delta: np.ndarray | None = None) -> StepOutput:
+        """One agent step. odom_delta: body-frame motion since the last frame; None uses `commanded_delta`."""
+        s = self.settings
+        times: dict[str, float] = {}
+        clock = time.perf_counter()
+
+        def lap(name):
+            nonlocal clock
+            now = time.perf_counter()
+            times[name] = now - clock
+            clock = now
+
+        new_goal = self.t % s.local_steps == 0
+        if new_goal:
+            self._decide_goal()
+        lap("global")
+        ego = np.ascontiguousarray(self.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0))
+        lap("mapper")
+        delta = self.commanded_delta() if odom_delta is None else np.asarray(odom_delta, np.float64)
+        if self.t > 0:
+            pose = mapping.compose(self.pose, delta)
+            if s.register_pose == "estimated":
+                warped = mapping.warp_ego_by_delta(self.prev_ego, delta, self.layout)
+                nchw = lambda x: x.transpose(2, 0, 1)[None]  # noqa: E731
+                correction = self.pose_net(nchw(ego), nchw(warped))[0][0]
+                pose = mapping.compose(pose, correction)
+            self.pose = pose
+        lap("pose")
+        mapping.register(self.global_map, ego, self.pose, self.layout, s.register_mode)
+        mapping.mark_visited(self.visited, self.pose, self.layout)
+        self.prev_ego = ego
+        lap("register")
+        plan = plan_short_term_goal(self.global_map, self.pose, self.goal_cell, s.res, s.robot_radius, s.step_m,
+                                    s.planner_downsample)
+        rho, phi = mapping.goal_polar(self.pose, plan.stg_xy)
+        lap("plan")
+        logits, value, h = self.local_policy(inp.lp_rgb, np.float32([rho]), np.float32([phi]),
+                                             np.int32([self.t]), self.h)
+        logits = logits[0].astype(np.float64)
+        if not s.allow_stop:
+            logits[s.actions["STOP"]] = -1e9
+        probs = softmax(logits)
+        action = int(self.rng.choice(len(probs), p=probs))
+        lap("local")
+        cell = tuple(int(c) for c in np.clip(self.layout.cell_index(self.pose[:2]), 0, s.map_size - 1))
+        out = StepOutput(action=action, probs=probs.astype(np.float32), value=float(value[0]), t=self.t,
+                         pose=self.pose.copy(), cell=cell, ego=ego, goal_cell=self.goal_cell, new_goal=new_goal,
+                         plan=plan, rho=rho, phi=phi, timings=times)
+        self.h = h
+        self.t += 1
+        self.last_action = action
+        return out
+
+    def step(self, rgb: np.ndarray, odom_delta: np.ndarray | None = None) -> StepOutput:
+        return self.act(self.prepare(rgb), odom_delta)
+
+    def explored_cells(self) -> int:
+        return int((self.global_map[..., 1] > 0.5).sum())

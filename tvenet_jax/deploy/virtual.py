@@ -1,0 +1,107 @@
+"""A virtual Jetbot: the camera and motor interfaces of `hardware`, driven by the MuJoCo/JAX simulation.
+
+One `JetbotEnv` episode in a scene file: `motors.execute(action)` runs the jitted single-env `step` (a motor
+command is one discrete action), `camera.read()` returns the rendered RGB of the current pose. The simulator
+(jax, mujoco) is imported when a `VirtualJetbot` is built, never at module import.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tvenet_jax.deploy.mapping import relative
+
+
+class VirtualCamera:
+    def __init__(self, bot: VirtualJetbot):
+        self.bot = bot
+
+    def read(self, timeout_s: float = 1.0) -> np.ndarray | None:
+        del timeout_s  # a rendered frame is always there
+        return self.bot.frame()
+
+    def close(self) -> None:
+        pass
+
+
+class VirtualMotors:
+    """Executes actions in the simulation; counts stop() calls (the simulated robot never coasts)."""
+
+    def __init__(self, bot: VirtualJetbot):
+        self.bot = bot
+        self.stops = 0
+        self.actions: list[int] = []
+
+    def execute(self, action: int) -> None:
+        self.actions.append(int(action))
+        self.bot.apply(int(action))
+
+    def stop(self) -> None:
+        self.stops += 1
+
+    def close(self) -> None:
+        self.stop()
+
+
+class VirtualJetbot:
+    """A simulated Jetbot in `scene` (MJCF path).
+
+    sim: the EnvConfig as a dict (`manifest.json["sim"]`, so images and camera match the exported networks);
+    None uses `EnvConfig()` with `image_size`. noise_scale scales the LoCoBot actuation/odometry noise; seed picks
+    the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn.
+    """
+
+    def __init__(self, scene: str | Path, sim: dict | None = None, seed: int = 0, noise_scale: float = 1.0,
+                 start_pose=None, image_size: int | None = None):
+        import dataclasses
+
+        import jax
+
+        from tvenet_jax.sim import actuation, spawn
+        from tvenet_jax.sim.batch import make_params
+        from tvenet_jax.sim.env import EnvConfig, JetbotEnv
+        from tvenet_jax.sim.scene_loader import load_scene
+        from tvenet_jax.training.config import from_dict
+
+        path = Path(scene)
+        if not path.is_file():
+            raise FileNotFoundError(f"--scene {path}: file not found; pass an MJCF scene (e.g. "
+                                    "scenes/examples/studio.xml or one written by `python -m scenes.generate`)")
+        cfg = from_dict(EnvConfig, sim, "manifest.json[sim]") if sim else EnvConfig()
+        if image_size:
+            cfg = dataclasses.replace(cfg, image_size=int(image_size))
+        self.cfg = cfg
+        self.env = JetbotEnv(cfg)
+        loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)
+        self.params = make_params(loaded, cfg, noise=actuation.locobot_noise(noise_scale), seed=seed)
+        self._jax = jax
+        self._step = jax.jit(self.env.step)
+        key = jax.random.key(seed)
+        if start_pose is None:
+            self.state = jax.jit(self.env.reset)(self.params, key)
+        else:
+            spawn.check_pose(loaded, start_pose, cfg.robot.radius)
+            k_app, k_ep = jax.random.split(key)
+            appearance = self.env.sample_appearance(self.params, k_app)
+            self.state = jax.jit(self.env.reset_to)(self.params, k_ep, np.asarray(start_pose, np.float32),
+                                                     appearance)
+        self.start_pose = np.asarray(self.state.pose, np.float64)
+        self.collisions = 0
+        self.camera = VirtualCamera(self)
+        self.motors = VirtualMotors(self)
+
+    def frame(self) -> np.ndarray:
+        return np.asarray(self.state.obs.rgb)
+
+    def apply(self, action: int) -> None:
+        self.state = self._step(self.params, self.state, np.int32(action))
+        self.collisions += int(bool(self.state.collided))
+
+    def world_pose(self) -> np.ndarray:
+        return np.asarray(self.state.pose, np.float64)
+
+    def true_pose(self) -> np.ndarray:
+        """True pose in the runtime's map frame (start at the origin, yaw 0)."""
+        return relative(self.start_pose, self.world_pose())

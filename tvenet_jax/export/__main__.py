@@ -1,0 +1,221 @@
+"""Export a trained agent for the robot: `python -m tvenet_jax.export --checkpoint DIR --out DIR [--frames N]`.
+
+Loads the checkpoint's networks (`load_variables`), exports the ones the agent uses (the configured mapper,
+pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `<name>.onnx`), traces each torch
+mirror to TorchScript (`<name>.ts`, what `tvenet_jax.deploy` runs without jax), and checks every back-end
+against Flax on random inputs and on inputs built from frames the JAX renderer draws in a scene (env resets at
+random spawn points; the pose/global-policy inputs come from the mapper's predictions on those frames).
+`manifest.json` gains the runtime's agent settings (`agent`), the simulator config (`sim`, for the virtual
+Jetbot), the TorchScript files and their parity. Exit status 1 (with the reason) if any output differs from
+Flax by more than `--tol` (1e-4), or if the checkpoint cannot be read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from tvenet_jax.deploy.settings import AgentSettings
+
+# Without an explicit scene the parity frames come from the checkpoint's own generated validation scene 0.
+PARITY_SPLIT = "val"
+
+
+class ExportError(RuntimeError):
+    pass
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m tvenet_jax.export", description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True, help="training workdir or its checkpoints/ folder")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    p.add_argument("--frames", type=int, default=4, help="rendered frames for the parity check (default 4)")
+    p.add_argument("--scene", default=None, help="MJCF scene for the frames (default: a generated one)")
+    p.add_argument("--step", type=int, default=None, help="checkpoint step (default: latest)")
+    p.add_argument("--tol", type=float, default=None, help="max abs error allowed (default 1e-4)")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    if args.frames < 1:
+        p.error(f"--frames {args.frames}: need at least 1 frame")
+    return args
+
+
+def _load(checkpoint: Path, step: int | None):
+    from tvenet_jax.training.checkpoint import load_variables
+    from tvenet_jax.training.config import ConfigError
+
+    if not checkpoint.is_dir():
+        raise ExportError(f"--checkpoint {checkpoint}: folder not found; pass a training workdir "
+                          "(python -m train.run --workdir DIR) or its checkpoints/ folder")
+    try:
+        cfg, variables = load_variables(checkpoint, step)
+    except (ConfigError, FileNotFoundError) as e:
+        raise ExportError(f"--checkpoint {checkpoint}: {e}") from e
+    except Exception as e:  # orbax: arrays that do not fit the config's architecture, or a damaged folder
+        raise ExportError(f"--checkpoint {checkpoint}: the saved networks do not match the architecture in its "
+                          f"config.json ({type(e).__name__}: {str(e).splitlines()[0][:300]}); export the "
+                          "checkpoint with the config.json it was trained with") from e
+    kind = cfg.nets.mapper.kind
+    missing = sorted({"mapper", "pose", "global_policy", "local_policy"} - set(variables))
+    if missing:
+        raise ExportError(f"--checkpoint {checkpoint}: variables lack networks {missing}")
+    return cfg, {kind: variables["mapper"], "pose": variables["pose"],
+                 "global_policy": variables["global_policy"], "local_policy": variables["local_policy"]}
+
+
+def _checkpoint_step(checkpoint: Path, step: int | None) -> int | None:
+    if step is not None:
+        return step
+    d = checkpoint / "checkpoints" if (checkpoint / "checkpoints").is_dir() else checkpoint
+    steps = [int(p.name) for p in d.iterdir() if p.is_dir() and p.name.isdigit()]
+    return max(steps) if steps else None
+
+
+def render_frames(cfg, count: int, scene: str | None, cache_dir: Path, seed: int) -> tuple[np.ndarray, str]:
+    """uint8[count, S, S, 3] RGB frames of the JAX renderer at random spawn points of a scene, and its path."""
+    import jax
+
+    from tvenet_jax.sim.batch import make_params
+    from tvenet_jax.sim.env import JetbotEnv
+    from tvenet_jax.sim.scene_loader import load_scene
+
+    if scene is None:
+        from tvenet_jax.training.scene_set import ensure_scenes
+
+        path = ensure_scenes(cfg.scenes, PARITY_SPLIT, 1, cache_dir, cfg.env.max_geoms)[0]
+    else:
+        path = Path(scene)
+        if not path.is_file():
+            raise ExportError(f"--scene {path}: file not found")
+    env = JetbotEnv(cfg.env)
+    params = make_params(load_scene(path, capacity=cfg.env.max_geoms, robot=cfg.env.robot), cfg.env, seed=seed)
+    reset = jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))
+    states = reset(params, jax.random.split(jax.random.key(seed), count))
+    return np.asarray(states.obs.rgb), str(path)
+
+
+def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
+    """Flax-layout inputs per network derived from rendered frames: the mapper sees the frames; the pose
+    estimator the mapper's ego maps with the previous frame's map warped by a FORWARD step; the global policy
+    the view of a map holding one registered ego map; the local policy the frames with random goals, steps
+    and GRU states."""
+    import cv2
+    import jax
+
+    from tvenet_jax.deploy import mapping
+    from tvenet_jax.networks.factory import make_network
+
+    rng = np.random.default_rng(seed)
+    s = AgentSettings.from_train_config(cfg)
+    kind = cfg.nets.mapper.kind
+    rgb = frames.astype(np.float32) / 255.0
+    mapper = make_network(kind, cfg.nets)
+    ego = np.asarray(jax.jit(mapper.apply)(nets_vars[kind], rgb).probs)
+    layout = mapping.MapLayout(s.map_size, s.ego_size, s.res)
+    step = np.array([s.forward_m, 0.0, 0.0])
+    prev = np.stack([mapping.warp_ego_by_delta(e, step, layout) for e in np.roll(ego, 1, axis=0)])
+    views = []
+    for k, e in enumerate(ego):
+        gmap = np.zeros((s.map_size, s.map_size, 2), np.float32)
+        visited = np.zeros((s.map_size, s.map_size), np.float32)
+        pose = np.array([0.0, 0.0, 2 * np.pi * k / len(ego)])
+        mapping.register(gmap, e, pose, layout, s.register_mode)
+        mapping.mark_visited(visited, pose, layout)
+        views.append(mapping.global_input(gmap, visited, pose, layout, s.global_map_size))
+    n = len(frames)
+    lp_rgb = rgb if s.lp_image_size == s.image_size else np.stack(
+        [cv2.resize(f, (s.lp_image_size, s.lp_image_size), interpolation=cv2.INTER_AREA) for f in rgb])
+    lp = (lp_rgb, rng.uniform(0.05, 3.0, n).astype(np.float32), rng.uniform(-np.pi, np.pi, n).astype(np.float32),
+          rng.integers(0, 1000, n).astype(np.int32),
+          np.clip(rng.normal(0, 0.5, (n, s.lp_hidden)), -1, 1).astype(np.float32))
+    return {kind: (rgb,), "pose": (ego, prev), "global_policy": (np.stack(views),), "local_policy": lp}
+
+
+def export_torchscript(cfg, nets_vars: dict, examples: dict, out: Path, tol: float, seed: int) -> dict:
+    """Trace each torch mirror (batch 1) to `<name>.ts` and check it against Flax. Returns {name: report}."""
+    import jax
+    import torch
+
+    from tvenet_jax.deploy.engines import TORCHSCRIPT_SUFFIX, save_torchscript
+    from tvenet_jax.export.convert import load_torch
+    from tvenet_jax.export.onnx_export import check_parity, to_export_layout
+    from tvenet_jax.networks.factory import make_network
+
+    reports = {}
+    for i, (name, variables) in enumerate(nets_vars.items()):
+        net = make_network(name, cfg.nets)
+        first = [a[:1] for a in examples[name]]
+        trace_in = [torch.from_numpy(a) for a in to_export_layout(net.inputs, first)]
+        path = save_torchscript(load_torch(name, variables, cfg.nets), trace_in, out / f"{name}{TORCHSCRIPT_SUFFIX}")
+        scripted = torch.jit.load(str(path))
+        apply_fn = jax.jit(net.apply)
+        rand = net.example_inputs(jax.random.key(seed + 1000 + i), 1)
+        reports[name] = {
+            "file": path.name,
+            "random": check_parity(net, variables, rand, scripted, None, tol, apply_fn),
+            "examples": check_parity(net, variables, first, scripted, None, tol, apply_fn),
+        }
+    return reports
+
+
+def _summary(manifest: dict) -> str:
+    lines = [f"{'network':<14} {'random':>10} {'frames':>10} {'torchscript':>12}   (max abs error vs Flax)"]
+    for name, e in manifest["networks"].items():
+        p, ts = e["parity"], e["parity"].get("torchscript", {})
+        worst_ts = max(ts.get("random", {}).get("max_abs_err", 0.0), ts.get("examples", {}).get("max_abs_err", 0.0))
+        lines.append(f"{name:<14} {p['random']['max_abs_err']:>10.2e} {p.get('examples', {}).get('max_abs_err', 0):>10.2e} "
+                     f"{worst_ts:>12.2e}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from tvenet_jax.export.bundle import export_all
+    from tvenet_jax.export.onnx_export import PARITY_TOL
+
+    tol = PARITY_TOL if args.tol is None else args.tol
+    checkpoint, out = Path(args.checkpoint), Path(args.out)
+    cfg, nets_vars = _load(checkpoint, args.step)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"export: {checkpoint} ({', '.join(nets_vars)}) -> {out}", flush=True)
+    frames, scene = render_frames(cfg, args.frames, args.scene, out / "parity_scene", args.seed)
+    examples = example_inputs(cfg, nets_vars, frames, args.seed)
+    try:
+        export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed)
+    except RuntimeError as e:
+        raise ExportError(f"parity check failed: {e}") from e
+    ts = export_torchscript(cfg, nets_vars, examples, out, tol, args.seed)
+    manifest = json.loads((out / "manifest.json").read_text())
+    for name, rep in ts.items():
+        entry = manifest["networks"][name]
+        entry["files"]["torchscript"] = rep.pop("file")
+        entry["parity"]["torchscript"] = rep
+    manifest["agent"] = AgentSettings.from_train_config(cfg).to_dict()
+    manifest["sim"] = dataclasses.asdict(cfg.env)
+    manifest["checkpoint"] = {"path": str(checkpoint.absolute()), "step": _checkpoint_step(checkpoint, args.step)}
+    manifest["parity_frames"] = {"scene": scene, "count": int(len(frames)), "seed": args.seed}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    print(_summary(manifest))
+    bad = {n: {k: r["max_abs_err"] for k, r in rep.items() if not r["ok"]} for n, rep in ts.items()}
+    bad = {n: v for n, v in bad.items() if v}
+    if bad:
+        raise ExportError(f"parity check failed: TorchScript above {tol} for {bad}; see {out / 'manifest.json'}")
+    print(f"export: ok, all outputs within {tol:g} of Flax; run it with `python -m tvenet_jax.deploy --export {out}`")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    try:
+        return run(args)
+    except ExportError as e:
+        print(f"export: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
