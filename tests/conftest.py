@@ -4,12 +4,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from pathlib import Path  # noqa: E402
 
-import jax  # noqa: E402
 import pytest  # noqa: E402
-
-# Tests run many small programs once: compile time dominates, so trade run-time speed for compile speed (as the
-# Flax examples' tests do).
-jax.config.update("jax_disable_most_optimizations", True)
 
 DATA = Path(__file__).parent / "data"
 

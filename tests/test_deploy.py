@@ -25,12 +25,23 @@ def tiny_train_config():
 
     cfg, v, s = tiny_config(), 24, 64
     n = cfg.nets
-    mapper = dataclasses.replace(n.mapper, tfpm=dataclasses.replace(n.mapper.tfpm, map_size=v, image_size=s),
-                                 resnet18=dataclasses.replace(n.mapper.resnet18, map_size=v, image_size=s))
-    nets = dataclasses.replace(n, mapper=mapper, pose=dataclasses.replace(n.pose, map_size=v),
-                               local_policy=dataclasses.replace(n.local_policy, image_size=s))
-    return dataclasses.replace(cfg, nets=nets, maps=dataclasses.replace(cfg.maps, ego_size=v),
-                               env=dataclasses.replace(cfg.env, image_size=s)).validate()
+    mapper = dataclasses.replace(
+        n.mapper,
+        tfpm=dataclasses.replace(n.mapper.tfpm, map_size=v, image_size=s),
+        resnet18=dataclasses.replace(n.mapper.resnet18, map_size=v, image_size=s),
+    )
+    nets = dataclasses.replace(
+        n,
+        mapper=mapper,
+        pose=dataclasses.replace(n.pose, map_size=v),
+        local_policy=dataclasses.replace(n.local_policy, image_size=s),
+    )
+    return dataclasses.replace(
+        cfg,
+        nets=nets,
+        maps=dataclasses.replace(cfg.maps, ego_size=v),
+        env=dataclasses.replace(cfg.env, image_size=s),
+    ).validate()
 
 
 @pytest.fixture(scope="module")
@@ -58,12 +69,14 @@ def agent(tiny_export):
 
 
 def test_runtime_modules_import_without_jax():
-    code = ("import sys\n"
-            "import tvenet_jax.deploy.runtime, tvenet_jax.deploy.hardware, tvenet_jax.deploy.loop\n"
-            "import tvenet_jax.deploy.virtual, tvenet_jax.deploy.record, tvenet_jax.deploy.__main__\n"
-            "bad = sorted(m for m in ('jax', 'flax', 'mujoco', 'orbax') if m in sys.modules)\n"
-            "assert not bad, bad\n"
-            "assert 'torch' in sys.modules and 'cv2' in sys.modules\n")
+    code = (
+        "import sys\n"
+        "import tvenet_jax.deploy.runtime, tvenet_jax.deploy.hardware, tvenet_jax.deploy.loop\n"
+        "import tvenet_jax.deploy.virtual, tvenet_jax.deploy.record, tvenet_jax.deploy.__main__\n"
+        "bad = sorted(m for m in ('jax', 'flax', 'mujoco', 'orbax') if m in sys.modules)\n"
+        "assert not bad, bad\n"
+        "assert 'torch' in sys.modules and 'cv2' in sys.modules\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
 
@@ -107,13 +120,23 @@ def test_numpy_poses_and_global_view_match_jax():
     q = mapping.compose(p, d)
     np.testing.assert_allclose(mapping.relative(p, q), d, atol=1e-12)
     m = 96
-    acfg = tvenet.AgentConfig(maps=base.MapConfig(map_size=m, ego_size=16), nets=NetworksConfig.tiny())  # G=32, k=3
-    gm = (rng.uniform(size=(m, m, 2)) > 0.4).astype(np.float32) * rng.uniform(size=(m, m, 2)).astype(np.float32)
+    acfg = tvenet.AgentConfig(
+        maps=base.MapConfig(map_size=m, ego_size=16), nets=NetworksConfig.tiny()
+    )  # G=32, k=3
+    gm = (rng.uniform(size=(m, m, 2)) > 0.4).astype(np.float32) * rng.uniform(size=(m, m, 2)).astype(
+        np.float32
+    )
     visited = (rng.uniform(size=(m, m)) > 0.98).astype(np.float32)
-    ms = base.MapState(global_map=jnp.asarray(gm), visited=jnp.asarray(visited), pose=jnp.asarray(p, jnp.float32),
-                       seen_gt=jnp.zeros((m, m), bool))
+    ms = base.MapState(
+        global_map=jnp.asarray(gm),
+        visited=jnp.asarray(visited),
+        pose=jnp.asarray(p, jnp.float32),
+        seen_gt=jnp.zeros((m, m), bool),
+    )
     got = mapping.global_input(gm, visited, p, mapping.MapLayout(m, 16), 32)
-    np.testing.assert_allclose(got, np.asarray(jax.jit(lambda x: tvenet.global_input(acfg, x))(ms)), atol=1e-6)
+    np.testing.assert_allclose(
+        got, np.asarray(jax.jit(lambda x: tvenet.global_input(acfg, x))(ms)), atol=1e-6
+    )
     assert got[..., 2].sum() == 1.0
     grid = acfg.nets.global_policy.grid
     ref = np.asarray(jax.jit(jax.vmap(lambda k: tvenet.goal_cell_of(acfg, k)))(jnp.arange(grid * grid)))
@@ -163,10 +186,27 @@ def test_astar_matches_the_jax_distance_field(downsample):
 
 
 def _settings(**kw):
-    base = dict(mapper="tfpm", image_size=32, lp_image_size=32, map_size=64, ego_size=16, res=0.05,
-                register_mode="max", global_map_size=32, goal_grid=4, local_steps=5, planner_downsample=2,
-                step_m=0.5, robot_radius=0.12, register_pose="odometry", allow_stop=False, lp_hidden=8,
-                cam_height=0.21, cam_forward=0.05, hfov_deg=90.0)
+    base = dict(
+        mapper="tfpm",
+        image_size=32,
+        lp_image_size=32,
+        map_size=64,
+        ego_size=16,
+        res=0.05,
+        register_mode="max",
+        global_map_size=32,
+        goal_grid=4,
+        local_steps=5,
+        planner_downsample=2,
+        step_m=0.5,
+        robot_radius=0.12,
+        register_pose="odometry",
+        allow_stop=False,
+        lp_hidden=8,
+        cam_height=0.21,
+        cam_forward=0.05,
+        hfov_deg=90.0,
+    )
     return AgentSettings(**{**base, **kw})
 
 
@@ -284,7 +324,6 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
     from scenes.config import GenConfig
     from scenes.generate import sample_spec, scene_seed
     from scenes.mjcf import write_scene
-
     from tvenet_jax.deploy.record import Recorder
     from tvenet_jax.deploy.virtual import VirtualJetbot
 

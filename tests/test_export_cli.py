@@ -1,5 +1,5 @@
-"""`python -m tvenet_jax.export`: a checkpoint becomes .pt / .onnx / .ts files with Flax parity, and the runtime
-loads them; bad folders and architecture mismatches are clear errors."""
+"""`python -m tvenet_jax.export`: a checkpoint becomes .pt / .onnx / .ts files with Flax parity, and the
+runtime loads them; bad folders and architecture mismatches are clear errors."""
 
 import json
 import shutil
@@ -67,8 +67,11 @@ def test_export_writes_files_settings_and_parity(checkpoint, exported):
         assert set(entry["files"]) == {"state_dict", "onnx", "torchscript"}
         for check in ("random", "examples"):
             assert entry["parity"][check]["ok"] and entry["parity"][check]["max_abs_err"] <= 1e-4
-            assert entry["parity"]["torchscript"][check]["max_abs_err"] <= 1e-4
             assert {"torch", "onnx"} <= set(entry["parity"][check])
+            assert entry["parity"]["torchscript"]["vs_torch"][check] <= 1e-5  # tracing is exact
+        assert (
+            entry["parity"]["torchscript"]["ok"] and entry["parity"]["torchscript"]["vs_flax_bound"] <= 1e-4
+        )
         assert entry["parity"]["examples"]["batch"] == 2  # the two rendered frames
     assert AgentSettings.from_dict(manifest["agent"]) == AgentSettings.from_train_config(cfg)
     assert manifest["checkpoint"]["step"] == 7
@@ -86,28 +89,47 @@ def test_runtime_runs_the_export_like_flax(checkpoint, exported):
     cfg, variables, _ = checkpoint
     _, _, out = exported
     agent = Agent(out)
-    from tvenet_jax.export.__main__ import render_frames
-
-    frames, _ = render_frames(cfg, 1, json.loads((out / "manifest.json").read_text())["parity_frames"]["scene"],
-                              out, seed=5)
-    rgb = frames[0]
+    frames = np.load(out / "parity_frames.npz")["rgb"]
+    assert frames.shape == (2, cfg.env.image_size, cfg.env.image_size, 3) and frames.dtype == np.uint8
+    assert frames.std() > 5  # a rendered scene, not a blank image
+    rgb = frames[1]
     inp = agent.prepare(rgb)
     np.testing.assert_array_equal(inp.mapper_rgb, image_tensor(rgb, cfg.env.image_size))
     ego = agent.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0)
-    ref = make_network("tfpm", cfg.nets).apply(variables["mapper"], rgb[None].astype(np.float32) / 255.0).probs[0]
+    ref = jax.jit(make_network("tfpm", cfg.nets).apply)(
+        variables["mapper"], rgb[None].astype(np.float32) / 255.0
+    )
+    ref = ref.probs[0]
     np.testing.assert_allclose(ego, np.asarray(ref), atol=1e-4)
     step = agent.act(inp)
     h_ref = jax.jit(make_network("local_policy", cfg.nets).apply)(
-        variables["local_policy"], rgb[None].astype(np.float32) / 255.0, np.float32([step.rho]),
-        np.float32([step.phi]), np.int32([0]), np.zeros((1, cfg.nets.local_policy.hidden), np.float32))[2]
+        variables["local_policy"],
+        rgb[None].astype(np.float32) / 255.0,
+        np.float32([step.rho]),
+        np.float32([step.phi]),
+        np.int32([0]),
+        np.zeros((1, cfg.nets.local_policy.hidden), np.float32),
+    )[2]
     np.testing.assert_allclose(agent.h, np.asarray(h_ref), atol=1e-4)
     assert step.action != 3 and abs(step.probs.sum() - 1.0) < 1e-5
 
 
 def test_missing_folder_is_a_clear_error(tmp_path):
     missing = tmp_path / "no_such_run"
-    res = subprocess.run([sys.executable, "-m", "tvenet_jax.export", "--checkpoint", str(missing), "--out",
-                          str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tvenet_jax.export",
+            "--checkpoint",
+            str(missing),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 1
     assert str(missing) in res.stderr and "not found" in res.stderr
     assert "Traceback" not in res.stderr
@@ -132,3 +154,15 @@ def test_other_architecture_and_parity_failures_are_errors(checkpoint, tmp_path,
     empty.mkdir()
     assert main(["--checkpoint", str(empty), "--out", str(tmp_path / "o2")]) == 1
     assert "no config.json" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_parity_above_the_tolerance_fails_the_export(checkpoint, tmp_path, capsys):
+    from tvenet_jax.export.__main__ import main
+
+    assert (
+        main(["--checkpoint", str(checkpoint[2]), "--out", str(tmp_path), "--frames", "1", "--tol", "1e-12"])
+        == 1
+    )
+    err = capsys.readouterr().err
+    assert "parity check failed" in err and "1e-12" in err

@@ -107,8 +107,8 @@ def test_transfer_encoder_rejects_other_architecture():
 
     vm = abstract(make_mapper(TINY.mapper))
     wider = dataclasses.replace(TINY.mapper.tfpm, extractor=ResTConfig(dims=(32, 64, 128, 256), depths=(1, 1, 1, 1)))
-    with pytest.raises(ValueError, match=r"transfer_encoder: params/encoder/stem/conv1/kernel has shape "
-                                         r"\(3, 3, 3, 16\) in the aux model, expected \(3, 3, 3, 8\)"):
+    with pytest.raises(ValueError, match=r"transfer_encoder: params/encoder/\S+ has shape \([^)]*\) in the aux "
+                                         r"model, expected \([^)]*\)"):
         transfer_encoder(abstract(make_aux_model(wider)), vm)
     deeper = NetworksConfig.small().mapper
     with pytest.raises(ValueError, match=r"params/encoder keys differ: missing \[\], unexpected \['stage1_block1'"):

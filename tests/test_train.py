@@ -78,7 +78,7 @@ def test_aux_stage_runs_and_transfers_the_encoder(session):
     after_runner = s._aux_stage(runner, s.params_for_epoch(0))
     after = jax.tree_util.tree_leaves(after_runner.variables["mapper"]["params"]["encoder"])
     assert any(not np.array_equal(a, b) for a, b in zip(before, after, strict=True))
-    rows = _rows(s.workdir / "metrics.jsonl")
+    rows = _rows(s.logger.path)
     aux = [r for r in rows if "aux/loss_first" in r][-1]
     assert aux["aux/loss_last"] < aux["aux/loss_first"]
 

@@ -20,7 +20,7 @@ def get_config() -> TrainConfig:
     return TrainConfig(
         seed=0,
         num_envs=4,
-        total_steps=1000,
+        total_steps=600,
         episode_steps=200,
         local_steps=25,
         mapper_every=2,
@@ -35,9 +35,9 @@ def get_config() -> TrainConfig:
         nets=NetworksConfig.small(),
         scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
         planner=PlannerConfig(downsample=4),
-        mapper=MapperTrainConfig(replay_size=2000, batch_size=32, tmf=TMFConfig(start_updates=40, min_updates=5)),
-        aux=AuxTrainConfig(frames=256, steps=150, batch_size=16),
-        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2),
+        mapper=MapperTrainConfig(replay_size=2000, batch_size=32, tmf=TMFConfig(start_updates=24, min_updates=4)),
+        aux=AuxTrainConfig(frames=128, steps=80, batch_size=16),
+        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=2),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
-        eval=EvalConfig(episodes=2, steps=200),
+        eval=EvalConfig(episodes=2, steps=150),
     )

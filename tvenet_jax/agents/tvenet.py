@@ -271,3 +271,23 @@ class TVENetAgent:
             self.cfg, self.nets, self.variables, params, state, ast, k_act, agent_state["prev_true"]
         )
         return action, {"agent": ast, "prev_true": base.to_map_frame(state.pose, params), "maps": ast.maps}
+
+
+def load_agent(checkpoint, env, map_cfg: base.MapConfig, mapper_kind: str) -> TVENetAgent:
+    """The trained agent of a `train.run` workdir (or its checkpoints folder) for evaluation."""
+    from tvenet_jax.training.checkpoint import load_variables
+    from tvenet_jax.training.config import ConfigError
+    from tvenet_jax.training.loop import agent_config
+
+    cfg, variables = load_variables(checkpoint)
+    if cfg.nets.mapper.kind != mapper_kind:
+        raise ConfigError(
+            f"{checkpoint}: checkpoint's mapper is {cfg.nets.mapper.kind!r}, not {mapper_kind!r}; use "
+            f"--agent {'occant' if cfg.nets.mapper.kind == 'resnet18' else 'tvenet'} for it"
+        )
+    if cfg.maps != map_cfg or cfg.env.image_size != env.cfg.image_size:
+        raise ConfigError(
+            f"{checkpoint}: trained with maps={cfg.maps} and image_size={cfg.env.image_size}; evaluate with the same "
+            "sizes (--map-size/--ego-size/--image-size)"
+        )
+    return TVENetAgent(agent_config(cfg), Nets(cfg.nets), variables, name=f"tvenet[{mapper_kind}]")

@@ -1,12 +1,12 @@
 """Robot-runtime latency in the layout of the paper's Table 1: `python -m tvenet_jax.bench.deploy`.
 
 For each network size (`paper`: `NetworksConfig()` with the paper's maps, M = 480, V = 64, G = 240, S = 128;
-`small`: the CPU training default, `NetworksConfig.small()`, M = 192, V = 32, G = 64, S = 64) the torch mirrors
-are built with random weights (latency does not depend on the values), traced to TorchScript (and exported to
-ONNX for `--engines onnx`) into a temporary export folder, and the deploy loop (`tvenet_jax.deploy.loop`) runs
-`--steps` steps on camera frames of a moving synthetic scene with motors that do nothing, recording and writing
-pictures to a temporary folder. Reports the median seconds per column (prepare input, inference, record,
-image write) and the inference stages, with torch limited to `--threads` (2) threads.
+`small`: the CPU training default, `NetworksConfig.small()`, M = 192, V = 32, G = 64, S = 64) the torch
+mirrors are built with random weights (latency does not depend on the values), traced to TorchScript (and
+exported to ONNX for `--engines onnx`) into a temporary export folder, and the deploy loop
+(`tvenet_jax.deploy.loop`) runs `--steps` steps on camera frames of a moving synthetic scene with motors that
+do nothing, recording and writing pictures to a temporary folder. Reports the median seconds per column
+(prepare input, inference, record, image write) and the inference stages, with `--threads` threads.
 """
 
 from __future__ import annotations
@@ -27,8 +27,10 @@ from tvenet_jax.deploy.record import Recorder
 from tvenet_jax.deploy.runtime import Agent
 from tvenet_jax.deploy.settings import AgentSettings
 
-PAPER_RESULTS = {"paper: RTX 3090": {"prepare": 0.0026, "inference": 0.1148, "record": 0.0391, "image_write": 0.2088},
-                 "paper: Jetson Nano": {"prepare": 0.0066, "inference": 1.51, "record": 0.204, "image_write": 2.25}}
+PAPER_RESULTS = {
+    "paper: RTX 3090": {"prepare": 0.0026, "inference": 0.1148, "record": 0.0391, "image_write": 0.2088},
+    "paper: Jetson Nano": {"prepare": 0.0066, "inference": 1.51, "record": 0.204, "image_write": 2.25},
+}
 STAGES = ("global", "mapper", "pose", "register", "plan", "local")
 
 
@@ -53,13 +55,18 @@ def torch_inputs(name: str, settings: AgentSettings) -> tuple[torch.Tensor, ...]
     if name == "global_policy":
         return (torch.rand(1, 4, s.global_map_size, s.global_map_size),)
     if name == "local_policy":
-        return (torch.rand(1, 3, s.lp_image_size, s.lp_image_size), torch.rand(1) * 3, torch.rand(1) * 6 - 3,
-                torch.randint(0, 500, (1,), dtype=torch.int32), torch.zeros(1, s.lp_hidden))
+        return (
+            torch.rand(1, 3, s.lp_image_size, s.lp_image_size),
+            torch.rand(1) * 3,
+            torch.rand(1) * 6 - 3,
+            torch.randint(0, 500, (1,), dtype=torch.int32),
+            torch.zeros(1, s.lp_hidden),
+        )
     raise ValueError(f"unknown network {name!r}")
 
 
 def random_modules(cfg, seed: int = 0) -> dict[str, torch.nn.Module]:
-    """The agent's torch mirrors (the configured mapper, pose, global and local policy), torch's random init."""
+    """The agent's torch mirrors (configured mapper, pose, global and local policy), torch's random init."""
     from tvenet_jax.export.convert import build_torch
 
     torch.manual_seed(seed)
@@ -67,14 +74,24 @@ def random_modules(cfg, seed: int = 0) -> dict[str, torch.nn.Module]:
     return {n: build_torch(n, cfg.nets).eval() for n in names}
 
 
-def write_export(modules: dict[str, torch.nn.Module], settings: AgentSettings, out_dir: str | Path,
-                 sim: dict | None = None, onnx: bool = False) -> Path:
+def write_export(
+    modules: dict[str, torch.nn.Module],
+    settings: AgentSettings,
+    out_dir: str | Path,
+    sim: dict | None = None,
+    onnx: bool = False,
+) -> Path:
     """An export folder the runtime can load (TorchScript, optionally ONNX, manifest with agent settings)."""
     from tvenet_jax.export.onnx_export import export_onnx
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    manifest = {"format": "tvenet_jax-export-1", "networks": {}, "agent": settings.to_dict(), "random_weights": True}
+    manifest = {
+        "format": "tvenet_jax-export-1",
+        "networks": {},
+        "agent": settings.to_dict(),
+        "random_weights": True,
+    }
     if sim is not None:
         manifest["sim"] = sim
     for name, module in modules.items():
@@ -84,8 +101,13 @@ def write_export(modules: dict[str, torch.nn.Module], settings: AgentSettings, o
             with torch.no_grad():
                 outs = module(*ex)
             n_out = len(outs) if isinstance(outs, tuple) else 1
-            export_onnx(module, ex, out / f"{name}.onnx", [f"in{i}" for i in range(len(ex))],
-                        [f"out{i}" for i in range(n_out)])
+            export_onnx(
+                module,
+                ex,
+                out / f"{name}.onnx",
+                [f"in{i}" for i in range(len(ex))],
+                [f"out{i}" for i in range(n_out)],
+            )
             files["onnx"] = f"{name}.onnx"
         manifest["networks"][name] = {"files": files}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
@@ -105,7 +127,7 @@ class SyntheticCamera:
         del timeout_s
         off = self.k % self.size
         self.k += 3
-        return np.ascontiguousarray(self.base[:self.size, off:off + self.size])
+        return np.ascontiguousarray(self.base[: self.size, off : off + self.size])
 
     def close(self) -> None:
         pass
@@ -127,10 +149,14 @@ def bench(size: str, engine: str, steps: int, threads: int, seed: int = 0) -> di
     cfg = train_config(size)
     settings = AgentSettings.from_train_config(cfg)
     with tempfile.TemporaryDirectory(prefix="tvenet_bench_") as tmp:
-        export = write_export(random_modules(cfg, seed), settings, Path(tmp) / "export", onnx=(engine == "onnx"))
+        export = write_export(
+            random_modules(cfg, seed), settings, Path(tmp) / "export", onnx=(engine == "onnx")
+        )
         agent = Agent(export, engine=engine, seed=seed, num_threads=threads)
         cam = SyntheticCamera(settings.image_size, seed)
-        warm = run_loop(agent, cam, NullMotors(), 3, None, log=None)  # TorchScript profiling runs, allocations
+        warm = run_loop(
+            agent, cam, NullMotors(), 3, None, log=None
+        )  # TorchScript profiling runs, allocations
         agent.reset()
         recorder = Recorder(Path(tmp) / "run")
         t0 = time.perf_counter()
@@ -148,7 +174,9 @@ def bench(size: str, engine: str, steps: int, threads: int, seed: int = 0) -> di
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tvenet_jax.bench.deploy", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m tvenet_jax.bench.deploy", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("--sizes", default="paper,small")
     p.add_argument("--engines", default="torchscript")
     p.add_argument("--steps", type=int, default=30)
@@ -163,8 +191,10 @@ def main(argv: list[str] | None = None) -> int:
             name = f"{size} ({engine}, {args.threads} threads)"
             rows[name], stages[name] = med, {k: med[f"stage.{k}"] for k in STAGES}
             print(f"{name}: done, inference median {med['inference'] * 1e3:.1f} ms", flush=True)
-    print(f"\nCPU: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
-          f"{args.steps} steps (median; the local policy's GRU and the global goal every local_steps included)\n")
+    print(
+        f"\nCPU: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
+        f"{args.steps} steps (median; the global goal every local_steps steps included)\n"
+    )
     print(format_table({**rows, **PAPER_RESULTS}))
     print("\nInference stages (ms, median):\n")
     print("| setup | " + " | ".join(STAGES) + " |")

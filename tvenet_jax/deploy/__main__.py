@@ -1,12 +1,13 @@
 """Run an exported agent on the Jetbot or on the virtual one.
 
-    python -m tvenet_jax.deploy --backend virtual --scene scenes/examples/studio.xml --export DIR --steps 50 --out RUN
+    python -m tvenet_jax.deploy --backend virtual --scene scenes/examples/studio.xml --export DIR --steps 50 \
+        --out RUN
     python -m tvenet_jax.deploy --backend jetbot --export DIR --steps 500 --out RUN [--camera csi]
 
-Prints one line per step (action, its distribution, the pose estimate, and the prepare / inference / record /
-image-write times of the paper's Table 1) and the medians at the end; with --out writes the trajectory, the maps
-and picture panels (see `tvenet_jax.deploy.record`). Exit status 0 when all steps ran, 2 when the safety path
-stopped the run (camera lost, motion timeout).
+Prints one line per step (action, its distribution, the pose estimate, and the prepare / inference / record
+/ image-write times of the paper's Table 1) and the medians at the end; with --out writes the trajectory, the
+maps and picture panels (see `tvenet_jax.deploy.record`). Exit status 0 when all steps ran, 2 when the safety
+path stopped the run (camera lost, motion timeout).
 """
 
 from __future__ import annotations
@@ -36,8 +37,12 @@ def _parse(argv):
     p.add_argument("--motion-timeout", type=float, default=3.0, help="seconds one motion may take (watchdog)")
     cal = MotionCalibration()
     for name in ("forward_speed", "forward_s", "turn_speed", "turn_s", "left_trim", "right_trim", "settle_s"):
-        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(cal, name),
-                       help=f"jetbot motion calibration (default {getattr(cal, name)})")
+        p.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=float,
+            default=getattr(cal, name),
+            help=f"jetbot motion calibration (default {getattr(cal, name)})",
+        )
     args = p.parse_args(argv)
     if args.backend == "virtual" and not args.scene:
         p.error("--backend virtual needs --scene FILE.xml")
@@ -50,12 +55,33 @@ def _devices(args, agent: Agent):
     if args.backend == "virtual":
         from tvenet_jax.deploy.virtual import VirtualJetbot
 
-        bot = VirtualJetbot(args.scene, agent.manifest.get("sim"), seed=args.seed, noise_scale=args.noise_scale,
-                            image_size=agent.settings.image_size)
+        bot = VirtualJetbot(
+            args.scene,
+            agent.manifest.get("sim"),
+            seed=args.seed,
+            noise_scale=args.noise_scale,
+            image_size=agent.settings.image_size,
+        )
         return bot.camera, bot.motors, bot
-    source = csi_pipeline() if args.camera == "csi" else (int(args.camera) if args.camera.isdigit() else args.camera)
-    cal = MotionCalibration(**{k: getattr(args, k) for k in ("forward_speed", "forward_s", "turn_speed", "turn_s",
-                                                                "left_trim", "right_trim", "settle_s")})
+    source = (
+        csi_pipeline()
+        if args.camera == "csi"
+        else (int(args.camera) if args.camera.isdigit() else args.camera)
+    )
+    cal = MotionCalibration(
+        **{
+            k: getattr(args, k)
+            for k in (
+                "forward_speed",
+                "forward_s",
+                "turn_speed",
+                "turn_s",
+                "left_trim",
+                "right_trim",
+                "settle_s",
+            )
+        }
+    )
     motors = JetbotMotors(cal)
     try:
         camera = CameraSource(source)
@@ -75,14 +101,20 @@ def main(argv: list[str] | None = None) -> int:
     camera, motors, bot = _devices(args, agent)
     recorder = Recorder(args.out) if args.out else None
     try:
-        result = run_loop(agent, camera, motors, args.steps, recorder, args.frame_timeout, args.motion_timeout)
+        result = run_loop(
+            agent, camera, motors, args.steps, recorder, args.frame_timeout, args.motion_timeout
+        )
     finally:
         camera.close()
         motors.close()
         if recorder is not None:
             recorder.close()
-    print(format_table({f"{args.backend} ({args.engine})": result.medians()},
-                       f"Time per step (s), median over {max(result.steps - 1, 1)} steps"))
+    print(
+        format_table(
+            {f"{args.backend} ({args.engine})": result.medians()},
+            f"Time per step (s), median over {max(result.steps - 1, 1)} steps",
+        )
+    )
     summary = f"deploy: {result.steps} steps, {result.reason}; explored {agent.explored_cells()} cells"
     if bot is not None:
         tp = bot.true_pose()

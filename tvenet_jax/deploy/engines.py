@@ -48,42 +48,59 @@ class OnnxEngine:
         try:
             import onnxruntime as ort
         except ImportError as e:
-            raise ImportError("engine 'onnx' needs onnxruntime (pip install onnxruntime, or onnxruntime-gpu on a "
-                              "Jetson); or use --engine torchscript") from e
+            raise ImportError(
+                "engine 'onnx' needs onnxruntime (pip install onnxruntime, or onnxruntime-gpu on a "
+                "Jetson); or use --engine torchscript"
+            ) from e
         self.path = Path(path)
         opts = ort.SessionOptions()
         opts.log_severity_level = 3
         if num_threads:
             opts.intra_op_num_threads = int(num_threads)
-        self.session = ort.InferenceSession(str(self.path), opts, providers=providers or ["CPUExecutionProvider"])
+        self.session = ort.InferenceSession(
+            str(self.path), opts, providers=providers or ["CPUExecutionProvider"]
+        )
         self.names = [i.name for i in self.session.get_inputs()]
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
-        return self.session.run(None, {n: np.ascontiguousarray(a) for n, a in zip(self.names, inputs, strict=True)})
+        return self.session.run(
+            None, {n: np.ascontiguousarray(a) for n, a in zip(self.names, inputs, strict=True)}
+        )
 
 
 def read_manifest(export_dir: str | Path) -> dict:
     path = Path(export_dir) / "manifest.json"
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no manifest.json; export a checkpoint first with `python -m "
-                                f"tvenet_jax.export --checkpoint DIR --out {export_dir}`")
+        raise FileNotFoundError(
+            f"{path}: no manifest.json; export a checkpoint first with `python -m "
+            f"tvenet_jax.export --checkpoint DIR --out {export_dir}`"
+        )
     return json.loads(path.read_text())
 
 
-def load_engine(export_dir: str | Path, manifest: dict, name: str, kind: str = "torchscript",
-                num_threads: int | None = None):
+def load_engine(
+    export_dir: str | Path,
+    manifest: dict,
+    name: str,
+    kind: str = "torchscript",
+    num_threads: int | None = None,
+):
     """The engine of network `name` of an export folder."""
     if kind not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {kind!r}")
     entry = manifest.get("networks", {}).get(name)
     if entry is None:
-        raise ValueError(f"{Path(export_dir) / 'manifest.json'}: no network {name!r} (has "
-                         f"{sorted(manifest.get('networks', {}))}); re-export the checkpoint")
+        raise ValueError(
+            f"{Path(export_dir) / 'manifest.json'}: no network {name!r} (has "
+            f"{sorted(manifest.get('networks', {}))}); re-export the checkpoint"
+        )
     files = entry.get("files", {})
     key = "torchscript" if kind == "torchscript" else "onnx"
     if key not in files:
-        raise ValueError(f"{Path(export_dir) / 'manifest.json'}: network {name!r} has no {key} file; re-export "
-                         "with `python -m tvenet_jax.export`")
+        raise ValueError(
+            f"{Path(export_dir) / 'manifest.json'}: network {name!r} has no {key} file; re-export "
+            "with `python -m tvenet_jax.export`"
+        )
     path = Path(export_dir) / files[key]
     if not path.is_file():
         raise FileNotFoundError(f"{path}: listed in manifest.json but missing; copy the whole export folder")
@@ -95,7 +112,9 @@ def save_torchscript(module: torch.nn.Module, example_inputs, path: str | Path) 
     path = Path(path)
     module = module.eval()
     with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # deprecation notes and tracer warnings about shape-derived Python ints
+        warnings.simplefilter(
+            "ignore"
+        )  # deprecation notes and tracer warnings about shape-derived Python ints
         traced = torch.jit.trace(module, tuple(example_inputs), check_trace=False)
         torch.jit.save(traced, str(path))
     return path

@@ -23,25 +23,41 @@ class CameraLost(RuntimeError):
     """The camera delivered no frame within the timeout."""
 
 
-def csi_pipeline(sensor_id: int = 0, capture_width: int = 1280, capture_height: int = 720, fps: int = 30,
-                 flip_method: int = 0, width: int = 224, height: int = 224) -> str:
+def csi_pipeline(
+    sensor_id: int = 0,
+    capture_width: int = 1280,
+    capture_height: int = 720,
+    fps: int = 30,
+    flip_method: int = 0,
+    width: int = 224,
+    height: int = 224,
+) -> str:
     """GStreamer pipeline string for the Jetson CSI camera (nvarguscamerasrc), BGR frames into an appsink that
     keeps only the newest frame."""
-    return (f"nvarguscamerasrc sensor-id={sensor_id} ! video/x-raw(memory:NVMM), width={capture_width}, "
-            f"height={capture_height}, framerate={fps}/1, format=NV12 ! nvvidconv flip-method={flip_method} ! "
-            f"video/x-raw, width={width}, height={height}, format=BGRx ! videoconvert ! video/x-raw, format=BGR ! "
-            "appsink drop=true max-buffers=1 sync=false")
+    return (
+        f"nvarguscamerasrc sensor-id={sensor_id} ! video/x-raw(memory:NVMM), width={capture_width}, "
+        f"height={capture_height}, framerate={fps}/1, format=NV12 ! nvvidconv flip-method={flip_method} ! "
+        f"video/x-raw, width={width}, height={height}, format=BGRx ! videoconvert ! "
+        "video/x-raw, format=BGR ! "
+        "appsink drop=true max-buffers=1 sync=false"
+    )
 
 
 class CameraSource:
     """OpenCV capture (device index, file, or a GStreamer pipeline string) read by a background thread.
 
-    The thread keeps only the newest frame, so a step never works on a stale buffered image; `read` waits for
-    a frame newer than the previous one and returns None after `timeout_s` (camera unplugged, pipeline stalled).
+    The thread keeps only the newest frame, so a step never works on a stale buffered image; `read` waits
+    for a frame newer than the previous one and returns None after `timeout_s` (camera unplugged, pipeline
+    stalled).
     """
 
-    def __init__(self, source: int | str = 0, width: int | None = None, height: int | None = None,
-                 capture: Callable[[], object] | None = None):
+    def __init__(
+        self,
+        source: int | str = 0,
+        width: int | None = None,
+        height: int | None = None,
+        capture: Callable[[], object] | None = None,
+    ):
         if capture is not None:
             self.cap = capture()
         elif isinstance(source, str) and "!" in source:
@@ -53,8 +69,10 @@ class CameraSource:
             if height:
                 self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         if not self.cap.isOpened():
-            raise CameraLost(f"camera {source!r} could not be opened; check the device index, or for the CSI camera "
-                             "that OpenCV has GStreamer support (cv2.getBuildInformation()) and use csi_pipeline()")
+            raise CameraLost(
+                f"camera {source!r} could not be opened; check the device index, or for the CSI camera "
+                "that OpenCV has GStreamer support (cv2.getBuildInformation()) and use csi_pipeline()"
+            )
         self._cond = threading.Condition()
         self._frame: np.ndarray | None = None
         self._seq = 0
@@ -93,7 +111,8 @@ class MotionCalibration:
     a duration. Defaults are starting points for a stock Jetbot on a hard floor; calibrate with `rescaled`.
 
     forward_speed, forward_s: both wheels for FORWARD (target 0.25 m); turn_speed, turn_s: opposite wheels for
-    TURN_LEFT / TURN_RIGHT (target 10 deg); left_trim, right_trim multiply the wheel speeds (straighten a drift);
+    TURN_LEFT / TURN_RIGHT (target 10 deg); left_trim, right_trim multiply the wheel speeds (to straighten
+    a drift);
     settle_s: pause after stopping so the camera sees a still scene.
     """
 
@@ -106,7 +125,12 @@ class MotionCalibration:
     settle_s: float = 0.15
 
     def __post_init__(self):
-        for name, high in (("forward_speed", 1.0), ("turn_speed", 1.0), ("left_trim", 2.0), ("right_trim", 2.0)):
+        for name, high in (
+            ("forward_speed", 1.0),
+            ("turn_speed", 1.0),
+            ("left_trim", 2.0),
+            ("right_trim", 2.0),
+        ):
             v = getattr(self, name)
             if not 0.0 < v <= high:
                 raise ValueError(f"MotionCalibration.{name}={v} must be in (0, {high:g}]")
@@ -114,8 +138,13 @@ class MotionCalibration:
             if getattr(self, name) < 0:
                 raise ValueError(f"MotionCalibration.{name}={getattr(self, name)} must be >= 0 seconds")
 
-    def rescaled(self, measured_forward_m: float | None = None, measured_turn_deg: float | None = None,
-                 target_forward_m: float = 0.25, target_turn_deg: float = 10.0) -> MotionCalibration:
+    def rescaled(
+        self,
+        measured_forward_m: float | None = None,
+        measured_turn_deg: float | None = None,
+        target_forward_m: float = 0.25,
+        target_turn_deg: float = 10.0,
+    ) -> MotionCalibration:
         """Durations scaled so that one action moves the target amount, from what one action with these
         settings was measured to do (motion is close to linear in the duration at a fixed speed)."""
         out = self
@@ -141,17 +170,24 @@ class MotionCalibration:
 
 
 class JetbotMotors:
-    """The Jetbot's motors through `jetbot.Robot` (`set_motors(left, right)`, `stop()`), an optional dependency
+    """The Jetbot's motors through `jetbot.Robot` (`set_motors(left, right)`, `stop()`), an optional
+    dependency
     (pass `robot=` to use anything with that interface)."""
 
-    def __init__(self, calibration: MotionCalibration = MotionCalibration(), robot=None,
-                 sleep: Callable[[float], None] = time.sleep):
+    def __init__(
+        self,
+        calibration: MotionCalibration = MotionCalibration(),
+        robot=None,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
         if robot is None:
             try:
                 from jetbot import Robot
             except ImportError as e:
-                raise ImportError("backend 'jetbot' needs the `jetbot` package (github.com/NVIDIA-AI-IOT/jetbot) "
-                                  "on the robot; use --backend virtual elsewhere") from e
+                raise ImportError(
+                    "backend 'jetbot' needs the `jetbot` package (github.com/NVIDIA-AI-IOT/jetbot) "
+                    "on the robot; use --backend virtual elsewhere"
+                ) from e
             robot = Robot()
         self.robot, self.calibration, self.sleep = robot, calibration, sleep
         self.max_motion_s = max(calibration.forward_s, calibration.turn_s)

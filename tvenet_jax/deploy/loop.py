@@ -17,8 +17,12 @@ from tvenet_jax.constants import ACTION_NAMES
 from tvenet_jax.deploy.hardware import CameraLost, SafetyStop
 
 COLUMNS = ("prepare", "inference", "record", "image_write")
-COLUMN_TITLES = {"prepare": "prepare input", "inference": "inference", "record": "record",
-                 "image_write": "image write"}
+COLUMN_TITLES = {
+    "prepare": "prepare input",
+    "inference": "inference",
+    "record": "record",
+    "image_write": "image write",
+}
 
 
 @dataclasses.dataclass
@@ -56,10 +60,13 @@ class RunResult:
 
 
 def format_step(out, tm: StepTimings) -> str:
-    return (f"step {out.t:4d} {ACTION_NAMES[out.action]:<10} p=[{' '.join(f'{p:.2f}' for p in out.probs)}] "
-            f"(x,y,th)=({out.pose[0]:+.2f},{out.pose[1]:+.2f},{out.pose[2]:+.2f}) (m,n)=({out.cell[0]},{out.cell[1]}) "
-            f"| prepare {tm.prepare * 1e3:6.1f} ms  inference {tm.inference * 1e3:7.1f} ms  "
-            f"record {tm.record * 1e3:6.1f} ms  image write {tm.image_write * 1e3:6.1f} ms")
+    return (
+        f"step {out.t:4d} {ACTION_NAMES[out.action]:<10} p=[{' '.join(f'{p:.2f}' for p in out.probs)}] "
+        f"(x,y,th)=({out.pose[0]:+.2f},{out.pose[1]:+.2f},{out.pose[2]:+.2f}) "
+        f"(m,n)=({out.cell[0]},{out.cell[1]}) "
+        f"| prepare {tm.prepare * 1e3:6.1f} ms  inference {tm.inference * 1e3:7.1f} ms  "
+        f"record {tm.record * 1e3:6.1f} ms  image write {tm.image_write * 1e3:6.1f} ms"
+    )
 
 
 def format_table(rows: dict[str, dict[str, float]], title: str = "Time per step (s), median") -> str:
@@ -71,9 +78,18 @@ def format_table(rows: dict[str, dict[str, float]], title: str = "Time per step 
     return "\n".join(lines)
 
 
-def run_loop(agent, camera, motors, steps: int, recorder=None, frame_timeout_s: float = 2.0,
-             motion_timeout_s: float | None = None, log: Callable[[str], None] | None = print,
-             keep_outputs: bool = False, odometry: Callable[[], object] | None = None) -> RunResult:
+def run_loop(
+    agent,
+    camera,
+    motors,
+    steps: int,
+    recorder=None,
+    frame_timeout_s: float = 2.0,
+    motion_timeout_s: float | None = None,
+    log: Callable[[str], None] | None = print,
+    keep_outputs: bool = False,
+    odometry: Callable[[], object] | None = None,
+) -> RunResult:
     """Run `steps` agent steps on `camera` / `motors` (hardware or virtual); returns after a camera loss or a
     motion timeout (`motion_timeout_s`, watchdog) with the reason, motors stopped; re-raises any other
     exception after stopping them.

@@ -60,8 +60,9 @@ class MapLayout:
     def cell_index(self, xy: np.ndarray) -> np.ndarray:
         """Integer cell (i, j) int64[..., 2] containing world points xy[..., 2] (may lie outside the map)."""
         ox, oy = self.origin
-        return np.stack([np.floor((xy[..., 1] - oy) / self.res), np.floor((xy[..., 0] - ox) / self.res)],
-                        axis=-1).astype(np.int64)
+        return np.stack(
+            [np.floor((xy[..., 1] - oy) / self.res), np.floor((xy[..., 0] - ox) / self.res)], axis=-1
+        ).astype(np.int64)
 
     def cell_center(self, ij: np.ndarray) -> np.ndarray:
         """World xy of (integer or continuous) cells (i, j)[..., 2]."""
@@ -72,7 +73,9 @@ class MapLayout:
     def body_to_ego_cell(self, xy_body: np.ndarray) -> np.ndarray:
         """Continuous ego cells (i, j)[..., 2] of body-frame points (cell centres at integers)."""
         v = self.ego_size
-        return np.stack([v - 0.5 - xy_body[..., 0] / self.res, v / 2 - 0.5 - xy_body[..., 1] / self.res], axis=-1)
+        return np.stack(
+            [v - 0.5 - xy_body[..., 0] / self.res, v / 2 - 0.5 - xy_body[..., 1] / self.res], axis=-1
+        )
 
     def ego_cell_centers(self) -> np.ndarray:
         """Body-frame xy float64[V, V, 2] of the ego cell centres."""
@@ -97,9 +100,11 @@ def sample_bilinear(img: np.ndarray, ij: np.ndarray) -> np.ndarray:
     return out
 
 
-def ego_window(ego_map: np.ndarray, pose: np.ndarray, layout: MapLayout) -> tuple[np.ndarray, tuple[int, int]]:
+def ego_window(
+    ego_map: np.ndarray, pose: np.ndarray, layout: MapLayout
+) -> tuple[np.ndarray, tuple[int, int]]:
     """ego_map float[V, V, C] seen from map-frame pose warped into the allocentric W x W window around the
-    robot; returns (window float32[W, W, C], (i0, j0)) with window cell (a, b) = global cell (i0 + a, j0 + b)."""
+    robot; returns (window float32[W, W, C], (i0, j0)): window cell (a, b) is global cell (i0 + a, j0 + b)."""
     v, w, m = layout.ego_size, layout.window, layout.size
     if ego_map.ndim != 3 or ego_map.shape[:2] != (v, v):
         raise ValueError(f"ego_map must be float[V, V, C] with V={v}, got shape {ego_map.shape}")
@@ -111,11 +116,20 @@ def ego_window(ego_map: np.ndarray, pose: np.ndarray, layout: MapLayout) -> tupl
     ii, jj = np.meshgrid(corner[0] + a, corner[1] + a, indexing="ij")
     xy = layout.cell_center(np.stack([ii, jj], axis=-1))
     body = rotate(xy - pose[:2], -pose[2])
-    return sample_bilinear(ego_map.astype(np.float32), layout.body_to_ego_cell(body)), (int(corner[0]), int(corner[1]))
+    return sample_bilinear(ego_map.astype(np.float32), layout.body_to_ego_cell(body)), (
+        int(corner[0]),
+        int(corner[1]),
+    )
 
 
-def register(global_map: np.ndarray, ego_map: np.ndarray, pose: np.ndarray, layout: MapLayout,
-             mode: str = "max", beta: float = 0.9) -> np.ndarray:
+def register(
+    global_map: np.ndarray,
+    ego_map: np.ndarray,
+    pose: np.ndarray,
+    layout: MapLayout,
+    mode: str = "max",
+    beta: float = 0.9,
+) -> np.ndarray:
     """Aggregate ego_map float[V, V, C] into global_map float32[M, M, C] *in place* (and return it).
 
     'max' (ANS): elementwise max. 'avg' (OccAnt): where the new view observes (explored > 0.5), the other
@@ -123,15 +137,17 @@ def register(global_map: np.ndarray, ego_map: np.ndarray, pose: np.ndarray, layo
     """
     m = layout.size
     if global_map.shape != (m, m, ego_map.shape[-1]):
-        raise ValueError(f"global_map must be float[M, M, C] = {(m, m, ego_map.shape[-1])}, got {global_map.shape}")
+        raise ValueError(
+            f"global_map must be float[M, M, C] = {(m, m, ego_map.shape[-1])}, got {global_map.shape}"
+        )
     win, (i0, j0) = ego_window(ego_map, pose, layout)
     w = win.shape[0]
-    old = global_map[i0:i0 + w, j0:j0 + w]
+    old = global_map[i0 : i0 + w, j0 : j0 + w]
     if mode == "max":
         np.maximum(old, win, out=old)
     elif mode == "avg":
-        observed = win[..., EXPLORED:EXPLORED + 1] > 0.5
-        seen_before = old[..., EXPLORED:EXPLORED + 1] > 0.5
+        observed = win[..., EXPLORED : EXPLORED + 1] > 0.5
+        seen_before = old[..., EXPLORED : EXPLORED + 1] > 0.5
         explored = np.maximum(old[..., EXPLORED], win[..., EXPLORED])
         avg = np.where(seen_before, beta * old + (1.0 - beta) * win, win)
         old[...] = np.where(observed, avg, old)
@@ -155,8 +171,9 @@ def mark_visited(visited: np.ndarray, pose: np.ndarray, layout: MapLayout) -> No
     visited[i, j] = 1.0
 
 
-def global_input(global_map: np.ndarray, visited: np.ndarray, pose: np.ndarray, layout: MapLayout,
-                 g: int) -> np.ndarray:
+def global_input(
+    global_map: np.ndarray, visited: np.ndarray, pose: np.ndarray, layout: MapLayout, g: int
+) -> np.ndarray:
     """The Global Policy's view float32[G, G, 4]: obstacles (max-pooled), explored (mean), current position,
     visited (max), from M x M maps pooled by k = M / G."""
     m = layout.size
@@ -165,10 +182,15 @@ def global_input(global_map: np.ndarray, visited: np.ndarray, pose: np.ndarray, 
     here = np.zeros((g, g), np.float32)
     i, j = np.clip(layout.cell_index(np.asarray(pose, np.float64)[:2]), 0, m - 1) // k
     here[i, j] = 1.0
-    return np.stack([occ.reshape(g, k, g, k).max(axis=(1, 3)),
-                     global_map[..., 1].reshape(g, k, g, k).mean(axis=(1, 3)),
-                     here,
-                     visited.reshape(g, k, g, k).max(axis=(1, 3))], axis=-1).astype(np.float32)
+    return np.stack(
+        [
+            occ.reshape(g, k, g, k).max(axis=(1, 3)),
+            global_map[..., 1].reshape(g, k, g, k).mean(axis=(1, 3)),
+            here,
+            visited.reshape(g, k, g, k).max(axis=(1, 3)),
+        ],
+        axis=-1,
+    ).astype(np.float32)
 
 
 def goal_cell_of(index: int, map_size: int, grid: int) -> tuple[int, int]:

@@ -1,10 +1,10 @@
 """Host A* to the long-term goal and the short-term goal along the path (NumPy + heapq, no jax).
 
-The planning grid is the one of the JAX planner (`tvenet_jax.planning.distance_field.plan_step`): obstacles
-(explored > 0.5 and occupied > 0.5; unexplored counts as free) max-pooled by the integer `downsample`, inflated
-by the robot radius, the robot's cell always free, a blocked goal moved to the nearest free cell; 8-connected
-moves with octile costs and no corner cutting (`tvenet_jax.planning.grid`). The short-term goal is the farthest
-path cell at most `step_m` along the path.
+The planning grid is the one of the JAX planner (`tvenet_jax.planning.distance_field.plan_step`):
+obstacles (explored > 0.5 and occupied > 0.5; unexplored counts as free) max-pooled by the integer
+`downsample`, inflated by the robot radius, the robot's cell always free, a blocked goal moved to the
+nearest free cell; 8-connected moves with octile costs and no corner cutting (`tvenet_jax.planning.grid`).
+The short-term goal is the farthest path cell at most `step_m` along the path.
 """
 
 from __future__ import annotations
@@ -35,7 +35,9 @@ class PlanResult:
     path: list[tuple[int, int]]
 
 
-def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> tuple[list[tuple[int, int]], float]:
+def astar(
+    free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> tuple[list[tuple[int, int]], float]:
     """Shortest 8-connected path on free bool[H, W] (no corner cutting); ([], inf) if there is none."""
     h, w = free.shape
     ok = free.ravel().tolist()
@@ -87,8 +89,15 @@ def planning_grid(global_map: np.ndarray, downsample: int, robot_radius: float, 
     return ~inflate_np(obstacle, robot_radius / (res * k))
 
 
-def plan_short_term_goal(global_map: np.ndarray, pose: np.ndarray, goal_cell, res: float, robot_radius: float,
-                         step_m: float, downsample: int = 1) -> PlanResult:
+def plan_short_term_goal(
+    global_map: np.ndarray,
+    pose: np.ndarray,
+    goal_cell,
+    res: float,
+    robot_radius: float,
+    step_m: float,
+    downsample: int = 1,
+) -> PlanResult:
     """Plan on global_map float[M, M, 2] from the map-frame pose (x, y, yaw) to map cell goal_cell (i, j)."""
     m = global_map.shape[0]
     if global_map.ndim != 3 or global_map.shape != (m, m, 2):
@@ -117,6 +126,13 @@ def plan_short_term_goal(global_map: np.ndarray, pose: np.ndarray, goal_cell, re
         n = int(np.searchsorted(cum, step_m / cell_m + 1e-6, side="right")) - 1
         stg, along = path[n], float(cum[n])
     stg_xy = np.array([-half + (stg[1] + 0.5) * cell_m, -half + (stg[0] + 0.5) * cell_m])
-    return PlanResult(stg_xy=stg_xy, stg_cell=(int(stg[0]), int(stg[1])), goal_cell=(int(goal[0]), int(goal[1])),
-                      start_cell=start, found=bool(path), length_m=length * cell_m, stg_dist_m=along * cell_m,
-                      path=path)
+    return PlanResult(
+        stg_xy=stg_xy,
+        stg_cell=(int(stg[0]), int(stg[1])),
+        goal_cell=(int(goal[0]), int(goal[1])),
+        start_cell=start,
+        found=bool(path),
+        length_m=length * cell_m,
+        stg_dist_m=along * cell_m,
+        path=path,
+    )

@@ -40,12 +40,21 @@ class Recorder:
         self._log = (self.out / "trajectory.jsonl").open("w")
 
     def record(self, out, global_map: np.ndarray, extra: dict | None = None) -> None:
-        row = {"t": out.t, "pose": [round(float(v), 5) for v in out.pose], "cell": list(out.cell),
-               "action": ACTION_NAMES[out.action], "probs": [round(float(p), 4) for p in out.probs],
-               "value": round(out.value, 4), "goal_cell": list(out.goal_cell), "new_goal": out.new_goal,
-               "stg_xy": [round(float(v), 4) for v in out.plan.stg_xy], "plan_found": out.plan.found,
-               "rho": round(out.rho, 4), "phi": round(out.phi, 4),
-               "timings_ms": {k: round(v * 1e3, 3) for k, v in out.timings.items()}}
+        row = {
+            "t": out.t,
+            "pose": [round(float(v), 5) for v in out.pose],
+            "cell": list(out.cell),
+            "action": ACTION_NAMES[out.action],
+            "probs": [round(float(p), 4) for p in out.probs],
+            "value": round(out.value, 4),
+            "goal_cell": list(out.goal_cell),
+            "new_goal": out.new_goal,
+            "stg_xy": [round(float(v), 4) for v in out.plan.stg_xy],
+            "plan_found": out.plan.found,
+            "rho": round(out.rho, 4),
+            "phi": round(out.phi, 4),
+            "timings_ms": {k: round(v * 1e3, 3) for k, v in out.timings.items()},
+        }
         row.update(extra or {})
         self._log.write(json.dumps(row) + "\n")
         self._log.flush()
@@ -54,13 +63,15 @@ class Recorder:
 
     def panel(self, rgb: np.ndarray, out, global_map: np.ndarray, res: float) -> np.ndarray:
         """uint8 BGR [PANEL, 3 * PANEL, 3]."""
-        cam = cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), (PANEL, PANEL), interpolation=cv2.INTER_NEAREST)
+        cam = cv2.resize(
+            cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), (PANEL, PANEL), interpolation=cv2.INTER_NEAREST
+        )
         ego = cv2.resize(map_picture(out.ego), (PANEL, PANEL), interpolation=cv2.INTER_NEAREST)
         m = global_map.shape[0]
         c = min(self.crop, m)
         i0 = int(np.clip(out.cell[0] - c // 2, 0, m - c))
         j0 = int(np.clip(out.cell[1] - c // 2, 0, m - c))
-        crop = map_picture(global_map[i0:i0 + c, j0:j0 + c])
+        crop = map_picture(global_map[i0 : i0 + c, j0 : j0 + c])
         scale = PANEL / c
 
         def px(i, j):  # map cell -> panel pixel, rows flipped so north is up
@@ -76,8 +87,10 @@ class Recorder:
         tip = (int(x0 + 12 * np.cos(yaw)), int(y0 - 12 * np.sin(yaw)))
         cv2.arrowedLine(big, (x0, y0), tip, (255, 80, 0), 2, tipLength=0.4)
         panel = np.concatenate([cam, ego, big], axis=1)
-        text = (f"t={out.t} {ACTION_NAMES[out.action]} (x,y,th)=({out.pose[0]:.2f},{out.pose[1]:.2f},"
-                f"{np.degrees(out.pose[2]):.0f}) (m,n)=({out.cell[0]},{out.cell[1]})")
+        text = (
+            f"t={out.t} {ACTION_NAMES[out.action]} (x,y,th)=({out.pose[0]:.2f},{out.pose[1]:.2f},"
+            f"{np.degrees(out.pose[2]):.0f}) (m,n)=({out.cell[0]},{out.cell[1]})"
+        )
         cv2.putText(panel, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 255, 255), 1, cv2.LINE_AA)
         return panel
 

@@ -40,11 +40,11 @@ class PreparedInput:
 class StepOutput:
     """One agent step.
 
-    action int: sampled action id; probs float32[A]: the action distribution it was drawn from; value float;
-    t int: step index; pose float64[3]: estimated map-frame pose (x, y, yaw) after registration; cell (i, j): its
-    map cell; ego float32[V, V, 2]: predicted ego map; goal_cell (i, j): long-term goal; new_goal: the goal was
-    chosen this step; plan: the planner's result; rho, phi: polar short-term goal; timings: seconds per stage
-    (mapper, pose, register, global, plan, local).
+    action int: sampled action id; probs float32[A]: the action distribution it was drawn from; value
+    float; t int: step index; pose float64[3]: estimated map-frame pose (x, y, yaw) after registration; cell
+    (i, j): its map cell; ego float32[V, V, 2]: predicted ego map; goal_cell (i, j): long-term goal;
+    new_goal: the goal was chosen this step; plan: the planner's result; rho, phi: polar short-term goal;
+    timings: seconds per stage (global, mapper, pose, register, plan, local).
     """
 
     action: int
@@ -72,7 +72,7 @@ def to_square(rgb: np.ndarray) -> np.ndarray:
     """Centre crop of an [H, W, 3] image to its shorter side."""
     h, w = rgb.shape[:2]
     s = min(h, w)
-    return rgb[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
+    return rgb[(h - s) // 2 : (h - s) // 2 + s, (w - s) // 2 : (w - s) // 2 + s]
 
 
 def image_tensor(rgb: np.ndarray, size: int) -> np.ndarray:
@@ -91,16 +91,25 @@ class Agent:
     num_threads: torch (and onnxruntime) intra-op threads, None leaves torch's default.
     """
 
-    def __init__(self, export_dir: str | Path, engine: str = "torchscript", seed: int = 0,
-                 num_threads: int | None = None):
+    def __init__(
+        self,
+        export_dir: str | Path,
+        engine: str = "torchscript",
+        seed: int = 0,
+        num_threads: int | None = None,
+    ):
         self.export_dir = Path(export_dir)
         if not self.export_dir.is_dir():
-            raise FileNotFoundError(f"{self.export_dir}: export folder not found; create it with `python -m "
-                                    "tvenet_jax.export --checkpoint DIR --out DIR`")
+            raise FileNotFoundError(
+                f"{self.export_dir}: export folder not found; create it with `python -m "
+                "tvenet_jax.export --checkpoint DIR --out DIR`"
+            )
         self.manifest = read_manifest(self.export_dir)
         if "agent" not in self.manifest:
-            raise ValueError(f"{self.export_dir / 'manifest.json'}: no 'agent' section (written by export_all "
-                             "alone?); export with `python -m tvenet_jax.export` to get the runtime settings")
+            raise ValueError(
+                f"{self.export_dir / 'manifest.json'}: no 'agent' section (written by export_all "
+                "alone?); export with `python -m tvenet_jax.export` to get the runtime settings"
+            )
         self.settings = s = AgentSettings.from_dict(self.manifest["agent"])
         if num_threads:
             torch.set_num_threads(int(num_threads))
@@ -179,12 +188,14 @@ class Agent:
         mapping.mark_visited(self.visited, self.pose, self.layout)
         self.prev_ego = ego
         lap("register")
-        plan = plan_short_term_goal(self.global_map, self.pose, self.goal_cell, s.res, s.robot_radius, s.step_m,
-                                    s.planner_downsample)
+        plan = plan_short_term_goal(
+            self.global_map, self.pose, self.goal_cell, s.res, s.robot_radius, s.step_m, s.planner_downsample
+        )
         rho, phi = mapping.goal_polar(self.pose, plan.stg_xy)
         lap("plan")
-        logits, value, h = self.local_policy(inp.lp_rgb, np.float32([rho]), np.float32([phi]),
-                                             np.int32([self.t]), self.h)
+        logits, value, h = self.local_policy(
+            inp.lp_rgb, np.float32([rho]), np.float32([phi]), np.int32([self.t]), self.h
+        )
         logits = logits[0].astype(np.float64)
         if not s.allow_stop:
             logits[s.actions["STOP"]] = -1e9
@@ -192,9 +203,21 @@ class Agent:
         action = int(self.rng.choice(len(probs), p=probs))
         lap("local")
         cell = tuple(int(c) for c in np.clip(self.layout.cell_index(self.pose[:2]), 0, s.map_size - 1))
-        out = StepOutput(action=action, probs=probs.astype(np.float32), value=float(value[0]), t=self.t,
-                         pose=self.pose.copy(), cell=cell, ego=ego, goal_cell=self.goal_cell, new_goal=new_goal,
-                         plan=plan, rho=rho, phi=phi, timings=times)
+        out = StepOutput(
+            action=action,
+            probs=probs.astype(np.float32),
+            value=float(value[0]),
+            t=self.t,
+            pose=self.pose.copy(),
+            cell=cell,
+            ego=ego,
+            goal_cell=self.goal_cell,
+            new_goal=new_goal,
+            plan=plan,
+            rho=rho,
+            phi=phi,
+            timings=times,
+        )
         self.h = h
         self.t += 1
         self.last_action = action

@@ -15,13 +15,14 @@ from tvenet_jax.constants import ACTION_NAMES, FORWARD_STEP_M, TURN_STEP_RAD
 class AgentSettings:
     """Static settings of one exported agent (metres, radians unless named otherwise).
 
-    mapper: network name of the mapper (`tfpm` or `resnet18`); image_size / lp_image_size: square RGB input side S
-    of the mapper and of the local policy; map_size M, ego_size V, res: map layout (docs/CONVENTIONS.md);
-    register_mode: 'max' (ANS) or 'avg' (OccAnt); global_map_size G and goal_grid: the global policy's input side
-    and goal grid; local_steps: steps between global goals; planner_downsample, step_m, robot_radius: planner;
-    register_pose: 'estimated' (pose-estimator correction) or 'odometry'; allow_stop: whether STOP may be
-    sampled; lp_hidden: GRU width; cam_height, cam_forward, hfov_deg: the camera the networks were trained with;
-    forward_m, turn_rad: the motion of one FORWARD / TURN action; actions: action name -> id.
+    mapper: network name of the mapper (`tfpm` or `resnet18`); image_size / lp_image_size: square RGB input
+    side S of the mapper and of the local policy; map_size M, ego_size V, res: map layout
+    (docs/CONVENTIONS.md); register_mode: 'max' (ANS) or 'avg' (OccAnt); global_map_size G and goal_grid: the
+    global policy's input side and goal grid; local_steps: steps between global goals; planner_downsample,
+    step_m, robot_radius: planner; register_pose: 'estimated' (pose-estimator correction) or 'odometry';
+    allow_stop: whether STOP may be sampled; lp_hidden: GRU width; cam_height, cam_forward, hfov_deg: the
+    camera the networks were trained with; forward_m, turn_rad: the motion of one FORWARD / TURN action;
+    actions: action name -> id.
     """
 
     mapper: str
@@ -53,12 +54,21 @@ class AgentSettings:
                 raise ValueError(f"AgentSettings.{field}={getattr(self, field)!r}: {fix}")
 
         need(self.register_mode in ("max", "avg"), "register_mode", "use 'max' or 'avg'")
-        need(self.register_pose in ("estimated", "odometry"), "register_pose", "use 'estimated' or 'odometry'")
-        need(self.map_size % self.global_map_size == 0, "global_map_size", f"must divide map_size={self.map_size}")
+        need(
+            self.register_pose in ("estimated", "odometry"), "register_pose", "use 'estimated' or 'odometry'"
+        )
+        need(
+            self.map_size % self.global_map_size == 0,
+            "global_map_size",
+            f"must divide map_size={self.map_size}",
+        )
         need(self.planner_downsample >= 1, "planner_downsample", "must be a positive int")
         need(self.local_steps >= 1, "local_steps", "must be >= 1")
-        need(sorted(self.actions.values()) == list(range(len(self.actions))), "actions",
-             "ids must be 0..n-1 (FORWARD, TURN_LEFT, TURN_RIGHT, STOP)")
+        need(
+            sorted(self.actions.values()) == list(range(len(self.actions))),
+            "actions",
+            "ids must be 0..n-1 (FORWARD, TURN_LEFT, TURN_RIGHT, STOP)",
+        )
 
     @classmethod
     def from_train_config(cls, cfg) -> AgentSettings:
@@ -92,12 +102,17 @@ class AgentSettings:
     @classmethod
     def from_dict(cls, data: dict, where: str = "manifest.json[agent]") -> AgentSettings:
         names = {f.name for f in dataclasses.fields(cls)}
-        required = {f.name for f in dataclasses.fields(cls)
-                    if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+        required = {
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        }
         missing = sorted(required - set(data))
         if missing:
-            raise ValueError(f"{where}: missing agent settings {missing}; re-export with `python -m "
-                             "tvenet_jax.export --checkpoint DIR --out DIR`")
+            raise ValueError(
+                f"{where}: missing agent settings {missing}; re-export with `python -m "
+                "tvenet_jax.export --checkpoint DIR --out DIR`"
+            )
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"{where}: unknown agent settings {unknown} (written by a newer version?)")
@@ -107,5 +122,9 @@ class AgentSettings:
     def nominal_deltas(self) -> dict[int, tuple[float, float, float]]:
         """Body-frame motion (dx, dy, dyaw) of each action id, as commanded."""
         a = self.actions
-        return {a["FORWARD"]: (self.forward_m, 0.0, 0.0), a["TURN_LEFT"]: (0.0, 0.0, self.turn_rad),
-                a["TURN_RIGHT"]: (0.0, 0.0, -self.turn_rad), a["STOP"]: (0.0, 0.0, 0.0)}
+        return {
+            a["FORWARD"]: (self.forward_m, 0.0, 0.0),
+            a["TURN_LEFT"]: (0.0, 0.0, self.turn_rad),
+            a["TURN_RIGHT"]: (0.0, 0.0, -self.turn_rad),
+            a["STOP"]: (0.0, 0.0, 0.0),
+        }

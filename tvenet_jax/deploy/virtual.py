@@ -48,13 +48,20 @@ class VirtualMotors:
 class VirtualJetbot:
     """A simulated Jetbot in `scene` (MJCF path).
 
-    sim: the EnvConfig as a dict (`manifest.json["sim"]`, so images and camera match the exported networks);
-    None uses `EnvConfig()` with `image_size`. noise_scale scales the LoCoBot actuation/odometry noise; seed picks
-    the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn.
+    sim: the EnvConfig as a dict (`manifest.json["sim"]`, so images and camera match the exported
+    networks); None uses `EnvConfig()` with `image_size`. noise_scale scales the LoCoBot actuation/odometry
+    noise; seed picks the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn.
     """
 
-    def __init__(self, scene: str | Path, sim: dict | None = None, seed: int = 0, noise_scale: float = 1.0,
-                 start_pose=None, image_size: int | None = None):
+    def __init__(
+        self,
+        scene: str | Path,
+        sim: dict | None = None,
+        seed: int = 0,
+        noise_scale: float = 1.0,
+        start_pose=None,
+        image_size: int | None = None,
+    ):
         import dataclasses
 
         import jax
@@ -67,8 +74,10 @@ class VirtualJetbot:
 
         path = Path(scene)
         if not path.is_file():
-            raise FileNotFoundError(f"--scene {path}: file not found; pass an MJCF scene (e.g. "
-                                    "scenes/examples/studio.xml or one written by `python -m scenes.generate`)")
+            raise FileNotFoundError(
+                f"--scene {path}: file not found; pass an MJCF scene (e.g. "
+                "scenes/examples/studio.xml or one written by `python -m scenes.generate`)"
+            )
         cfg = from_dict(EnvConfig, sim, "manifest.json[sim]") if sim else EnvConfig()
         if image_size:
             cfg = dataclasses.replace(cfg, image_size=int(image_size))
@@ -85,8 +94,12 @@ class VirtualJetbot:
             spawn.check_pose(loaded, start_pose, cfg.robot.radius)
             k_app, k_ep = jax.random.split(key)
             appearance = self.env.sample_appearance(self.params, k_app)
-            self.state = jax.jit(self.env.reset_to)(self.params, k_ep, np.asarray(start_pose, np.float32),
-                                                     appearance)
+            self.state = jax.jit(self.env.reset_to)(
+                self.params, k_ep, np.asarray(start_pose, np.float32), appearance
+            )
+        # Compile the step now (the result is discarded: the state is functional), so that the first motor
+        # command takes as long as the others and the motion watchdog does not see the compilation.
+        jax.block_until_ready(self._step(self.params, self.state, np.int32(0)))
         self.start_pose = np.asarray(self.state.pose, np.float64)
         self.collisions = 0
         self.camera = VirtualCamera(self)

@@ -1,13 +1,16 @@
-"""Export a trained agent for the robot: `python -m tvenet_jax.export --checkpoint DIR --out DIR [--frames N]`.
+"""Export a trained agent for the robot.
+
+    python -m tvenet_jax.export --checkpoint DIR --out DIR [--frames N] [--scene FILE.xml] [--tol 1e-4]
 
 Loads the checkpoint's networks (`load_variables`), exports the ones the agent uses (the configured mapper,
-pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `<name>.onnx`), traces each torch
-mirror to TorchScript (`<name>.ts`, what `tvenet_jax.deploy` runs without jax), and checks every back-end
-against Flax on random inputs and on inputs built from frames the JAX renderer draws in a scene (env resets at
-random spawn points; the pose/global-policy inputs come from the mapper's predictions on those frames).
-`manifest.json` gains the runtime's agent settings (`agent`), the simulator config (`sim`, for the virtual
-Jetbot), the TorchScript files and their parity. Exit status 1 (with the reason) if any output differs from
-Flax by more than `--tol` (1e-4), or if the checkpoint cannot be read.
+pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `<name>.onnx`), traces each
+torch mirror to TorchScript (`<name>.ts`, what `tvenet_jax.deploy` runs without jax), and checks every
+back-end against Flax on random inputs and on inputs built from frames the JAX renderer draws in a scene (env
+resets at random spawn points; the pose/global-policy inputs come from the mapper's predictions on those
+frames, which are kept in `parity_frames.npz`). `manifest.json` gains the runtime's agent settings (`agent`),
+the simulator config (`sim`, for the virtual Jetbot), the TorchScript files and their parity. Exit status 1
+(with the reason) if any output differs from Flax by more than `--tol` (1e-4), or if the checkpoint cannot
+be read.
 """
 
 from __future__ import annotations
@@ -50,22 +53,30 @@ def _load(checkpoint: Path, step: int | None):
     from tvenet_jax.training.config import ConfigError
 
     if not checkpoint.is_dir():
-        raise ExportError(f"--checkpoint {checkpoint}: folder not found; pass a training workdir "
-                          "(python -m train.run --workdir DIR) or its checkpoints/ folder")
+        raise ExportError(
+            f"--checkpoint {checkpoint}: folder not found; pass a training workdir "
+            "(python -m train.run --workdir DIR) or its checkpoints/ folder"
+        )
     try:
         cfg, variables = load_variables(checkpoint, step)
     except (ConfigError, FileNotFoundError) as e:
         raise ExportError(f"--checkpoint {checkpoint}: {e}") from e
     except Exception as e:  # orbax: arrays that do not fit the config's architecture, or a damaged folder
-        raise ExportError(f"--checkpoint {checkpoint}: the saved networks do not match the architecture in its "
-                          f"config.json ({type(e).__name__}: {str(e).splitlines()[0][:300]}); export the "
-                          "checkpoint with the config.json it was trained with") from e
+        raise ExportError(
+            f"--checkpoint {checkpoint}: the saved networks do not match the architecture in its "
+            f"config.json ({type(e).__name__}: {str(e).splitlines()[0][:300]}); export the "
+            "checkpoint with the config.json it was trained with"
+        ) from e
     kind = cfg.nets.mapper.kind
     missing = sorted({"mapper", "pose", "global_policy", "local_policy"} - set(variables))
     if missing:
         raise ExportError(f"--checkpoint {checkpoint}: variables lack networks {missing}")
-    return cfg, {kind: variables["mapper"], "pose": variables["pose"],
-                 "global_policy": variables["global_policy"], "local_policy": variables["local_policy"]}
+    return cfg, {
+        kind: variables["mapper"],
+        "pose": variables["pose"],
+        "global_policy": variables["global_policy"],
+        "local_policy": variables["local_policy"],
+    }
 
 
 def _checkpoint_step(checkpoint: Path, step: int | None) -> int | None:
@@ -77,7 +88,8 @@ def _checkpoint_step(checkpoint: Path, step: int | None) -> int | None:
 
 
 def render_frames(cfg, count: int, scene: str | None, cache_dir: Path, seed: int) -> tuple[np.ndarray, str]:
-    """uint8[count, S, S, 3] RGB frames of the JAX renderer at random spawn points of a scene, and its path."""
+    """uint8[count, S, S, 3] RGB frames of the JAX renderer at random spawn points of a scene, and the
+    scene's path."""
     import jax
 
     from tvenet_jax.sim.batch import make_params
@@ -93,7 +105,9 @@ def render_frames(cfg, count: int, scene: str | None, cache_dir: Path, seed: int
         if not path.is_file():
             raise ExportError(f"--scene {path}: file not found")
     env = JetbotEnv(cfg.env)
-    params = make_params(load_scene(path, capacity=cfg.env.max_geoms, robot=cfg.env.robot), cfg.env, seed=seed)
+    params = make_params(
+        load_scene(path, capacity=cfg.env.max_geoms, robot=cfg.env.robot), cfg.env, seed=seed
+    )
     reset = jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))
     states = reset(params, jax.random.split(jax.random.key(seed), count))
     return np.asarray(states.obs.rgb), str(path)
@@ -105,17 +119,21 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
     the view of a map holding one registered ego map; the local policy the frames with random goals, steps
     and GRU states."""
     import cv2
-    import jax
+    import torch
 
     from tvenet_jax.deploy import mapping
-    from tvenet_jax.networks.factory import make_network
+    from tvenet_jax.export.convert import load_torch
 
     rng = np.random.default_rng(seed)
     s = AgentSettings.from_train_config(cfg)
     kind = cfg.nets.mapper.kind
     rgb = frames.astype(np.float32) / 255.0
-    mapper = make_network(kind, cfg.nets)
-    ego = np.asarray(jax.jit(mapper.apply)(nets_vars[kind], rgb).probs)
+    # The mapper's ego maps from its torch mirror (no JAX compile; export_all checks it against Flax).
+    with torch.no_grad():
+        probs = load_torch(kind, nets_vars[kind], cfg.nets)(
+            torch.from_numpy(rgb.transpose(0, 3, 1, 2).copy())
+        )[0]
+    ego = np.ascontiguousarray(probs.numpy().transpose(0, 2, 3, 1))
     layout = mapping.MapLayout(s.map_size, s.ego_size, s.res)
     step = np.array([s.forward_m, 0.0, 0.0])
     prev = np.stack([mapping.warp_ego_by_delta(e, step, layout) for e in np.roll(ego, 1, axis=0)])
@@ -128,48 +146,85 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
         mapping.mark_visited(visited, pose, layout)
         views.append(mapping.global_input(gmap, visited, pose, layout, s.global_map_size))
     n = len(frames)
-    lp_rgb = rgb if s.lp_image_size == s.image_size else np.stack(
-        [cv2.resize(f, (s.lp_image_size, s.lp_image_size), interpolation=cv2.INTER_AREA) for f in rgb])
-    lp = (lp_rgb, rng.uniform(0.05, 3.0, n).astype(np.float32), rng.uniform(-np.pi, np.pi, n).astype(np.float32),
-          rng.integers(0, 1000, n).astype(np.int32),
-          np.clip(rng.normal(0, 0.5, (n, s.lp_hidden)), -1, 1).astype(np.float32))
+    lp_rgb = (
+        rgb
+        if s.lp_image_size == s.image_size
+        else np.stack(
+            [cv2.resize(f, (s.lp_image_size, s.lp_image_size), interpolation=cv2.INTER_AREA) for f in rgb]
+        )
+    )
+    lp = (
+        lp_rgb,
+        rng.uniform(0.05, 3.0, n).astype(np.float32),
+        rng.uniform(-np.pi, np.pi, n).astype(np.float32),
+        rng.integers(0, 1000, n).astype(np.int32),
+        np.clip(rng.normal(0, 0.5, (n, s.lp_hidden)), -1, 1).astype(np.float32),
+    )
     return {kind: (rgb,), "pose": (ego, prev), "global_policy": (np.stack(views),), "local_policy": lp}
 
 
-def export_torchscript(cfg, nets_vars: dict, examples: dict, out: Path, tol: float, seed: int) -> dict:
-    """Trace each torch mirror (batch 1) to `<name>.ts` and check it against Flax. Returns {name: report}."""
-    import jax
+def export_torchscript(
+    cfg, nets_vars: dict, examples: dict, flax_errors: dict, out: Path, tol: float, seed: int
+) -> dict:
+    """Trace each torch mirror (batch 1) to `<name>.ts` and check it. Returns {name: report}.
+
+    The traced module is compared with the mirror it was traced from on random inputs (batch 1) and on the
+    examples (batch N); on the examples, `vs_flax_bound` = that difference + the mirror's error vs Flax there
+    (`flax_errors[name]`, from `export_all`) bounds the TorchScript's error vs Flax (triangle inequality)
+    without compiling the Flax networks again.
+    """
     import torch
 
-    from tvenet_jax.deploy.engines import TORCHSCRIPT_SUFFIX, save_torchscript
+    from tvenet_jax.deploy.engines import TORCHSCRIPT_SUFFIX, TorchScriptEngine, save_torchscript
     from tvenet_jax.export.convert import load_torch
-    from tvenet_jax.export.onnx_export import check_parity, to_export_layout
+    from tvenet_jax.export.onnx_export import run_torch, to_export_layout
     from tvenet_jax.networks.factory import make_network
 
+    rng = np.random.default_rng(seed)
     reports = {}
-    for i, (name, variables) in enumerate(nets_vars.items()):
+    for name, variables in nets_vars.items():
         net = make_network(name, cfg.nets)
-        first = [a[:1] for a in examples[name]]
-        trace_in = [torch.from_numpy(a) for a in to_export_layout(net.inputs, first)]
-        path = save_torchscript(load_torch(name, variables, cfg.nets), trace_in, out / f"{name}{TORCHSCRIPT_SUFFIX}")
-        scripted = torch.jit.load(str(path))
-        apply_fn = jax.jit(net.apply)
-        rand = net.example_inputs(jax.random.key(seed + 1000 + i), 1)
+        module = load_torch(name, variables, cfg.nets)
+        ex = to_export_layout(net.inputs, examples[name])
+        path = save_torchscript(
+            module, [torch.from_numpy(a[:1]) for a in ex], out / f"{name}{TORCHSCRIPT_SUFFIX}"
+        )
+        engine = TorchScriptEngine(path)
+        rand = [_random_like(a[:1], spec, rng) for a, spec in zip(ex, net.inputs, strict=True)]
+        errs = {}
+        for label, inputs in (("random", rand), ("examples", ex)):
+            ref, got = run_torch(module, inputs), engine(*inputs)
+            errs[label] = max(
+                float(np.max(np.abs(r.astype(np.float64) - g))) for r, g in zip(ref, got, strict=True)
+            )
+        bound = errs["examples"] + flax_errors[name]
         reports[name] = {
             "file": path.name,
-            "random": check_parity(net, variables, rand, scripted, None, tol, apply_fn),
-            "examples": check_parity(net, variables, first, scripted, None, tol, apply_fn),
+            "vs_torch": errs,
+            "vs_flax_bound": bound,
+            "tol": tol,
+            "ok": bool(bound <= tol and errs["random"] <= tol),
         }
     return reports
 
 
+def _random_like(a: np.ndarray, spec, rng) -> np.ndarray:
+    if a.dtype.kind in "iu":
+        return rng.integers(int(spec.low), int(spec.high), a.shape).astype(a.dtype)
+    return rng.uniform(spec.low, spec.high, a.shape).astype(a.dtype)
+
+
 def _summary(manifest: dict) -> str:
-    lines = [f"{'network':<14} {'random':>10} {'frames':>10} {'torchscript':>12}   (max abs error vs Flax)"]
+    lines = [
+        f"{'network':<14} {'random':>10} {'frames':>10} {'torchscript':>12}   (max abs error vs Flax; "
+        "torchscript: bound on the frames)"
+    ]
     for name, e in manifest["networks"].items():
-        p, ts = e["parity"], e["parity"].get("torchscript", {})
-        worst_ts = max(ts.get("random", {}).get("max_abs_err", 0.0), ts.get("examples", {}).get("max_abs_err", 0.0))
-        lines.append(f"{name:<14} {p['random']['max_abs_err']:>10.2e} {p.get('examples', {}).get('max_abs_err', 0):>10.2e} "
-                     f"{worst_ts:>12.2e}")
+        p = e["parity"]
+        lines.append(
+            f"{name:<14} {p['random']['max_abs_err']:>10.2e} {p['examples']['max_abs_err']:>10.2e} "
+            f"{p['torchscript']['vs_flax_bound']:>12.2e}"
+        )
     return "\n".join(lines)
 
 
@@ -184,11 +239,14 @@ def run(args) -> int:
     print(f"export: {checkpoint} ({', '.join(nets_vars)}) -> {out}", flush=True)
     frames, scene = render_frames(cfg, args.frames, args.scene, out / "parity_scene", args.seed)
     examples = example_inputs(cfg, nets_vars, frames, args.seed)
+    np.savez_compressed(out / "parity_frames.npz", rgb=frames)
     try:
-        export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed)
+        report = export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed)
     except RuntimeError as e:
         raise ExportError(f"parity check failed: {e}") from e
-    ts = export_torchscript(cfg, nets_vars, examples, out, tol, args.seed)
+    flax_errors = {n: r["examples"].get("torch", {}) for n, r in report.items()}
+    flax_errors = {n: max(e.values()) if e else 0.0 for n, e in flax_errors.items()}
+    ts = export_torchscript(cfg, nets_vars, examples, flax_errors, out, tol, args.seed)
     manifest = json.loads((out / "manifest.json").read_text())
     for name, rep in ts.items():
         entry = manifest["networks"][name]
@@ -196,15 +254,27 @@ def run(args) -> int:
         entry["parity"]["torchscript"] = rep
     manifest["agent"] = AgentSettings.from_train_config(cfg).to_dict()
     manifest["sim"] = dataclasses.asdict(cfg.env)
-    manifest["checkpoint"] = {"path": str(checkpoint.absolute()), "step": _checkpoint_step(checkpoint, args.step)}
-    manifest["parity_frames"] = {"scene": scene, "count": int(len(frames)), "seed": args.seed}
+    manifest["checkpoint"] = {
+        "path": str(checkpoint.absolute()),
+        "step": _checkpoint_step(checkpoint, args.step),
+    }
+    manifest["parity_frames"] = {
+        "file": "parity_frames.npz",
+        "scene": scene,
+        "count": int(len(frames)),
+        "seed": args.seed,
+    }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
     print(_summary(manifest))
-    bad = {n: {k: r["max_abs_err"] for k, r in rep.items() if not r["ok"]} for n, rep in ts.items()}
-    bad = {n: v for n, v in bad.items() if v}
+    bad = {n: {"vs_flax_bound": r["vs_flax_bound"], **r["vs_torch"]} for n, r in ts.items() if not r["ok"]}
     if bad:
-        raise ExportError(f"parity check failed: TorchScript above {tol} for {bad}; see {out / 'manifest.json'}")
-    print(f"export: ok, all outputs within {tol:g} of Flax; run it with `python -m tvenet_jax.deploy --export {out}`")
+        raise ExportError(
+            f"parity check failed: TorchScript above {tol} for {bad}; see {out / 'manifest.json'}"
+        )
+    print(
+        f"export: ok, all outputs within {tol:g} of Flax; run it with "
+        f"`python -m tvenet_jax.deploy --export {out} ...`"
+    )
     return 0
 
 

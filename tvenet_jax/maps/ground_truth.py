@@ -5,7 +5,6 @@ Label convention of allocentric ground truth: `UNKNOWN = 0`, `FREE = 1`, `OCCUPI
 
 from __future__ import annotations
 
-
 import jax
 import jax.numpy as jnp
 

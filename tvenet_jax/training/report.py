@@ -18,6 +18,7 @@ from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
 from tvenet_jax.training.loop import agent_config
 
+EVERY = 25
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
 
 
@@ -44,7 +45,7 @@ def evaluate_and_report(session) -> dict:
     }
     results = {}
     for name, agent in agents.items():
-        run = make_rollout(session.env, agent, cfg.maps, cfg.eval.steps, every=25)
+        run = make_rollout(session.env, agent, cfg.maps, cfg.eval.steps, every=EVERY)
         out = run(params, keys)
         results[name] = _final(out.metrics)
         results[name]["curve_iou_mean"] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
@@ -64,7 +65,7 @@ def write_episode_video(session, params_np, variables, path, steps: int | None =
     from tvenet_jax.render.video import ego_to_rgb, map_to_rgb, write_video
 
     cfg = session.cfg
-    steps = steps or cfg.eval.steps
+    steps = steps or min(cfg.eval.steps, 100)
     acfg = agent_config(cfg)
     nets = Nets(cfg.nets)
     env = session.env
