@@ -19,8 +19,8 @@ from tvenet_jax.deploy.settings import AgentSettings  # noqa: E402
 
 def tiny_train_config():
     """tests/train_tiny.py's config with V = 24 (the pose estimator's three valid convs need V >= 22) and
-    S = 64 (at S = 32 ResT's last stage has one token, and the torch mirror's InstanceNorm2d over a 1 x 1
-    attention map raises where Flax returns zeros)."""
+    S = 64: at S = 32 ResT's last stage has one token, and the torch mirror's InstanceNorm2d over the 1 x 1
+    attention map raises where Flax returns zeros."""
     from train_tiny import tiny_config
 
     cfg, v, s = tiny_config(), 24, 64

@@ -3,8 +3,6 @@ runtime loads them; bad folders and architecture mismatches are clear errors."""
 
 import json
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -79,12 +77,13 @@ def test_export_writes_files_settings_and_parity(checkpoint, exported):
     assert manifest["parity_frames"]["count"] == 2
 
 
-def test_runtime_runs_the_export_like_flax(checkpoint, exported):
-    """The runtime's TorchScript mapper and local policy give Flax's outputs on a rendered frame."""
-    import jax
+def test_runtime_agent_runs_the_export_like_the_mirrors(checkpoint, exported):
+    """The runtime Agent's step (input preparation, TorchScript calls, argument order) gives the outputs of
+    the checkpoint's torch mirrors, which `export_all` checked against Flax (on these frames and others)."""
+    import torch
 
-    from tvenet_jax.deploy.runtime import Agent, image_tensor
-    from tvenet_jax.networks.factory import make_network
+    from tvenet_jax.deploy.runtime import Agent
+    from tvenet_jax.export.convert import load_torch
 
     cfg, variables, _ = checkpoint
     _, _, out = exported
@@ -93,46 +92,36 @@ def test_runtime_runs_the_export_like_flax(checkpoint, exported):
     assert frames.shape == (2, cfg.env.image_size, cfg.env.image_size, 3) and frames.dtype == np.uint8
     assert frames.std() > 5  # a rendered scene, not a blank image
     rgb = frames[1]
-    inp = agent.prepare(rgb)
-    np.testing.assert_array_equal(inp.mapper_rgb, image_tensor(rgb, cfg.env.image_size))
-    ego = agent.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0)
-    ref = jax.jit(make_network("tfpm", cfg.nets).apply)(
-        variables["mapper"], rgb[None].astype(np.float32) / 255.0
-    )
-    ref = ref.probs[0]
-    np.testing.assert_allclose(ego, np.asarray(ref), atol=1e-4)
-    step = agent.act(inp)
-    h_ref = jax.jit(make_network("local_policy", cfg.nets).apply)(
-        variables["local_policy"],
-        rgb[None].astype(np.float32) / 255.0,
-        np.float32([step.rho]),
-        np.float32([step.phi]),
-        np.int32([0]),
-        np.zeros((1, cfg.nets.local_policy.hidden), np.float32),
-    )[2]
-    np.testing.assert_allclose(agent.h, np.asarray(h_ref), atol=1e-4)
-    assert step.action != 3 and abs(step.probs.sum() - 1.0) < 1e-5
+    x = torch.from_numpy(rgb.astype(np.float32).transpose(2, 0, 1)[None] / 255.0)
+    step = agent.step(rgb)
+    with torch.no_grad():
+        ego = load_torch("tfpm", variables["mapper"], cfg.nets)(x)[0][0].numpy().transpose(1, 2, 0)
+        logits, _, h = load_torch("local_policy", variables["local_policy"], cfg.nets)(
+            x,
+            torch.tensor([step.rho]),
+            torch.tensor([step.phi]),
+            torch.tensor([0], dtype=torch.int32),
+            torch.zeros(1, cfg.nets.local_policy.hidden),
+        )
+    np.testing.assert_allclose(step.ego, ego, atol=1e-5)
+    np.testing.assert_allclose(agent.h, h.numpy(), atol=1e-5)
+    probs = torch.softmax(logits[0, :3].double(), 0).numpy()  # STOP is masked (allow_stop=False)
+    np.testing.assert_allclose(step.probs[:3], probs, atol=1e-5)
+    assert step.probs[3] == 0.0 and step.action != 3
+    assert (agent.global_map[..., 1] > 0).any()  # the ego map was registered
+    onnx_step = Agent(out, engine="onnx").step(rgb)  # the same agent on the ONNX files (onnxruntime)
+    np.testing.assert_allclose(onnx_step.ego, step.ego, atol=1e-4)
+    np.testing.assert_allclose(onnx_step.probs, step.probs, atol=1e-4)
+    assert onnx_step.goal_cell == step.goal_cell and onnx_step.plan.stg_cell == step.plan.stg_cell
 
 
-def test_missing_folder_is_a_clear_error(tmp_path):
+def test_missing_folder_is_a_clear_error(tmp_path, capsys):
+    from tvenet_jax.export.__main__ import main
+
     missing = tmp_path / "no_such_run"
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tvenet_jax.export",
-            "--checkpoint",
-            str(missing),
-            "--out",
-            str(tmp_path / "out"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert res.returncode == 1
-    assert str(missing) in res.stderr and "not found" in res.stderr
-    assert "Traceback" not in res.stderr
+    assert main(["--checkpoint", str(missing), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert str(missing) in err and "not found" in err
 
 
 def test_other_architecture_and_parity_failures_are_errors(checkpoint, tmp_path, capsys):

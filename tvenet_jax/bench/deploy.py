@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import tempfile
 import time
@@ -184,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", help="also write the numbers here")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
+    load_before = os.getloadavg()[0]
     rows, stages = {}, {}
     for size in args.sizes.split(","):
         for engine in args.engines.split(","):
@@ -191,9 +193,12 @@ def main(argv: list[str] | None = None) -> int:
             name = f"{size} ({engine}, {args.threads} threads)"
             rows[name], stages[name] = med, {k: med[f"stage.{k}"] for k in STAGES}
             print(f"{name}: done, inference median {med['inference'] * 1e3:.1f} ms", flush=True)
+    wait = os.environ.get("OMP_WAIT_POLICY", "default (spinning)")
     print(
-        f"\nCPU: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
-        f"{args.steps} steps (median; the global goal every local_steps steps included)\n"
+        f"\nCPU: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"torch {torch.__version__}, OMP_WAIT_POLICY={wait}, load average {load_before:.1f} -> "
+        f"{os.getloadavg()[0]:.1f}; {args.steps} steps (median; the global goal every local_steps steps is "
+        "included in the mean)\n"
     )
     print(format_table({**rows, **PAPER_RESULTS}))
     print("\nInference stages (ms, median):\n")
@@ -201,6 +206,12 @@ def main(argv: list[str] | None = None) -> int:
     print("|---" * (len(STAGES) + 1) + "|")
     for name, st in stages.items():
         print(f"| {name} | " + " | ".join(f"{st[k] * 1e3:.1f}" for k in STAGES) + " |")
+    print("\nPer step, mean inference (ms) and the global policy on goal steps (ms):\n")
+    for name, med in rows.items():
+        print(
+            f"- {name}: mean {med['inference_mean'] * 1e3:.1f}, "
+            f"global {med['global_on_goal_steps'] * 1e3:.1f}"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "columns": COLUMNS}, indent=2))
     return 0

@@ -8,6 +8,8 @@ exceeds `--budget-s` per run is skipped and marked `skip`.
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import statistics
 import time
 
@@ -58,6 +60,20 @@ def format_table(rows: list, batches: list[int], title: str) -> str:
     return "\n".join(lines)
 
 
+def device_name() -> str:
+    """The first JAX device, with the CPU model and core count when it is the host CPU."""
+    dev = jax.devices()[0]
+    if dev.platform != "cpu":
+        return f"{dev.platform} {dev.device_kind}"
+    model = platform.processor() or "cpu"
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
+    except OSError:
+        pass
+    return f"cpu {model}, {os.cpu_count()} cores"
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", default="1,256", help="comma-separated batch sizes")
@@ -70,9 +86,8 @@ def main(argv=None) -> None:
     cfg = NetworksConfig.small() if args.small else NetworksConfig()
     only = [m for m in args.only.split(",") if m] or None
     rows = run(cfg, batches, args.runs, args.budget_s, only)
-    dev = jax.devices()[0]
-    title = (f"{'small' if args.small else 'paper'} config, device: {dev.platform} {dev.device_kind} "
-             f"(jax {jax.__version__}), eval-mode jitted forward, median of {args.runs}")
+    title = (f"{'small' if args.small else 'paper'} config, device: {device_name()} (jax {jax.__version__}), "
+             f"eval-mode jitted forward, median of {args.runs}")
     print(format_table(rows, batches, title))
 
 

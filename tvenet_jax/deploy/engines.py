@@ -10,6 +10,7 @@ Engines take and return NumPy arrays in the export layout (NCHW images, see mani
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from pathlib import Path
 
@@ -44,7 +45,13 @@ class TorchScriptEngine:
 class OnnxEngine:
     """An onnxruntime session (imported lazily: onnxruntime is optional on the robot)."""
 
-    def __init__(self, path: str | Path, num_threads: int | None = None, providers: list[str] | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        num_threads: int | None = None,
+        providers: list[str] | None = None,
+        spinning: bool | None = None,
+    ):
         try:
             import onnxruntime as ort
         except ImportError as e:
@@ -57,6 +64,9 @@ class OnnxEngine:
         opts.log_severity_level = 3
         if num_threads:
             opts.intra_op_num_threads = int(num_threads)
+        if spinning is None:  # follow the OpenMP knob torch uses, so one setting governs both engines
+            spinning = os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE"
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
         self.session = ort.InferenceSession(
             str(self.path), opts, providers=providers or ["CPUExecutionProvider"]
         )
@@ -84,6 +94,7 @@ def load_engine(
     name: str,
     kind: str = "torchscript",
     num_threads: int | None = None,
+    onnx_providers: list[str] | None = None,
 ):
     """The engine of network `name` of an export folder."""
     if kind not in ENGINES:
@@ -104,7 +115,7 @@ def load_engine(
     path = Path(export_dir) / files[key]
     if not path.is_file():
         raise FileNotFoundError(f"{path}: listed in manifest.json but missing; copy the whole export folder")
-    return TorchScriptEngine(path) if kind == "torchscript" else OnnxEngine(path, num_threads)
+    return TorchScriptEngine(path) if kind == "torchscript" else OnnxEngine(path, num_threads, onnx_providers)
 
 
 def save_torchscript(module: torch.nn.Module, example_inputs, path: str | Path) -> Path:

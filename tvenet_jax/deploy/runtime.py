@@ -88,7 +88,9 @@ class Agent:
     """Loads an export folder (`python -m tvenet_jax.export`) and runs the agent loop on the host.
 
     engine: 'torchscript' (default, torch only) or 'onnx' (onnxruntime); seed: action/goal sampling;
-    num_threads: torch (and onnxruntime) intra-op threads, None leaves torch's default.
+    num_threads: torch (and onnxruntime) intra-op threads, None leaves torch's default; onnx_providers:
+    onnxruntime execution providers (default CPU; e.g. ["TensorrtExecutionProvider",
+    "CUDAExecutionProvider"] on a Jetson).
     """
 
     def __init__(
@@ -97,6 +99,7 @@ class Agent:
         engine: str = "torchscript",
         seed: int = 0,
         num_threads: int | None = None,
+        onnx_providers: list[str] | None = None,
     ):
         self.export_dir = Path(export_dir)
         if not self.export_dir.is_dir():
@@ -113,7 +116,7 @@ class Agent:
         self.settings = s = AgentSettings.from_dict(self.manifest["agent"])
         if num_threads:
             torch.set_num_threads(int(num_threads))
-        load = lambda n: load_engine(self.export_dir, self.manifest, n, engine, num_threads)  # noqa: E731
+        load = lambda n: load_engine(self.export_dir, self.manifest, n, engine, num_threads, onnx_providers)  # noqa: E731
         self.mapper, self.pose_net = load(s.mapper), load("pose")
         self.global_policy, self.local_policy = load("global_policy"), load("local_policy")
         self.layout = mapping.MapLayout(s.map_size, s.ego_size, s.res)

@@ -12,7 +12,7 @@ A `Network` is a frozen pair `(init, apply)` over a linen module:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import flax.linen as nn
@@ -183,14 +183,15 @@ def init_variables(module: nn.Module, key: jax.Array, *example_inputs: Any) -> d
 
 def param_count(variables: dict) -> int:
     """Number of trainable scalars (`variables['params']`, or a bare params tree)."""
-    tree = variables.get("params", variables) if isinstance(variables, dict) else variables
+    tree = variables.get("params", variables) if isinstance(variables, Mapping) else variables
     return int(sum(np.prod(x.shape) for x in jax.tree_util.tree_leaves(tree)))
 
 
 def check_input(net: str, field: str, x: jax.Array, expected: Sequence[int | None], what: str = "") -> None:
     """Raise a ValueError naming `field` unless `x.shape == (B, *expected)` (None matches any size)."""
     shape = tuple(x.shape)
-    ok = len(shape) == len(expected) + 1 and all(e is None or e == s for e, s in zip(expected, shape[1:], strict=True))
+    ok = len(shape) == len(expected) + 1 and all(
+        e is None or e == s for e, s in zip(expected, shape[1:], strict=True))
     if not ok:
         want = "[B, " + ", ".join("*" if e is None else str(e) for e in expected) + "]"
         hint = f" ({what})" if what else ""

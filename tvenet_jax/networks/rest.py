@@ -16,7 +16,6 @@ LayerNorm/BatchNorm eps 1e-5 as in PyTorch's ResT. Input: an ImageNet-normalised
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import flax.linen as nn
 import jax
@@ -197,11 +196,3 @@ class ResT(nn.Module):
             feats.append(x)
         return tuple(feats)
 
-
-def feature_sizes(image_size: int) -> tuple[int, int, int, int]:
-    """Spatial sizes of f1..f4 for an S x S input (each stride-2 conv maps n -> ceil(n / 2))."""
-    sizes, n = [], image_size
-    for i in range(4):
-        n = math.ceil(n / 2) if i > 0 else math.ceil(math.ceil(n / 2) / 2)
-        sizes.append(n)
-    return tuple(sizes)
