@@ -65,7 +65,8 @@ def tiny_export(tmp_path_factory):
 def agent(tiny_export):
     from tvenet_jax.deploy.runtime import Agent
 
-    return Agent(tiny_export[1])
+    # One thread: on a CPU shared with other jobs, torch's 2-thread barriers made a step 100x slower.
+    return Agent(tiny_export[1], num_threads=1)
 
 
 def test_runtime_modules_import_without_jax():

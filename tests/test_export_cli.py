@@ -87,7 +87,7 @@ def test_runtime_agent_runs_the_export_like_the_mirrors(checkpoint, exported):
 
     cfg, variables, _ = checkpoint
     _, _, out = exported
-    agent = Agent(out)
+    agent = Agent(out, num_threads=1)
     frames = np.load(out / "parity_frames.npz")["rgb"]
     assert frames.shape == (2, cfg.env.image_size, cfg.env.image_size, 3) and frames.dtype == np.uint8
     assert frames.std() > 5  # a rendered scene, not a blank image
@@ -109,7 +109,9 @@ def test_runtime_agent_runs_the_export_like_the_mirrors(checkpoint, exported):
     np.testing.assert_allclose(step.probs[:3], probs, atol=1e-5)
     assert step.probs[3] == 0.0 and step.action != 3
     assert (agent.global_map[..., 1] > 0).any()  # the ego map was registered
-    onnx_step = Agent(out, engine="onnx").step(rgb)  # the same agent on the ONNX files (onnxruntime)
+    onnx_step = Agent(out, engine="onnx", num_threads=1).step(
+        rgb
+    )  # the same agent on the ONNX files (onnxruntime)
     np.testing.assert_allclose(onnx_step.ego, step.ego, atol=1e-4)
     np.testing.assert_allclose(onnx_step.probs, step.probs, atol=1e-4)
     assert onnx_step.goal_cell == step.goal_cell and onnx_step.plan.stg_cell == step.plan.stg_cell

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tvenet_jax.deploy.hardware import CameraSource, JetbotMotors, MotionCalibration, csi_pipeline
+from tvenet_jax.deploy.hardware import CameraLost, CameraSource, JetbotMotors, MotionCalibration, csi_pipeline
 from tvenet_jax.deploy.loop import format_table, run_loop
 from tvenet_jax.deploy.record import Recorder
 from tvenet_jax.deploy.runtime import Agent
@@ -29,7 +29,12 @@ def _parse(argv):
     p.add_argument("--scene", help="MJCF scene (virtual backend)")
     p.add_argument("--out", help="write trajectory, maps and pictures here")
     p.add_argument("--engine", choices=("torchscript", "onnx"), default="torchscript")
-    p.add_argument("--threads", type=int, default=None, help="inference threads (default: torch's)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="inference threads (default: torch's; use 1 on a CPU shared with other jobs)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--noise-scale", type=float, default=1.0, help="virtual: actuation/odometry noise scale")
     p.add_argument("--camera", default="csi", help="jetbot: 'csi', a device index, or a GStreamer pipeline")
@@ -98,7 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError, ImportError) as e:
         print(f"deploy: error: {e}", file=sys.stderr)
         return 1
-    camera, motors, bot = _devices(args, agent)
+    try:
+        camera, motors, bot = _devices(args, agent)
+    except (ImportError, CameraLost, FileNotFoundError) as e:
+        print(f"deploy: error: {e}", file=sys.stderr)
+        return 1
     recorder = Recorder(args.out) if args.out else None
     try:
         result = run_loop(
