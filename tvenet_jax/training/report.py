@@ -13,10 +13,9 @@ import numpy as np
 from tvenet_jax.agents.base import to_map_frame
 from tvenet_jax.agents.frontier import FrontierAgent
 from tvenet_jax.agents.rollout import make_rollout
-from tvenet_jax.agents.tvenet import Nets, TVENetAgent, agent_step, init_state
+from tvenet_jax.agents.tvenet import TVENetAgent, agent_step, init_state
 from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
-from tvenet_jax.training.loop import agent_config
 
 EVERY = 25
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
@@ -33,8 +32,7 @@ def evaluate_and_report(session) -> dict:
     n = cfg.eval.episodes
     params = jax.tree_util.tree_map(jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(n)]))
     keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), n)
-    acfg = agent_config(cfg)
-    nets = Nets(cfg.nets)
+    acfg, nets = session.trainer.acfg, session.trainer.nets  # the ones the training program used
     trained = jax.tree_util.tree_map(np.asarray, session.runner.variables)
     agents = {
         "tvenet (trained)": TVENetAgent(acfg, nets, trained),
@@ -66,8 +64,7 @@ def write_episode_video(session, params_np, variables, path, steps: int | None =
 
     cfg = session.cfg
     steps = steps or min(cfg.eval.steps, 100)
-    acfg = agent_config(cfg)
-    nets = Nets(cfg.nets)
+    acfg, nets = session.trainer.acfg, session.trainer.nets  # the ones the training program used
     env = session.env
     params = jax.tree_util.tree_map(jnp.asarray, params_np)
 
