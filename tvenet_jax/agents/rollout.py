@@ -110,8 +110,10 @@ class _EnvKey:
         return isinstance(other, _EnvKey) and self._key == other._key
 
 
-def _run(env_key: _EnvKey, agent, map_cfg, steps, every, params: EnvParams, keys) -> RolloutResult:
+def _run(env_key: _EnvKey, agent, map_cfg, steps, every, variables, params: EnvParams, keys) -> RolloutResult:
     env = env_key.env
+    if variables is not None:  # network weights travel as traced arguments, not as baked-in constants
+        agent = dataclasses.replace(agent, variables=variables)
     out = jax.vmap(lambda p, k: _episode(env, agent, map_cfg, steps, every, p, k))(params, keys)
     time_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
     return out.replace(
@@ -132,12 +134,13 @@ class Rollout:
 
     fn: Callable
     static: tuple
+    variables: Any = None
 
     def __call__(self, params: EnvParams, keys) -> RolloutResult:
-        return self.fn(*self.static, params, keys)
+        return self.fn(*self.static, self.variables, params, keys)
 
     def lower(self, params: EnvParams, keys):
-        return self.fn.lower(*self.static, params, keys)
+        return self.fn.lower(*self.static, self.variables, params, keys)
 
     def compile(self, params: EnvParams, keys) -> Callable:
         """Compile for the shapes of (params, keys); the result is called as `compiled(params, keys)`."""
@@ -149,16 +152,20 @@ def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, eve
 
     The agent follows `base.Agent` (for one env); everything is vmapped over the batch. Each episode starts
     with `env.reset(params, key)` from the episode's key, so episodes are reproducible from their keys.
-    Hashable agents (the baselines) share compiled programs between calls and between envs of equal config;
-    an unhashable agent (one that holds network weights) gets a new program per call of `make_rollout`.
+    An agent dataclass with a `variables` field (network weights) passes them as traced arguments, so agents
+    that differ only in weights (trained vs untrained) share one compiled program; hashable agents share
+    programs between calls and between envs of equal config; an unhashable agent gets a new program per call.
     """
     _check(steps, every)
+    variables = None
+    if dataclasses.is_dataclass(agent) and any(f.name == "variables" for f in dataclasses.fields(agent)):
+        agent, variables = dataclasses.replace(agent, variables=None), agent.variables
     static = (_EnvKey(env), agent, map_cfg, int(steps), int(every))
     try:
         hash(static)
     except TypeError:
-        return Rollout(fn=jax.jit(functools.partial(_run, *static)), static=())
-    return Rollout(fn=_run_static, static=static)
+        return Rollout(fn=jax.jit(functools.partial(_run, *static)), static=(), variables=variables)
+    return Rollout(fn=_run_static, static=static, variables=variables)
 
 
 def run_episodes(env: JetbotEnv, agent, params: EnvParams, keys, steps: int, map_cfg: base.MapConfig,

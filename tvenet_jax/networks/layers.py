@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tvenet_jax.networks.conv_ops import conv2d, conv_general_dilated
+
 # ImageNet statistics (ResT, torchvision ResNet and OccAnt all normalise with them); images are in [0, 1].
 IMAGE_MEAN = (0.485, 0.456, 0.406)
 IMAGE_STD = (0.229, 0.224, 0.225)
@@ -74,7 +76,8 @@ def conv(features: int, kernel: int, stride: int = 1, padding: int | None = None
     """A square conv with explicit symmetric padding (`kernel // 2` unless given)."""
     p = kernel // 2 if padding is None else padding
     return nn.Conv(features, (kernel, kernel), strides=(stride, stride), padding=((p, p), (p, p)),
-                   feature_group_count=groups, use_bias=bias, name=name)
+                   feature_group_count=groups, use_bias=bias, name=name,
+                   conv_general_dilated=conv_general_dilated)
 
 
 class DepthwiseConv(nn.Module):
@@ -97,10 +100,7 @@ class DepthwiseConv(nn.Module):
         w = self.param("kernel", nn.initializers.lecun_normal(), (k, k, 1, c))
         b = self.param("bias", nn.initializers.zeros_init(), (c,))
         if s == 1 or k != s + 1:
-            out = jax.lax.conv_general_dilated(x, w, (s, s), ((p, p), (p, p)),
-                                               dimension_numbers=("NHWC", "HWIO", "NHWC"),
-                                               feature_group_count=c)
-            return out + b
+            return conv2d(x, w, (s, s), ((p, p), (p, p)), c) + b
         w = w[:, :, 0]
         n, h, wd = x.shape[0], x.shape[1], x.shape[2]
         ho, wo = (h + 2 * p - k) // s + 1, (wd + 2 * p - k) // s + 1

@@ -119,7 +119,7 @@ class EMSA(nn.Module):
         k, v = kv[:, :, 0], kv[:, :, 1]
         attn = jnp.einsum("bnhd,bmhd->bnmh", q, k) * (dh ** -0.5)  # score maps, heads last: [B, N, M, nh]
         if self.apply_transform and nh > 1:
-            attn = nn.Conv(nh, (1, 1), name="transform_conv")(attn)
+            attn = conv(nh, 1, name="transform_conv")(attn)
             attn = jax.nn.softmax(attn, axis=2)
             mean = attn.mean(axis=(1, 2), keepdims=True)
             var = jnp.square(attn - mean).mean(axis=(1, 2), keepdims=True)

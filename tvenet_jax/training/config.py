@@ -72,6 +72,7 @@ class MapperTrainConfig:
     batch_size: int = 180
     pose_loss_coef: float = 1.0
     max_grad_norm: float = 1.0
+    occupied_pos_weight: float = 1.0  # weight of occupied-cell positives in the BCE; 1.0 = the paper's plain BCE
     tmf: TMFConfig = TMFConfig()
 
 
@@ -176,6 +177,7 @@ class TrainConfig:
             f"must divide num_envs*global_segments={self.num_envs * self.global_segments}",
         )
         need(self.mapper.batch_size <= self.mapper.replay_size, "mapper.batch_size", "must be <= mapper.replay_size")
+        need(self.mapper.occupied_pos_weight > 0, "mapper.occupied_pos_weight", "must be > 0 (1.0 = plain BCE)")
         return self
 
 

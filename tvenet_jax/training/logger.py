@@ -27,9 +27,12 @@ class Logger:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tb = None
         if tensorboard:
-            from tensorboardX import SummaryWriter
-
-            self._tb = SummaryWriter(str(Path(workdir) / "tb"))
+            try:
+                from tensorboardX import SummaryWriter
+            except ImportError:  # metrics.jsonl still has everything
+                print("tensorboardX is not installed: no TensorBoard events (pip install tensorboardX)")
+            else:
+                self._tb = SummaryWriter(str(Path(workdir) / "tb"))
 
     def write(self, step: int, metrics: Mapping[str, float]) -> None:
         row = {"step": int(step), **{k: (None if not math.isfinite(v) else v) for k, v in metrics.items()}}

@@ -20,12 +20,17 @@ class MapperStats:
     updates: jnp.ndarray
 
 
-def bce_with_logits(logits, targets):
-    """Mean binary cross-entropy (paper IV.C.2) on logits, numerically stable."""
-    return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, targets))
+def bce_with_logits(logits, targets, occupied_pos_weight: float = 1.0):
+    """Mean binary cross-entropy (paper IV.C.2) on logits [..., 2], numerically stable. `occupied_pos_weight`
+    scales the positive term of channel 0 (occupied cells are a few percent of an ego map); 1.0 is plain BCE."""
+    if occupied_pos_weight == 1.0:
+        return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, targets))
+    pos_w = jnp.asarray([occupied_pos_weight, 1.0], logits.dtype)
+    nll = -(pos_w * targets * jax.nn.log_sigmoid(logits) + (1.0 - targets) * jax.nn.log_sigmoid(-logits))
+    return jnp.mean(nll)
 
 
-def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float):
+def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float, occupied_pos_weight: float = 1.0):
     """Loss of the mapper (BCE vs ground-truth ego maps) plus the pose estimator (MSE vs the true correction).
 
     variables: {'mapper': ..., 'pose': ...}; returns (loss, (bce, pose_mse, new_batch_stats of the mapper)).
@@ -35,7 +40,7 @@ def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float):
     out, mapper_updates = nets.mapper.apply(
         variables["mapper"], rgb, train=True, rngs={"dropout": jax.random.fold_in(key, 0)}
     )
-    bce = bce_with_logits(out.logits, batch.ego_gt)
+    bce = bce_with_logits(out.logits, batch.ego_gt, occupied_pos_weight)
     pred, _ = nets.pose.apply(
         variables["pose"],
         jax.lax.stop_gradient(out.probs),
@@ -64,7 +69,7 @@ def _merge(variables, params, mapper_updates):
 def mapper_update_step(nets, optimizer, cfg: MapperTrainConfig, variables, opt_state, batch: MapperSample, key):
     def loss_fn(p):
         v = _merge(variables, p, {})
-        return mapper_loss(nets, v, batch, key, cfg.pose_loss_coef)
+        return mapper_loss(nets, v, batch, key, cfg.pose_loss_coef, cfg.occupied_pos_weight)
 
     (loss, (bce, pose_mse, mapper_updates)), grads = jax.value_and_grad(loss_fn, has_aux=True)(_trainable(variables))
     updates, opt_state = optimizer.update(grads, opt_state, _trainable(variables))

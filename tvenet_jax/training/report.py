@@ -69,7 +69,7 @@ def write_episode_video(session, params_np, variables, path, steps: int | None =
     params = jax.tree_util.tree_map(jnp.asarray, params_np)
 
     @jax.jit
-    def step(state, ast, prev_true, key):
+    def step(variables, state, ast, prev_true, key):  # weights as arguments: not folded into the program
         action, ast, _ = agent_step(acfg, nets, variables, params, state, ast, key, prev_true)
         return env.step(params, state, action), ast, to_map_frame(state.pose, params)
 
@@ -79,7 +79,7 @@ def write_episode_video(session, params_np, variables, path, steps: int | None =
     frames, traj = [], []
     size = 256
     for t in range(steps):
-        state, ast, prev_true = step(state, ast, prev_true, jax.random.PRNGKey(t))
+        state, ast, prev_true = step(variables, state, ast, prev_true, jax.random.PRNGKey(t))
         traj.append(np.asarray(ast.maps.pose[:2]))
         if t % 2 == 0 or t == steps - 1:
             rgb = cv2.resize(np.asarray(state.obs.rgb), (size, size), interpolation=cv2.INTER_NEAREST)
