@@ -83,6 +83,18 @@ def test_aux_stage_runs_and_transfers_the_encoder(session):
     assert aux["aux/loss_last"] < aux["aux/loss_first"]
 
 
+def test_mapper_frame_scores_compare_mappers_on_the_same_views(session):
+    from tvenet_jax.training.report import ego_map_scores
+
+    s = session
+    _, val_params = s._scene_params("val", 1, randomize=False)
+    untrained = s.untrained_variables["mapper"]
+    scores = ego_map_scores(s, val_params, {"a": untrained, "b": untrained}, frames=8)
+    assert scores["a"] == scores["b"]  # same views for every mapper
+    assert all(0.0 <= v <= 1.0 for v in scores["a"].values())
+    assert set(scores["a"]) == {"ego_iou_free", "ego_iou_occ"}
+
+
 def test_tmf_schedule_shrinks_with_the_mapper_loss():
     cfg = TMFConfig(start_updates=400, min_updates=10, power=2.0)
     n = [int(tmf_updates(cfg, jnp.float32(x), jnp.float32(1.0))) for x in (1.0, 0.5, 0.2, 0.01)]

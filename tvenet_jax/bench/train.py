@@ -3,6 +3,8 @@
     python -m tvenet_jax.bench.train --config paper --envs 16,64 --epochs 2 [--set key=value ...]
 
 Compiles once per env count, then times `--epochs` epochs (each `local_steps * global_segments` steps per env).
+`--pieces` instead times the jitted parts of an epoch separately (env step, agent + env step, one local segment
+with its PPO update, one mapper phase with the TMF start count of updates), to show what bounds the epoch.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ def main(argv=None) -> int:
     p.add_argument("--envs", default="16")
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--set", dest="overrides", action="append", default=[])
+    p.add_argument("--pieces", action="store_true", help="time the parts of an epoch instead of whole epochs")
     args = p.parse_args(argv)
 
     import jax
@@ -38,6 +41,9 @@ def main(argv=None) -> int:
             s = TrainingSession(cfg, tmp)
             t = time.time()
             s.prepare()
+            if args.pieces:
+                _time_pieces(s, n)
+                continue
             params = s.params_for_epoch(0)
             compiled = s.epoch_fn.lower(s.runner, params).compile()
             compile_s = time.time() - t
@@ -55,6 +61,32 @@ def main(argv=None) -> int:
     for n, steps, c, e, fps in rows:
         print(f"| {n} | {steps} | {c:.0f} | {e:.2f} | {fps:,.0f} |")
     return 0
+
+
+def _time_pieces(s, n: int) -> None:
+    import jax
+    import jax.numpy as jnp
+
+    tr, params, r = s.trainer, s.params_for_epoch(0), s.runner
+    key = jax.random.PRNGKey(0)
+    actions = jnp.zeros((n,), jnp.int32)
+    pieces = [
+        ("env step (physics + render)", lambda p, st: jax.vmap(tr.env.step)(p, st, actions), (params, r.env), n),
+        ("agent + env step", lambda p, c: tr._step(p, c, key), (params, (r.env, r.agent, r.prev_true, r.variables)), n),
+        ("local segment + local PPO", lambda p, rr: tr._segment(p, rr, jnp.int32(0), jnp.bool_(False)), (params, r),
+         n * s.cfg.local_steps),
+        (f"mapper phase ({s.cfg.mapper.tmf.start_updates} updates)", lambda rr: tr._mapper_phase(rr, key), (r,), 0),
+    ]
+    for name, fn, fargs, frames in pieces:
+        t = time.time()
+        compiled = jax.jit(fn).lower(*fargs).compile()
+        compile_s = time.time() - t
+        jax.block_until_ready(compiled(*fargs))
+        t = time.time()
+        jax.block_until_ready(compiled(*fargs))
+        dt = time.time() - t
+        rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
+        print(f"envs={n} {name:34s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
 
 
 if __name__ == "__main__":

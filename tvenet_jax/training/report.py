@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tvenet_jax.agents.base import to_map_frame
+from tvenet_jax.agents.base import gt_ego_map, to_map_frame
 from tvenet_jax.agents.frontier import FrontierAgent
 from tvenet_jax.agents.rollout import make_rollout
 from tvenet_jax.agents.tvenet import TVENetAgent, agent_step, init_state
@@ -47,15 +47,52 @@ def evaluate_and_report(session) -> dict:
         out = run(params, keys)
         results[name] = _final(out.metrics)
         results[name]["curve_iou_mean"] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
-    write_json(session.workdir / "eval.json", {"episodes": n, "steps": cfg.eval.steps, "results": results})
+    frames = ego_map_scores(
+        session, val_params, {"trained": trained["mapper"], "untrained": session.untrained_variables["mapper"]}
+    )
+    write_json(
+        session.workdir / "eval.json",
+        {"episodes": n, "steps": cfg.eval.steps, "results": results, "mapper_frames": frames},
+    )
     print(f"\nEvaluation on {n} held-out val episodes x {cfg.eval.steps} steps ({time.time() - t0:.0f} s):")
     print(f"{'agent':28s} " + " ".join(f"{k:>11s}" for k in METRICS))
     for name, r in results.items():
         print(f"{name:28s} " + " ".join(f"{r[k]:11.3f}" for k in METRICS))
+    print(f"mapper alone on {FRAMES} held-out val views (egocentric map IoU vs the depth ground truth):")
+    for name, r in frames.items():
+        print(f"  {name + ' mapper':18s} free {r['ego_iou_free']:.3f}  occupied {r['ego_iou_occ']:.3f}")
     if cfg.video:
         path = write_episode_video(session, val_params[0], trained, session.workdir / "episode.mp4")
         print(f"episode video: {path}")
     return results
+
+
+FRAMES = 64
+
+
+def ego_map_scores(session, val_params, mappers: dict, frames: int = FRAMES) -> dict[str, dict[str, float]]:
+    """Pooled egocentric-map IoU (free, occupied) of each mapper's prediction vs the depth ground truth on the
+    same `frames` views (random spawns and headings in the val scenes): the mapper alone, no policy involved."""
+    cfg, env, nets = session.cfg, session.env, session.trainer.nets
+    params = jax.tree_util.tree_map(
+        jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(frames)])
+    )
+    states = jax.jit(jax.vmap(env.reset))(params, jax.random.split(jax.random.PRNGKey(20_000 + cfg.seed), frames))
+    gt = jax.vmap(lambda s: gt_ego_map(cfg.maps, s, cfg.env.robot.cam_forward, cfg.env.far))(states)
+    rgb = states.obs.rgb.astype(jnp.float32) / 255.0
+
+    @jax.jit
+    def score(variables):
+        probs = nets.mapper.apply(variables, rgb).probs
+        ious = {}
+        for key, pred, want in (
+            ("ego_iou_free", (probs[..., 1] > 0.5) & (probs[..., 0] <= 0.5), (gt[..., 1] > 0.5) & (gt[..., 0] <= 0.5)),
+            ("ego_iou_occ", (probs[..., 1] > 0.5) & (probs[..., 0] > 0.5), gt[..., 0] > 0.5),
+        ):
+            ious[key] = jnp.sum(pred & want) / jnp.maximum(jnp.sum(pred | want), 1)
+        return ious
+
+    return {name: {k: float(x) for k, x in score(mv).items()} for name, mv in mappers.items()}
 
 
 def write_episode_video(session, params_np, variables, path, steps: int | None = None):
