@@ -35,7 +35,11 @@ def get_config() -> TrainConfig:
         nets=NetworksConfig.small(),
         scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
         planner=PlannerConfig(downsample=4),
-        mapper=MapperTrainConfig(replay_size=2000, batch_size=32, tmf=TMFConfig(start_updates=24, min_updates=4)),
+        # Occupied cells are a few percent of an ego map; with only 600 steps plain BCE never predicts them
+        # (held-out occupied IoU 0.000); weighting their positives 3x gives 0.12 (docs/PERFORMANCE.md).
+        mapper=MapperTrainConfig(
+            replay_size=2000, batch_size=32, occupied_pos_weight=3.0, tmf=TMFConfig(start_updates=24, min_updates=4)
+        ),
         aux=AuxTrainConfig(frames=128, steps=80, batch_size=16),
         ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=2),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
