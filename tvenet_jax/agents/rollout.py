@@ -144,7 +144,8 @@ class Rollout:
 
     def compile(self, params: EnvParams, keys) -> Callable:
         """Compile for the shapes of (params, keys); the result is called as `compiled(params, keys)`."""
-        return self.lower(params, keys).compile()
+        compiled = self.lower(params, keys).compile()
+        return lambda p, k: compiled(self.variables, p, k)
 
 
 def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int = 25) -> Rollout:
