@@ -57,7 +57,8 @@ def main(argv=None) -> int:
         fps = args.epochs * cfg.epoch_steps * n / dt
         rows.append((n, cfg.epoch_steps, compile_s, dt / args.epochs, fps))
         print(f"envs={n}: setup+compile {compile_s:.0f} s, epoch {dt / args.epochs:.2f} s, {fps:,.0f} env frames/s")
-    print("\n| envs | steps/epoch/env | setup+compile s | s/epoch | env frames/s |\n|---|---|---|---|---|")
+    if rows:
+        print("\n| envs | steps/epoch/env | setup+compile s | s/epoch | env frames/s |\n|---|---|---|---|---|")
     for n, steps, c, e, fps in rows:
         print(f"| {n} | {steps} | {c:.0f} | {e:.2f} | {fps:,.0f} |")
     return 0
