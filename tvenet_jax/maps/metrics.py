@@ -25,10 +25,17 @@ class MapMetrics:
     occ_m2: object
 
 
-def _iou(xp, pred, gt):
+def iou(xp, pred, gt):
+    """Intersection over union of two boolean masks (0 when the union is empty); xp is numpy or jax.numpy."""
     inter = xp.sum(pred & gt).astype(xp.float32)
     union = xp.sum(pred | gt).astype(xp.float32)
     return xp.where(union > 0, inter / xp.maximum(union, 1.0), xp.float32(0.0))
+
+
+def classify(pred):
+    """pred float[..., 2] (occupied, explored) -> (free, occupied) bool masks, thresholded at 0.5."""
+    explored = pred[..., 1] > 0.5
+    return explored & (pred[..., 0] <= 0.5), explored & (pred[..., 0] > 0.5)
 
 
 def map_metrics(pred, gt_labels, res: float) -> MapMetrics:
@@ -43,11 +50,10 @@ def map_metrics(pred, gt_labels, res: float) -> MapMetrics:
             f"pred must be float[M, M, 2] matching gt_labels [M, M]; got {pred.shape} and {gt_labels.shape}"
         )
     known = gt_labels != 0
-    explored = pred[..., 1] > 0.5
-    p_occ = explored & (pred[..., 0] > 0.5) & known
-    p_free = explored & (pred[..., 0] <= 0.5) & known
+    p_free, p_occ = classify(pred)
+    p_free, p_occ = p_free & known, p_occ & known
     g_free, g_occ = gt_labels == FREE, gt_labels == OCCUPIED
-    iou_free, iou_occ = _iou(xp, p_free, g_free), _iou(xp, p_occ, g_occ)
+    iou_free, iou_occ = iou(xp, p_free, g_free), iou(xp, p_occ, g_occ)
     cell = xp.float32(res * res)
     free_m2 = xp.sum(p_free & g_free).astype(xp.float32) * cell
     occ_m2 = xp.sum(p_occ & g_occ).astype(xp.float32) * cell

@@ -23,8 +23,6 @@ class MapperStats:
 def bce_with_logits(logits, targets, occupied_pos_weight: float = 1.0):
     """Mean binary cross-entropy (paper IV.C.2) on logits [..., 2], numerically stable. `occupied_pos_weight`
     scales the positive term of channel 0 (occupied cells are a few percent of an ego map); 1.0 is plain BCE."""
-    if occupied_pos_weight == 1.0:
-        return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, targets))
     pos_w = jnp.asarray([occupied_pos_weight, 1.0], logits.dtype)
     nll = -(pos_w * targets * jax.nn.log_sigmoid(logits) + (1.0 - targets) * jax.nn.log_sigmoid(-logits))
     return jnp.mean(nll)

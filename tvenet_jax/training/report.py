@@ -14,11 +14,17 @@ from tvenet_jax.agents.base import gt_ego_map, to_map_frame
 from tvenet_jax.agents.frontier import FrontierAgent
 from tvenet_jax.agents.rollout import make_rollout
 from tvenet_jax.agents.tvenet import TVENetAgent, agent_step, init_state
+from tvenet_jax.maps.metrics import classify, iou
 from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
 
 EVERY = 25
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
+
+
+def _cycled(val_params, n: int):
+    """Stacked env params of n envs cycling through the val scenes."""
+    return jax.tree_util.tree_map(jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(n)]))
 
 
 def _final(metrics) -> dict[str, float]:
@@ -30,7 +36,7 @@ def evaluate_and_report(session) -> dict:
     t0 = time.time()
     _, val_params = session._scene_params("val", cfg.scenes.val_count, randomize=False)
     n = cfg.eval.episodes
-    params = jax.tree_util.tree_map(jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(n)]))
+    params = _cycled(val_params, n)
     keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), n)
     acfg, nets = session.trainer.acfg, session.trainer.nets  # the ones the training program used
     trained = jax.tree_util.tree_map(np.asarray, session.runner.variables)
@@ -74,23 +80,16 @@ def ego_map_scores(session, val_params, mappers: dict, frames: int = FRAMES) -> 
     """Pooled egocentric-map IoU (free, occupied) of each mapper's prediction vs the depth ground truth on the
     same `frames` views (random spawns and headings in the val scenes): the mapper alone, no policy involved."""
     cfg, env, nets = session.cfg, session.env, session.trainer.nets
-    params = jax.tree_util.tree_map(
-        jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(frames)])
-    )
+    params = _cycled(val_params, frames)
     states = jax.jit(jax.vmap(env.reset))(params, jax.random.split(jax.random.PRNGKey(20_000 + cfg.seed), frames))
     gt = jax.vmap(lambda s: gt_ego_map(cfg.maps, s, cfg.env.robot.cam_forward, cfg.env.far))(states)
     rgb = states.obs.rgb.astype(jnp.float32) / 255.0
+    gt_free, gt_occ = classify(gt)
 
     @jax.jit
     def score(variables):
-        probs = nets.mapper.apply(variables, rgb).probs
-        ious = {}
-        for key, pred, want in (
-            ("ego_iou_free", (probs[..., 1] > 0.5) & (probs[..., 0] <= 0.5), (gt[..., 1] > 0.5) & (gt[..., 0] <= 0.5)),
-            ("ego_iou_occ", (probs[..., 1] > 0.5) & (probs[..., 0] > 0.5), gt[..., 0] > 0.5),
-        ):
-            ious[key] = jnp.sum(pred & want) / jnp.maximum(jnp.sum(pred | want), 1)
-        return ious
+        free, occ = classify(nets.mapper.apply(variables, rgb).probs)
+        return {"ego_iou_free": iou(jnp, free, gt_free), "ego_iou_occ": iou(jnp, occ, gt_occ)}
 
     return {name: {k: float(x) for k, x in score(mv).items()} for name, mv in mappers.items()}
 
