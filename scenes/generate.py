@@ -9,6 +9,7 @@ Splits never share a scene, twice over: `scene_seed(split, index)` gives each sp
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import replace
@@ -237,6 +238,11 @@ def main(argv: list[str] | None = None) -> int:
     from scenes.preview import write_preview
 
     args = _parse(argv)
+    for name in ("min_area", "max_area"):
+        if not math.isfinite(getattr(args, name)):
+            flag = f"--{name.replace('_', '-')}"
+            print(f"error: {flag} {getattr(args, name)}: must be a finite area (m2)", file=sys.stderr)
+            return 2
     try:
         cfg = replace(
             GenConfig(),
@@ -251,6 +257,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.count < 0 or args.start < 0:
         print("error: --count and --start must be >= 0", file=sys.stderr)
+        return 2
+    try:
+        if args.out.exists() and not args.out.is_dir():
+            raise NotADirectoryError(20, "is a file, not a folder")
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / ".write_probe").write_text("")
+        (args.out / ".write_probe").unlink()
+    except OSError as e:
+        why = e.strerror or e
+        print(f"error: --out {args.out}: cannot write there ({why}); choose a writable --out", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     for index in range(args.start, args.start + args.count):

@@ -108,8 +108,25 @@ def load_model(path: str | Path) -> mujoco.MjModel:
         ) from e
 
 
+def non_finite_field(model: mujoco.MjModel) -> str | None:
+    """'geom 'name' pos' (etc.) of the first geom or light with a NaN/inf coordinate, size or orientation."""
+    for kind, obj, n, fields in (
+        ("geom", mujoco.mjtObj.mjOBJ_GEOM, model.ngeom, ("geom_pos", "geom_size", "geom_quat", "geom_rgba")),
+        ("light", mujoco.mjtObj.mjOBJ_LIGHT, model.nlight, ("light_pos", "light_dir", "light_diffuse")),
+    ):
+        for field in fields:
+            values = np.asarray(getattr(model, field, np.zeros((n, 0))))
+            bad = np.flatnonzero(~np.isfinite(values.reshape(n, -1)).all(axis=1)) if n else []
+            if len(bad):
+                return f"{kind} {_name(model, obj, int(bad[0]))!r} {field.split('_', 1)[1]}"
+    return None
+
+
 def check_model(model: mujoco.MjModel, source: str) -> None:
-    """Structural checks: geom types, no bodies/joints, materials, floors (raises SceneError)."""
+    """Structural checks: finite numbers, geom types, no bodies/joints, materials, floors (raises SceneError)."""
+    bad = non_finite_field(model)
+    if bad:
+        raise SceneError(f"{source}: {bad} is NaN or infinite; give finite numbers in the XML")
     if model.nbody > 1 or model.njnt > 0:
         bodies = ", ".join(repr(_name(model, mujoco.mjtObj.mjOBJ_BODY, i)) for i in range(1, model.nbody))
         raise SceneError(

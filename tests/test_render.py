@@ -5,20 +5,21 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tvenet_jax.render.raycast import render, yaw_camera_rot
+from tvenet_jax.render import render_view
+from tvenet_jax.render.raycast import yaw_camera_rot
 from tvenet_jax.sim.scene_loader import load_scene
 
 POSES = [(0.0, 0.0, 0.3), (-1.5, 1.0, -0.8), (0.5, -1.5, 2.0), (1.8, -1.6, 2.4), (-2.0, -1.5, 0.9)]
 
 
-def _jax_view(scene, pose, size):
+def _jax_view(scene, pose, size, method="fast"):
     from tvenet_jax.sim.jetbot import JetbotConfig
 
     cfg = JetbotConfig()
     cam = jnp.array(
         [pose[0] + cfg.cam_forward * np.cos(pose[2]), pose[1] + cfg.cam_forward * np.sin(pose[2]), cfg.cam_height]
     )
-    return render(
+    return render_view(
         scene.geoms,
         scene.lights,
         cam,
@@ -26,17 +27,18 @@ def _jax_view(scene, pose, size):
         jnp.float32(np.deg2rad(cfg.hfov_deg)),
         size=size,
         far=30.0,
+        method=method,
     )
 
 
-def _parity(path, poses, size=64):
+def _parity(path, poses, size=64, method="fast"):
     gl_mod = pytest.importorskip("tvenet_jax.render.gl")
     scene = load_scene(path)
     gl = gl_mod.GLRenderer(scene.mj_model, size)
     errs, seg_ok = [], []
     for pose in poses:
         ref = gl.render(pose)
-        out = _jax_view(scene, pose, size)
+        out = _jax_view(scene, pose, size, method)
         errs.append(np.abs(np.asarray(out.depth) - ref["depth"]).ravel())
         seg_ok.append((np.asarray(out.seg) == ref["seg"]).ravel())
     gl.close()
@@ -44,8 +46,9 @@ def _parity(path, poses, size=64):
     return float(np.median(err)), float(np.mean(err < 0.05)), float(np.mean(np.concatenate(seg_ok)))
 
 
-def test_depth_and_segmentation_match_opengl(parity_room):
-    median, within5, seg = _parity(parity_room, POSES)
+@pytest.mark.parametrize("method", ["fast", "reference"])
+def test_depth_and_segmentation_match_opengl(parity_room, method):
+    median, within5, seg = _parity(parity_room, POSES, method=method)
     assert median < 0.01
     assert within5 >= 0.98
     assert seg >= 0.98
@@ -89,7 +92,7 @@ def test_batched_render_over_different_scenes(parity_room):
     lights = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), a.lights)
     cam = jnp.array([[0.0, 0.0, 0.26], [0.0, 0.0, 0.26]])
     rot = jax.vmap(yaw_camera_rot)(jnp.zeros(2))
-    fn = jax.vmap(lambda g, l, c, r: render(g, l, c, r, jnp.float32(np.pi / 2), size=16, far=30.0))
+    fn = jax.vmap(lambda g, l, c, r: render_view(g, l, c, r, jnp.float32(np.pi / 2), size=16, far=30.0))
     out = fn(geoms, lights, cam, rot)
     assert out.rgb.shape == (2, 16, 16, 3) and out.rgb.dtype == jnp.uint8
     d = np.asarray(out.depth)

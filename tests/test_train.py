@@ -103,9 +103,9 @@ def test_tmf_schedule_shrinks_with_the_mapper_loss():
     assert int(tmf_updates(TMFConfig(enabled=False, fixed_updates=7), jnp.float32(0.1), jnp.float32(1.0))) == 7
 
 
-def test_global_policy_ppo_raises_coverage_return():
-    """The real Global Policy network and PPO update on a coverage objective: goals in the unexplored half of the
-    map cover new area (reward 1), goals in the explored half cover none; the expected return must rise."""
+def test_global_policy_ppo_learns_a_synthetic_coverage_bandit():
+    """The real Global Policy network and PPO update on a synthetic one-step bandit (not the env's reward): goals
+    in the unexplored half of the map pay 1, goals in the explored half 0; the expected payoff must rise."""
     from tvenet_jax.networks.global_policy import GlobalPolicyConfig, make_global_policy
 
     g = 32

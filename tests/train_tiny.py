@@ -62,7 +62,7 @@ def tiny_config(**kw) -> TrainConfig:
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2, epochs=2),
         mapper=MapperTrainConfig(replay_size=200, batch_size=8, tmf=TMFConfig(start_updates=8, min_updates=2)),
         aux=AuxTrainConfig(frames=16, steps=6, batch_size=4),
-        eval=EvalConfig(episodes=1, steps=25),
+        eval=EvalConfig(episodes=2, steps=25, scenes=1),
         video=False,
     )
     return dataclasses.replace(cfg, **kw).validate()

@@ -1,7 +1,8 @@
 """Evaluate an exploration agent on held-out scenes: map IoU, map accuracy and coverage (OccAnt's measure).
 
-    python -m train.evaluate --agent frontier --split val --episodes 4 --steps 500 --out runs/eval_frontier
-    python -m train.evaluate --agent tvenet --checkpoint runs/train/ckpt --split val --episodes 4 --out ...
+    python -m train.evaluate --agent frontier --split test --episodes 20 --steps 500 --out runs/eval_frontier
+    python -m train.evaluate --agent tvenet --checkpoint runs/default --episodes 20 --out ...
+    python -m train.evaluate --agent gtmap --checkpoint runs/default --episodes 20 --out ...   # a diagnostic
     python -m train.evaluate --agent random --scene my_flat.xml --episodes 2 --out runs/eval_mine
 
 Scenes: by default scenes 0..K-1 of the split are generated deterministically (`scenes.generate`) into
@@ -33,8 +34,9 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tvenet_jax.agents.base import MapConfig  # noqa: E402
-from tvenet_jax.agents.registry import AGENTS, LEARNED, AgentUnavailableError, make_agent  # noqa: E402
+from tvenet_jax.agents.registry import AGENTS, NEEDS_CHECKPOINT, AgentUnavailableError, describe, make_agent  # noqa: E402,E501
 from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
+from tvenet_jax.core.stats import mean_ci95  # noqa: E402
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
 from tvenet_jax.sim import actuation  # noqa: E402
 from tvenet_jax.sim import geoms as G  # noqa: E402
@@ -44,7 +46,7 @@ from tvenet_jax.sim.physics import PhysicsConfig  # noqa: E402
 from tvenet_jax.sim.scene_loader import LoadedScene, SceneError, load_scene  # noqa: E402
 
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
-DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": "max"}
+DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": MapConfig().register_mode}
 MAP_MARGIN_M = 0.5  # free space kept around the apartment inside the map (odometry drift)
 
 
@@ -53,9 +55,10 @@ MAP_MARGIN_M = 0.5  # free space kept around the apartment inside the map (odome
 
 def _parse(argv):
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.splitlines()[0])
-    p.add_argument("--agent", required=True, choices=AGENTS)
+    p.add_argument("--agent", required=True, choices=AGENTS, help=describe())
     p.add_argument("--checkpoint", type=Path, help="training checkpoint directory (tvenet, occant)")
-    p.add_argument("--split", default="val", choices=("val", "test"), help="held-out split to generate")
+    p.add_argument("--split", default="test", choices=("val", "test"),
+                   help="held-out split to generate (test for reported numbers, val for model selection)")
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--steps", type=int, default=500, help="env steps per episode")
     p.add_argument("--every", type=int, default=25, help="metrics curve period (divides --steps)")
@@ -68,7 +71,7 @@ def _parse(argv):
     p.add_argument("--image-size", type=int, help=f"camera image side (default {DEFAULTS['image_size']})")
     p.add_argument("--map-size", type=int, help=f"global map side M, cells (default {DEFAULTS['map_size']})")
     p.add_argument("--ego-size", type=int, help=f"ego map side V, cells (default {DEFAULTS['ego_size']})")
-    p.add_argument("--register-mode", choices=("max", "avg"), help="map aggregation (default max)")
+    p.add_argument("--register-mode", choices=("max", "avg"), help="map aggregation (default avg)")
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation/odometry noise (0 = none)")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
@@ -99,7 +102,7 @@ def _checkpoint_defaults(checkpoint: Path | None) -> dict:
 
 
 def _settings(args) -> dict:
-    ckpt = _checkpoint_defaults(args.checkpoint) if args.agent in LEARNED else {}
+    ckpt = _checkpoint_defaults(args.checkpoint) if args.agent in NEEDS_CHECKPOINT else {}
     out = {}
     for name, default in DEFAULTS.items():
         given = getattr(args, name)
@@ -119,8 +122,24 @@ def _check_args(args) -> None:
         raise ValueError(f"--scenes must be >= 1, got {args.scenes}")
     if args.scene is not None and args.scene_dir is not None:
         raise ValueError("give either --scene or --scene-dir, not both")
-    if args.noise_scale < 0:
-        raise ValueError(f"--noise-scale must be >= 0, got {args.noise_scale}")
+    if not args.noise_scale >= 0 or args.noise_scale == float("inf"):
+        raise ValueError(f"--noise-scale must be a finite number >= 0, got {args.noise_scale}")
+    for name in ("min_area", "max_area"):
+        if not 0 < getattr(args, name) < float("inf"):
+            raise ValueError(f"--{name.replace('_', '-')} must be a finite area > 0 (m2), got {getattr(args, name)}")
+    _check_writable(args.out)
+
+
+def _check_writable(out: Path) -> None:
+    """The output folder, checked before any episode runs (results are written at the end)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a folder; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ".write_probe").write_text("")
+        (out / ".write_probe").unlink()
+    except OSError as e:
+        raise ValueError(f"--out {out}: cannot write there ({e.strerror or e}); choose a writable --out") from None
 
 
 # ---------------------------------------------------------------------------------------------- scenes
@@ -333,18 +352,20 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
 # --------------------------------------------------------------------------------------------- outputs
 
 
-def summarize(outs: list[EpisodeOut]) -> tuple[dict, dict]:
+def summarize(outs: list[EpisodeOut]) -> tuple[dict, dict, dict]:
+    """Per-metric mean, standard deviation and 95 % confidence half-width (t interval) over episodes."""
     keys = METRICS + ("collisions",)
     table = np.array([[o.row[k] for k in keys] for o in outs], np.float64)
     mean = {k: float(v) for k, v in zip(keys, table.mean(0), strict=True)}
     std = {k: float(v) for k, v in zip(keys, table.std(0), strict=True)}
-    return mean, std
+    ci95 = {k: mean_ci95(table[:, i])[1] for i, k in enumerate(keys)}
+    return mean, std, ci95
 
 
 def write_outputs(out_dir: Path, outs: list[EpisodeOut], info: dict, steps: int, every: int) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
-    mean, std = summarize(outs)
-    report = {**info, "mean": mean, "std": std, "per_episode": [o.row for o in outs]}
+    mean, std, ci95 = summarize(outs)
+    report = {**info, "mean": mean, "std": std, "ci95": ci95, "per_episode": [o.row for o in outs]}
     (out_dir / "metrics.json").write_text(json.dumps(report, indent=2))
     curve = np.mean([o.curve for o in outs], axis=0)
     with open(out_dir / "curve.csv", "w", newline="") as f:
@@ -371,6 +392,7 @@ def print_summary(report: dict) -> None:
     for r in report["per_episode"]:
         print(f"{r['episode']:>7}  {r['scene']:<16}" + fmt(r))
     print(f"{'mean':>7}  {'':<16}" + fmt(report["mean"]))
+    print(f"{'+-95%':>7}  {'':<16}" + fmt(report["ci95"]))
     t = report["runtime"]
     print(f"compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s ({t['env_steps_per_s']:.1f} env steps/s), "
           f"total {t['total_s']:.1f} s\n")

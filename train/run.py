@@ -38,6 +38,9 @@ def parse_args(argv):
     )
     p.add_argument("--workdir", default=None, help="output folder (default runs/<config>)")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --workdir")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the run already in --workdir (its checkpoints and logs)"
+    )
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     p.add_argument("--stop-after", type=int, default=0, help="stop after this many epochs (testing resume)")
     return p.parse_args(argv)
@@ -61,16 +64,26 @@ def main(argv=None) -> int:
 
     maybe_initialize_distributed()
     workdir = Path(args.workdir or f"runs/{args.config}")
-    from tvenet_jax.training.session import TrainingSession
+    from tvenet_jax.training.session import NonFiniteError, TrainingSession
 
+    if args.stop_after < 0:
+        print(f"error: --stop-after {args.stop_after}: must be >= 0 (0 = run all epochs)", file=sys.stderr)
+        return 2
     session = TrainingSession(cfg, workdir)
     try:
-        session.prepare(resume=args.resume)
+        session.prepare(resume=args.resume, overwrite=args.overwrite)
     except C.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except NonFiniteError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     t0 = time.time()
-    session.train(stop_after=args.stop_after)
+    try:
+        session.train(stop_after=args.stop_after)
+    except NonFiniteError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     print(f"training took {time.time() - t0:.0f} s; outputs in {workdir}")
     if not args.no_eval and not args.stop_after:
         session.evaluate_and_report()

@@ -4,6 +4,7 @@ import dataclasses
 
 from train.configs import default
 from tvenet_jax.agents.base import MapConfig
+from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.sim.physics import PhysicsConfig
 from tvenet_jax.training.config import AuxTrainConfig, EvalConfig, MapperTrainConfig, SceneSetConfig, TMFConfig
@@ -27,11 +28,12 @@ def get_config():
             physics=PhysicsConfig.for_capacity(96),
         ),
         maps=MapConfig(map_size=128, ego_size=32),
+        nets=NetworksConfig.small(ego_size=32),
         scenes=SceneSetConfig(train_count=2, val_count=1, min_rooms=1, max_rooms=1, min_area=15.0, max_area=20.0),
         mapper=MapperTrainConfig(replay_size=400, batch_size=16, tmf=TMFConfig(start_updates=10, min_updates=2)),
         aux=AuxTrainConfig(frames=32, steps=10, batch_size=8),
         ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
-        eval=EvalConfig(episodes=1, steps=50),
+        eval=EvalConfig(episodes=2, steps=50, scenes=1),
         video=False,
     )

@@ -31,17 +31,17 @@ def get_config() -> TrainConfig:
             spawn_points=256,
             physics=PhysicsConfig.for_capacity(96),
         ),
-        maps=MapConfig(map_size=192, ego_size=32),
-        nets=NetworksConfig.small(),
+        maps=MapConfig(map_size=192, ego_size=64),
+        nets=NetworksConfig.small(ego_size=64),
         scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
-        planner=PlannerConfig(downsample=4),
+        planner=PlannerConfig(downsample=2),  # 0.1 m planning cells: 0.8 m doorways stay open after inflation
         # Occupied cells are a few percent of an ego map; with only 600 steps plain BCE never predicts them
         # (held-out occupied IoU 0.000); weighting their positives 3x gives 0.12 (docs/PERFORMANCE.md).
         mapper=MapperTrainConfig(
             replay_size=2000, batch_size=32, occupied_pos_weight=3.0, tmf=TMFConfig(start_updates=24, min_updates=4)
         ),
-        aux=AuxTrainConfig(frames=128, steps=80, batch_size=16),
+        aux=AuxTrainConfig(frames=512, steps=200, batch_size=16),
         ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=2),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
-        eval=EvalConfig(episodes=2, steps=150),
+        eval=EvalConfig(episodes=16, steps=200, scenes=8),
     )

@@ -18,17 +18,27 @@ from tvenet_jax.constants import MAP_RES_M, OBSTACLE_HIGH_M, OBSTACLE_LOW_M
 from tvenet_jax.maps.frames import EgoGeometry, MapGeometry, world_to_cell_index
 from tvenet_jax.maps.ground_truth import allocentric_gt, ego_map_from_depth, update_seen
 from tvenet_jax.maps.metrics import coverage, map_metrics
+from tvenet_jax.maps.registration import register
 from tvenet_jax.sim.env import EnvParams, EnvState
 
 
 @dataclasses.dataclass(frozen=True)
 class MapConfig:
-    """Static map layout: global M x M, ego V x V, cell size; registration mode ('max' ANS / 'avg' OccAnt)."""
+    """Static map layout: global M x M, ego V x V, cell size; registration: 'avg' (OccAnt's moving average with
+    weight `register_beta` on the old value where the new view's explored probability exceeds
+    `register_explored`) or 'max' (ANS: one false positive is permanent)."""
 
     map_size: int = 480
     ego_size: int = 64
     res: float = MAP_RES_M
-    register_mode: str = "max"
+    register_mode: str = "avg"
+    register_beta: float = 0.9
+    register_explored: float = 0.6
+
+    def register(self, global_map, ego_map, pose):
+        """`maps.registration.register` with this layout's settings."""
+        return register(global_map, ego_map, pose, self.mapg, self.ego, mode=self.register_mode,
+                        beta=self.register_beta, explored_threshold=self.register_explored)
 
     @property
     def mapg(self) -> MapGeometry:
@@ -72,11 +82,13 @@ def gt_labels(cfg: MapConfig, params: EnvParams) -> jnp.ndarray:
     return allocentric_gt(geoms, cfg.mapg, OBSTACLE_LOW_M, OBSTACLE_HIGH_M)
 
 
-def gt_ego_map(cfg: MapConfig, state: EnvState, cam_forward: float, far: float) -> jnp.ndarray:
-    """Ground-truth egocentric map float32[V, V, 2] from the depth image (paper IV.C.2)."""
+def gt_ego_map(cfg: MapConfig, state: EnvState, cam_forward: float, far: float, smooth: bool = False) -> jnp.ndarray:
+    """Ground-truth egocentric map float32[V, V, 2] from the depth image (paper IV.C.2); `smooth`: OccAnt's
+    target post-processing (3x3 dilation of obstacles, closing), which fills the far-field holes of raw depth."""
     app = state.appearance
     return ego_map_from_depth(
-        state.obs.depth, app.hfov, app.cam_height, cam_forward, cfg.ego, OBSTACLE_LOW_M, OBSTACLE_HIGH_M, far=far - 1e-3
+        state.obs.depth, app.hfov, app.cam_height, cam_forward, cfg.ego, OBSTACLE_LOW_M, OBSTACLE_HIGH_M,
+        far=far - 1e-3, smooth=smooth,
     )
 
 

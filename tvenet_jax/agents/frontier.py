@@ -1,6 +1,7 @@
 """Frontier-based exploration: the classical upper baseline (fully jittable, one env; vmap for a batch).
 
-Mapping: the ground-truth egocentric map projected from depth (`base.gt_ego_map`), registered with the
+Mapping: the ground-truth egocentric map projected from depth (`base.gt_ego_map`), or a learned mapper's
+prediction from RGB (`FrontierAgent.mapper`: the classical peer of a learned agent), registered with the
 odometry pose. Each step:
 1. frontier = explored free cells next to a sizeable unexplored area (holes of a few cells, left by sparse
    depth far away, are not frontiers), pooled onto the planning grid; clusters of fewer than `min_cluster`
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import flax.struct
 import jax
@@ -26,8 +28,7 @@ import jax.numpy as jnp
 from tvenet_jax.agents import base
 from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, TURN_LEFT, TURN_RIGHT, TURN_STEP_RAD
 from tvenet_jax.maps.frames import body_to_world, world_to_cell_index, wrap_angle
-from tvenet_jax.maps.registration import register
-from tvenet_jax.planning.distance_field import geodesic_distance, inflate, plan_step
+from tvenet_jax.planning.distance_field import geodesic_distance, inflate, inflation_cells, plan_step
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 
 _SPIN_STEPS = 36  # a full turn in 10 degree steps
@@ -35,14 +36,15 @@ _WANDER_STEPS = 12
 
 
 def observe_gt_depth(cfg: base.MapConfig, cam_forward: float, far: float, params: EnvParams, state: EnvState,
-                     maps: base.MapState) -> base.MapState:
-    """Fold the current depth image into the maps: ground-truth ego projection registered with the odometry
-    pose (the agent's map), and with the true pose into the ground-truth seen map (metrics)."""
-    ego = base.gt_ego_map(cfg, state, cam_forward, far)
+                     maps: base.MapState, ego=None) -> base.MapState:
+    """Fold the current view into the maps: an ego map (by default the ground-truth projection of the depth
+    image; else `ego` float[V, V, 2], e.g. a learned mapper's prediction) registered with the odometry pose (the
+    agent's map), and the depth projection with the true pose into the ground-truth seen map (metrics)."""
+    ego_gt = base.gt_ego_map(cfg, state, cam_forward, far)
     pose = base.to_map_frame(state.odom_pose, params)
-    gmap = register(maps.global_map, ego, pose, cfg.mapg, cfg.ego, mode=cfg.register_mode)
+    gmap = cfg.register(maps.global_map, ego_gt if ego is None else ego, pose)
     maps = base.mark_visited(cfg, maps.replace(global_map=gmap, pose=pose))
-    return base.update_ground_truth(cfg, maps, params, state, ego)
+    return base.update_ground_truth(cfg, maps, params, state, ego_gt)
 
 
 def heading_controller(pose, target_xy, turn_rad: float):
@@ -59,7 +61,7 @@ class FrontierConfig:
     """Static frontier-agent settings (metres, steps)."""
 
     downsample: int = 2  # planning grid cell = downsample * map res
-    inflate_m: float = 0.15  # obstacle inflation for planning (robot radius + margin)
+    inflate_m: float = 0.1  # obstacle inflation for planning, rounded up to whole planning cells (here 1 cell)
     step_m: float = 0.5  # short-term goal distance along the path
     turn_deg: float = 15.0  # heading error above which the controller turns
     min_goal_m: float = 1.0  # prefer frontiers at least this far (geodesic)
@@ -148,6 +150,8 @@ class FrontierAgent:
     far: float
     cfg: FrontierConfig = FrontierConfig()
     name: str = "frontier"
+    mapper: Any = None  # a mapper Network: map from its RGB predictions instead of ground-truth depth
+    variables: Any = None  # the mapper's weights (traced through rollouts)
 
     @property
     def plan_size(self) -> int:
@@ -179,7 +183,10 @@ class FrontierAgent:
         k = c.downsample
         cell_m = mc.res * k
         p = self.plan_size
-        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, ast.maps)
+        ego = None
+        if self.mapper is not None:
+            ego = self.mapper.apply(self.variables, state.obs.rgb.astype(jnp.float32)[None] / 255.0).probs[0]
+        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, ast.maps, ego)
         pose = maps.pose
         hit = state.collided & (ast.last_action == FORWARD)
         bumps = self._mark_bumps(ast.bumps, pose, hit)
@@ -187,7 +194,7 @@ class FrontierAgent:
 
         pmap = planning_map(maps.global_map, bumps)
         start = jnp.clip(world_to_cell_index(pose[:2], mc.mapg), 0, mc.map_size - 1) // k  # as plan_step
-        free = planning_free(pmap, start, k, c.inflate_m / cell_m)
+        free = planning_free(pmap, start, k, inflation_cells(c.inflate_m, cell_m))
         iters = c.num_iters or p * p
         dist = geodesic_distance(free, start, iters)  # planning cells from the robot
         frontier = frontier_cells(maps.global_map, k, c.min_unknown, c.min_cluster)

@@ -1,25 +1,56 @@
-"""Agents by name: the classical baselines and the learned agents restored from a training checkpoint."""
+"""Agents by name: the classical baselines, the learned agents restored from a training checkpoint, and the
+diagnostic variants of a learned agent that isolate one of its parts."""
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from pathlib import Path
 
 from tvenet_jax.agents.base import Agent, MapConfig
-from tvenet_jax.agents.frontier import FrontierConfig, make_frontier_agent
+from tvenet_jax.agents.frontier import FrontierAgent, FrontierConfig, make_frontier_agent
 from tvenet_jax.agents.random_agent import make_random_agent
 from tvenet_jax.sim.env import JetbotEnv
 
 BASELINES = ("frontier", "random")
 LEARNED = {"tvenet": "tfpm", "occant": "resnet18"}  # agent name -> mapper kind
-AGENTS = BASELINES + tuple(LEARNED)
-_LEARNED_MODULE = "tvenet_jax.agents.tvenet"
+# Diagnostics of a checkpoint (any mapper kind), each isolating one part of the learned agent.
+DIAGNOSTICS = {
+    "gtmap": "the learned policies on ground-truth ego maps (isolates the policies)",
+    "randomgoal": "the learned agent with a uniformly random global policy over the allowed goal cells",
+    "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",
+    "frontier-learned": "frontier exploration on the learned mapper's map (isolates the mapper)",
+}
+AGENTS = BASELINES + tuple(LEARNED) + tuple(DIAGNOSTICS)
+NEEDS_CHECKPOINT = tuple(LEARNED) + tuple(DIAGNOSTICS)
 _TRAIN_HINT = "train one first (`python -m train.run ...`) and pass its directory with --checkpoint DIR"
 
 
 class AgentUnavailableError(RuntimeError):
-    """A learned agent cannot be built (no checkpoint, or no loader in this checkout)."""
+    """A learned agent cannot be built (no checkpoint)."""
+
+
+def describe() -> str:
+    """One line per agent name, for `--help`."""
+    lines = ["frontier: frontier exploration on ground-truth depth (classical upper baseline)",
+             "random: random actions", "tvenet: TVENet (TFPM mapper) from --checkpoint",
+             "occant: the OccAnt-RGB ResNet-18 mapper pipeline from --checkpoint"]
+    return "; ".join(lines + [f"{k}: {v} (from --checkpoint)" for k, v in DIAGNOSTICS.items()])
+
+
+def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: float, far: float) -> dict:
+    """The learned agent and its diagnostics, by name: `agent` a TVENetAgent with trained variables."""
+    import dataclasses
+
+    from tvenet_jax.agents.tvenet import with_diagnostics
+
+    v = agent.variables
+    return {
+        agent.name: agent,
+        "gtmap": dataclasses.replace(agent, variables=with_diagnostics(v, gt_map=True), name="gtmap"),
+        "randomgoal": dataclasses.replace(agent, variables=with_diagnostics(v, random_goal=True), name="randomgoal"),
+        "untrained": dataclasses.replace(agent, variables=untrained_variables, name="untrained"),
+        "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
+                                          mapper=agent.nets.mapper, variables=v["mapper"]),
+    }
 
 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
@@ -27,26 +58,26 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
 
     `checkpoint` is required for the learned agents ('tvenet': TFPM mapper, 'occant': ResNet-18 mapper) and
-    ignored by the baselines; `frontier` overrides the frontier agent's settings.
+    their diagnostics (DIAGNOSTICS), and ignored by the baselines; `frontier` overrides the frontier settings.
     """
     if name == "frontier":
         return make_frontier_agent(env, map_cfg, frontier or FrontierConfig())
     if name == "random":
         return make_random_agent(env, map_cfg)
-    if name not in LEARNED:
+    if name not in NEEDS_CHECKPOINT:
         raise ValueError(f"unknown agent {name!r}; choose one of {', '.join(AGENTS)}")
     if checkpoint is None:
         raise AgentUnavailableError(f"agent {name!r} is learned and needs a checkpoint: {_TRAIN_HINT}")
     path = Path(checkpoint)
     if not path.exists():
         raise AgentUnavailableError(f"checkpoint {str(path)!r} of agent {name!r} is missing: {_TRAIN_HINT}")
-    if importlib.util.find_spec(_LEARNED_MODULE) is None:
-        raise AgentUnavailableError(f"agent {name!r} needs {_LEARNED_MODULE} (not found): {_TRAIN_HINT}")
-    module = importlib.import_module(_LEARNED_MODULE)
-    load = getattr(module, "load_agent", None)
-    if load is None:
-        raise AgentUnavailableError(
-            f"agent {name!r} needs {_LEARNED_MODULE}.load_agent(checkpoint, env, map_cfg, mapper_kind), "
-            f"which this checkout does not have yet: {_TRAIN_HINT}"
-        )
-    return load(path, env, map_cfg, LEARNED[name])
+    import jax
+
+    from tvenet_jax.agents.tvenet import load_agent
+
+    agent = load_agent(path, env, map_cfg, LEARNED.get(name))
+    if name in LEARNED:
+        return agent
+    untrained = jax.device_get(agent.nets.init(jax.random.PRNGKey(0)))
+    family = learned_family(agent, untrained, map_cfg, float(env.cfg.robot.cam_forward), float(env.cfg.far))
+    return family[name]

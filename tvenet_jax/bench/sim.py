@@ -1,7 +1,8 @@
 """Simulator throughput: jitted, vmapped MJX step + JAX ray-cast render over different generated apartments.
 
-    python -m tvenet_jax.bench.sim --envs 1,64,1024 --steps 20 [--image-size 128] [--scenes 16]
-        [--split train] [--gl-frames 200] [--repeats 3] [--profile DIR]
+    python -m tvenet_jax.bench.sim --envs 1,64,1024 --steps 20 [--image-size 128[,64]] [--scenes 16]
+        [--split train] [--gl-frames 200] [--repeats 3] [--profile DIR] [--renderer fast|reference]
+        [--outputs rgb_depth_seg|depth_seg|rgb_depth]
 
 Env i of a batch runs generated scene i mod K (K = --scenes, generated into a temporary folder; scenes that
 do not fit the production capacities, padded geom layout or physics slots, are skipped and the next index is
@@ -10,12 +11,14 @@ that runs `--steps` steps under `lax.scan`: (a) step + render (what training doe
 physics only, with FORWARD / TURN actions; frames/s = envs * steps / seconds (median call). `--gl-frames M`
 also times MuJoCo's OpenGL renderer (RGB + depth at the same size, `GLRenderer`, EGL) over the same scenes for
 the ratio; `--gl-frames 0` skips it. An env count that does not fit in memory is reported and the next one
-is tried.
+is tried. `--image-size 128,64` gives one row per image size and env count; `--renderer reference` times the
+reference ray caster (render/raycast.py) instead of the fast column renderer (render/fast.py, the default).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import statistics
@@ -33,6 +36,7 @@ class Row:
     """One env count's result: frames/s (None where it failed) and the error text."""
 
     envs: int
+    size: int = 0
     step_render: float | None = None
     render: float | None = None
     physics: float | None = None
@@ -45,7 +49,14 @@ def _parse(argv):
     p = argparse.ArgumentParser(prog="python -m tvenet_jax.bench.sim", description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="1,64,1024", help="comma-separated env counts (batch sizes)")
     p.add_argument("--steps", type=int, default=20, help="steps per timed call (one lax.scan)")
-    p.add_argument("--image-size", type=int, default=128)
+    p.add_argument("--image-size", default="128", help="comma-separated image sizes (one row each)")
+    p.add_argument("--renderer", default="fast", choices=("fast", "reference"), help="EnvConfig.render_method")
+    p.add_argument(
+        "--outputs",
+        default="rgb_depth_seg",
+        choices=("rgb_depth_seg", "depth_seg", "rgb_depth"),
+        help="EnvConfig.render_outputs",
+    )
     p.add_argument("--scenes", type=int, default=16, help="K different generated apartments")
     p.add_argument("--split", default="train", choices=("train", "val", "test"))
     p.add_argument("--start", type=int, default=0, help="index of the first generated scene")
@@ -57,7 +68,13 @@ def _parse(argv):
         args.envs = [int(x) for x in args.envs.split(",") if x.strip()]
     except ValueError:
         p.error(f"--envs must be comma-separated integers, got {args.envs!r}")
-    for name in ("steps", "image_size", "scenes", "repeats"):
+    try:
+        args.image_size = [int(x) for x in args.image_size.split(",") if x.strip()]
+    except ValueError:
+        p.error(f"--image-size must be comma-separated integers, got {args.image_size!r}")
+    if not args.image_size or min(args.image_size) < 1:
+        p.error("--image-size needs positive sizes")
+    for name in ("steps", "scenes", "repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1")
     if not args.envs or min(args.envs) < 1:
@@ -122,9 +139,7 @@ def _load_scenes(args, cfg, tmp: Path):
     for s in skipped:
         print(f"  skipped {s}")
     if not out:
-        raise SystemExit(
-            "error: no generated scene fits the config's capacities (see the skipped scenes above)"
-        )
+        raise SystemExit("error: no generated scene fits the config's capacities (see the skipped scenes above)")
     if len(out) < args.scenes:
         print(f"  only {len(out)} of {args.scenes} scenes fit; using those")
     return out
@@ -176,7 +191,7 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
     import jax
     import numpy as np
 
-    row = Row(n_envs, compile_s=0.0)
+    row = Row(n_envs, size=env.cfg.image_size, compile_s=0.0)
     try:
         idx = np.arange(n_envs) % stacked.center.shape[0]
         params = jax.device_put(jax.tree_util.tree_map(lambda x: x[idx], stacked))
@@ -207,9 +222,9 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
         fps = frames / statistics.median(times)
         setattr(row, {"step+render": "step_render"}.get(name, name), fps)
         calls = ", ".join(f"{t:.3f}" for t in times)
-        print(f"  envs={n_envs:5d} {name:12s} {fps:10.1f} frames/s  (calls: {calls} s)")
+        print(f"  {row.size}² envs={n_envs:5d} {name:12s} {fps:10.1f} frames/s  (calls: {calls} s)")
         if args.profile is not None and name == "step+render":
-            out = args.profile / f"envs_{n_envs}"
+            out = args.profile / f"size_{row.size}_envs_{n_envs}"
             with jax.profiler.trace(str(out)):
                 jax.block_until_ready(fn(params, state, actions))
             print(f"  profile of one step+render call written to {out}")
@@ -248,24 +263,26 @@ def _fmt(x: float | None) -> str:
     return "—" if x is None else f"{x:,.0f}" if x >= 100 else f"{x:.1f}"
 
 
-def _table(rows: list[Row], gl_fps: float | None, args) -> str:
+def _table(rows: list[Row], gl: dict[int, float | None], args) -> str:
     head = (
-        "| envs | step+render frames/s | render frames/s | physics steps/s | compile+warm-up s "
-        "| step+render / GL | render / GL |\n|---:|---:|---:|---:|---:|---:|---:|"
+        "| image | envs | step+render frames/s | render frames/s | physics steps/s | compile+warm-up s "
+        "| step+render / GL | render / GL |\n|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
     lines = [head]
     for r in rows:
-        ratio = lambda x: "—" if gl_fps is None or x is None else f"{x / gl_fps:.2f}×"  # noqa: E731
+        gl_fps = gl.get(r.size)
+        ratio = lambda x, g=gl_fps: "—" if g is None or x is None else f"{x / g:.2f}×"  # noqa: E731
         lines.append(
-            f"| {r.envs} | {_fmt(r.step_render)} | {_fmt(r.render)} | {_fmt(r.physics)} | {r.compile_s:.0f} "
-            f"| {ratio(r.step_render)} | {ratio(r.render)} |"
+            f"| {r.size}² | {r.envs} | {_fmt(r.step_render)} | {_fmt(r.render)} | {_fmt(r.physics)} "
+            f"| {r.compile_s:.0f} | {ratio(r.step_render)} | {ratio(r.render)} |"
         )
-    lines += [f"\nenvs={r.envs} failed: {r.error}" for r in rows if r.error]
-    if args.gl_frames == 0:
-        gl = "skipped (--gl-frames 0)"
-    else:
-        gl = "unavailable (no GL context)" if gl_fps is None else f"{_fmt(gl_fps)} frames/s"
-    lines.append(f"\nMuJoCo OpenGL (RGB + depth, {args.image_size}², one renderer per scene, loop): {gl}")
+    lines += [f"\n{r.size}² envs={r.envs} failed: {r.error}" for r in rows if r.error]
+    for size in args.image_size:
+        if args.gl_frames == 0:
+            text = "skipped (--gl-frames 0)"
+        else:
+            text = "unavailable (no GL context)" if gl.get(size) is None else f"{_fmt(gl[size])} frames/s"
+        lines.append(f"\nMuJoCo OpenGL (RGB + depth, {size}², one renderer per scene, loop): {text}")
     return "\n".join(lines)
 
 
@@ -280,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.sim.batch import stack_params
     from tvenet_jax.sim.env import EnvConfig, JetbotEnv
 
-    cfg = EnvConfig(image_size=args.image_size)
+    cfg = EnvConfig(image_size=args.image_size[0], render_method=args.renderer, render_outputs=args.outputs)
     print(f"date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
     print(f"command: python -m tvenet_jax.bench.sim {' '.join(sys.argv[1:] if argv is None else argv)}")
     print(f"code: {_source_rev()}")
@@ -296,7 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
     print(
-        f"config: image {cfg.image_size}, max_geoms {cfg.max_geoms}, render_chunk {cfg.render_chunk}, "
+        f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}), "
+        f"max_geoms {cfg.max_geoms}, render_chunk {cfg.render_chunk}, "
         f"physics {cfg.physics}, steps/call {args.steps}, repeats {args.repeats}"
     )
     with tempfile.TemporaryDirectory(prefix="tvenet_bench_scenes_") as tmp:
@@ -307,24 +325,23 @@ def main(argv: list[str] | None = None) -> int:
             f"{min(s.num_geoms for s, _ in scenes)}–{max(s.num_geoms for s, _ in scenes)}, "
             f"loaded in {time.perf_counter() - t0:.1f} s"
         )
-    env = JetbotEnv(cfg)
     stacked = stack_params([p for _, p in scenes])
 
-    rows = []
-    for n in args.envs:
-        rows.append(_bench_envs(env, stacked, n, args))
-        jax.clear_caches()  # free the executables of this batch size
-
-    gl_fps = None
-    if args.gl_frames > 0:
-        gl_fps, why = _bench_gl(scenes, args.image_size, args.gl_frames)
-        print(
-            f"  MuJoCo GL: {_fmt(gl_fps)} frames/s"
-            if gl_fps is not None
-            else f"  MuJoCo GL unavailable: {why}"
-        )
+    rows, gl = [], {}
+    for size in args.image_size:
+        env = JetbotEnv(dataclasses.replace(cfg, image_size=size))
+        for n in args.envs:
+            rows.append(_bench_envs(env, stacked, n, args))
+            jax.clear_caches()  # free the executables of this batch size
+        if args.gl_frames > 0:
+            gl[size], why = _bench_gl(scenes, size, args.gl_frames)
+            print(
+                f"  MuJoCo GL {size}²: {_fmt(gl[size])} frames/s"
+                if gl[size] is not None
+                else f"  MuJoCo GL unavailable: {why}"
+            )
     print()
-    print(_table(rows, gl_fps, args))
+    print(_table(rows, gl, args))
     return 0
 
 

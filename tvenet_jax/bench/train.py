@@ -73,7 +73,7 @@ def _time_pieces(s, n: int) -> None:
     actions = jnp.zeros((n,), jnp.int32)
     pieces = [
         ("env step (physics + render)", lambda p, st: jax.vmap(tr.env.step)(p, st, actions), (params, r.env), n),
-        ("agent + env step", lambda p, c: tr._step(p, c, key), (params, (r.env, r.agent, r.prev_true, r.variables)), n),
+        ("agent + env step", lambda p, c: tr._step(p, c, key), (params, (r.env, r.agent, r.true_pose, r.variables)), n),
         ("local segment + local PPO", lambda p, rr: tr._segment(p, rr, jnp.int32(0), jnp.bool_(False)), (params, r),
          n * s.cfg.local_steps),
         (f"mapper phase ({s.cfg.mapper.tmf.start_updates} updates)", lambda rr: tr._mapper_phase(rr, key), (r,), 0),

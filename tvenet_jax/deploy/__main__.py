@@ -13,7 +13,9 @@ path stopped the run (camera lost, motion timeout).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from pathlib import Path
 
 from tvenet_jax.deploy.hardware import CameraLost, CameraSource, JetbotMotors, MotionCalibration, csi_pipeline
 from tvenet_jax.deploy.loop import format_table, run_loop
@@ -53,6 +55,12 @@ def _parse(argv):
         p.error("--backend virtual needs --scene FILE.xml")
     if args.steps < 1:
         p.error(f"--steps {args.steps}: need at least 1 step")
+    for name in ("noise_scale", "frame_timeout", "motion_timeout"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            p.error(f"--{name.replace('_', '-')} {value}: must be a finite number >= 0")
+    if args.threads is not None and args.threads < 1:
+        p.error(f"--threads {args.threads}: must be >= 1")
     return args
 
 
@@ -96,16 +104,36 @@ def _devices(args, agent: Agent):
     return camera, motors, None
 
 
+def _check_out(out: str) -> None:
+    """--out must be a folder we can write, checked before the robot moves."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {path}: is a file, not a folder; choose another --out")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write_probe"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"--out {path}: cannot write there ({e.strerror or e}); choose a writable --out") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     try:
+        if args.out:
+            _check_out(args.out)
+        if args.backend == "virtual":  # the scene's checks (MuJoCo only), before loading networks or jax
+            from scenes.validate import check_model, load_model
+
+            check_model(load_model(args.scene), f"--scene {args.scene}")
         agent = Agent(args.export, engine=args.engine, seed=args.seed, num_threads=args.threads)
     except (FileNotFoundError, ValueError, ImportError) as e:
         print(f"deploy: error: {e}", file=sys.stderr)
         return 1
     try:
         camera, motors, bot = _devices(args, agent)
-    except (ImportError, CameraLost, FileNotFoundError) as e:
+    except (ImportError, CameraLost, FileNotFoundError, ValueError) as e:  # ValueError: SceneError, bad sim
         print(f"deploy: error: {e}", file=sys.stderr)
         return 1
     recorder = Recorder(args.out) if args.out else None

@@ -31,9 +31,15 @@ class TorchScriptEngine:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # torch.jit deprecation notes
-            self.module = torch.jit.load(str(self.path), map_location="cpu").eval()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # torch.jit deprecation notes
+                self.module = torch.jit.load(str(self.path), map_location="cpu").eval()
+        except Exception as e:  # a truncated / overwritten file: torch raises RuntimeError with a C++ trace
+            raise ValueError(
+                f"{self.path}: corrupted TorchScript file ({type(e).__name__}: {str(e).splitlines()[0][:120]}); "
+                "re-export with `python -m tvenet_jax.export`, or use --engine onnx"
+            ) from None
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
         with torch.inference_mode(), torch.jit.optimized_execution(False):
@@ -67,9 +73,13 @@ class OnnxEngine:
         if spinning is None:  # follow the OpenMP knob torch uses, so one setting governs both engines
             spinning = os.environ.get("OMP_WAIT_POLICY", "").upper() != "PASSIVE"
         opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
-        self.session = ort.InferenceSession(
-            str(self.path), opts, providers=providers or ["CPUExecutionProvider"]
-        )
+        try:
+            self.session = ort.InferenceSession(str(self.path), opts, providers=providers or ["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime's InvalidProtobuf / Fail for a damaged file
+            raise ValueError(
+                f"{self.path}: corrupted ONNX file ({type(e).__name__}: {str(e).splitlines()[0][:120]}); "
+                "re-export with `python -m tvenet_jax.export`, or use --engine torchscript"
+            ) from None
         self.names = [i.name for i in self.session.get_inputs()]
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
@@ -85,7 +95,24 @@ def read_manifest(export_dir: str | Path) -> dict:
             f"{path}: no manifest.json; export a checkpoint first with `python -m "
             f"tvenet_jax.export --checkpoint DIR --out {export_dir}`"
         )
-    return json.loads(path.read_text())
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: corrupted manifest.json ({type(e).__name__}); re-export the checkpoint") from None
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("networks", {}), dict):
+        raise ValueError(f"{path}: not an export manifest (no 'networks' object); re-export the checkpoint")
+    failed = [
+        f"{name} {check}"
+        for name, entry in manifest.get("networks", {}).items()
+        for check, result in (entry.get("parity") or {}).items()
+        if isinstance(result, dict) and result.get("ok") is False
+    ]
+    if manifest.get("ok") is False or failed:
+        raise ValueError(
+            f"{path}: the export failed its checks (ok: false{'; ' + ', '.join(failed[:4]) if failed else ''}); "
+            "do not run it: re-export a good checkpoint with `python -m tvenet_jax.export`"
+        )
+    return manifest
 
 
 def load_engine(

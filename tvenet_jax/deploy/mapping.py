@@ -1,7 +1,8 @@
 """NumPy port of the agent's map bookkeeping (poses, registration, global-policy view) for the robot.
 
-Same conventions and formulas as `tvenet_jax.maps.frames`, `tvenet_jax.maps.registration` and
-`tvenet_jax.agents.tvenet.global_input` (docs/CONVENTIONS.md), without jax: the allocentric map is centred on
+Same conventions and formulas as `tvenet_jax.maps.frames`, `tvenet_jax.maps.registration`,
+`tvenet_jax.agents.tvenet.global_input` / `goal_mask` and `tvenet_jax.agents.frontier.frontier_cells`
+(docs/CONVENTIONS.md), without jax: the allocentric map is centred on
 the map frame's origin, the robot starts at (0, 0, yaw 0). Registration is a bilinear spatial transformer over
 a W x W window around the robot (W = 2 ceil(1.15 V) + 2), so its cost does not grow with M.
 """
@@ -14,6 +15,7 @@ import math
 import numpy as np
 
 EXPLORED = 1  # channel of the explored probability
+GOAL_MASKS = ("frontier", "none")  # as `agents.tvenet.GOAL_MASKS` (tests/test_deploy.py checks)
 
 
 def wrap_angle(a):
@@ -127,33 +129,35 @@ def register(
     ego_map: np.ndarray,
     pose: np.ndarray,
     layout: MapLayout,
-    mode: str = "max",
+    mode: str = "avg",
     beta: float = 0.9,
+    explored_threshold: float = 0.6,
 ) -> np.ndarray:
     """Aggregate ego_map float[V, V, C] into global_map float32[M, M, C] *in place* (and return it).
 
-    'max' (ANS): elementwise max. 'avg' (OccAnt): where the new view observes (explored > 0.5), the other
-    channels become beta * old + (1 - beta) * new on cells explored before and new elsewhere; explored = max.
+    'max' (ANS): elementwise max. 'avg' (OccAnt): where the new view observes (explored > explored_threshold),
+    the other channels become beta * old + (1 - beta) * new on cells explored before (> 0.5) and new elsewhere;
+    explored = max. Defaults: `MapConfig`'s ('avg', 0.9, 0.6); the runtime passes its settings.
     """
     m = layout.size
     if global_map.shape != (m, m, ego_map.shape[-1]):
         raise ValueError(
             f"global_map must be float[M, M, C] = {(m, m, ego_map.shape[-1])}, got {global_map.shape}"
         )
+    if mode not in ("max", "avg"):
+        raise ValueError(f"register mode must be 'max' or 'avg', got {mode!r}")
     win, (i0, j0) = ego_window(ego_map, pose, layout)
     w = win.shape[0]
     old = global_map[i0 : i0 + w, j0 : j0 + w]
     if mode == "max":
         np.maximum(old, win, out=old)
-    elif mode == "avg":
-        observed = win[..., EXPLORED : EXPLORED + 1] > 0.5
+    else:
+        observed = win[..., EXPLORED : EXPLORED + 1] > np.float32(explored_threshold)
         seen_before = old[..., EXPLORED : EXPLORED + 1] > 0.5
         explored = np.maximum(old[..., EXPLORED], win[..., EXPLORED])
-        avg = np.where(seen_before, beta * old + (1.0 - beta) * win, win)
+        avg = np.where(seen_before, np.float32(beta) * old + np.float32(1.0 - beta) * win, win)
         old[...] = np.where(observed, avg, old)
         old[..., EXPLORED] = explored
-    else:
-        raise ValueError(f"register mode must be 'max' or 'avg', got {mode!r}")
     return global_map
 
 
@@ -172,16 +176,25 @@ def mark_visited(visited: np.ndarray, pose: np.ndarray, layout: MapLayout) -> No
 
 
 def global_input(
-    global_map: np.ndarray, visited: np.ndarray, pose: np.ndarray, layout: MapLayout, g: int
+    global_map: np.ndarray,
+    visited: np.ndarray,
+    pose: np.ndarray,
+    layout: MapLayout,
+    g: int,
+    marker_radius: float = 2.0,
 ) -> np.ndarray:
-    """The Global Policy's view float32[G, G, 4]: obstacles (max-pooled), explored (mean), current position,
-    visited (max), from M x M maps pooled by k = M / G."""
+    """The Global Policy's view float32[G, G, 4]: obstacles (max-pooled), explored (mean), current position (a
+    disk of `marker_radius` G cells around the robot's map cell / k, as `agents.tvenet.global_input`), visited
+    (max), from M x M maps pooled by k = M / G."""
     m = layout.size
     k = m // g
     occ = global_map[..., 0] * (global_map[..., 1] > 0.5)
-    here = np.zeros((g, g), np.float32)
-    i, j = np.clip(layout.cell_index(np.asarray(pose, np.float64)[:2]), 0, m - 1) // k
-    here[i, j] = 1.0
+    # float32 like the JAX agent, so cells on the disk's rim fall on the same side
+    ij = layout.cell_index(np.asarray(pose, np.float64)[:2]).astype(np.float32) / np.float32(k)
+    c = np.arange(g, dtype=np.float32) + np.float32(0.5)
+    half = np.float32(0.5)
+    d2 = (c[:, None] - ij[0] - half) ** 2 + (c[None, :] - ij[1] - half) ** 2
+    here = (d2 <= np.float32(marker_radius**2)).astype(np.float32)
     return np.stack(
         [
             occ.reshape(g, k, g, k).max(axis=(1, 3)),
@@ -191,6 +204,38 @@ def global_input(
         ],
         axis=-1,
     ).astype(np.float32)
+
+
+def box_count(mask: np.ndarray, size: int) -> np.ndarray:
+    """int64[H, W]: True cells of mask bool[H, W] in the size x size window centred on each cell (odd size;
+    outside the map counts as False), as `jax.lax.reduce_window(..., 'SAME')` of `agents.frontier`."""
+    r = size // 2
+    s = np.pad(np.asarray(mask, np.int64), ((r + 1, r), (r + 1, r))).cumsum(axis=0).cumsum(axis=1)
+    h, w = mask.shape
+    return s[size:, size:][:h, :w] - s[:-size, size:][:h, :w] - s[size:, :-size][:h, :w] + s[:-size, :-size][:h, :w]
+
+
+def frontier_cells(global_map: np.ndarray, min_unknown: int = 8) -> np.ndarray:
+    """bool[M, M] frontier of the map: explored free cells with at least `min_unknown` unexplored cells in their
+    5 x 5 window (`agents.frontier.frontier_cells(global_map, 1, min_unknown, 1)`)."""
+    explored = global_map[..., 1] > 0.5
+    free = explored & (global_map[..., 0] <= 0.5)
+    return free & (box_count(~explored, 5) >= min_unknown)
+
+
+def goal_mask(global_map: np.ndarray, grid: int, mode: str = "frontier", min_unknown: int = 8) -> np.ndarray:
+    """bool[grid * grid] long-term goal cells the agent may choose (`agents.tvenet.goal_mask`): mode
+    'frontier' keeps the goal cells holding frontier of its map (every cell while there is none), 'none' all."""
+    if mode == "none":
+        return np.ones(grid * grid, bool)
+    if mode not in GOAL_MASKS:
+        raise ValueError(f"goal_mask must be one of {GOAL_MASKS}, got {mode!r}")
+    m = global_map.shape[0]
+    frontier = frontier_cells(global_map, min_unknown).astype(np.float32)
+    # goal cell (r, c) spans map rows [r * m / grid, (r + 1) * m / grid): pool by cell-centre membership
+    rows = (np.arange(grid)[:, None] == (np.arange(m) * grid) // m).astype(np.float32)
+    mask = ((rows @ frontier @ rows.T) > 0).reshape(-1)
+    return mask if mask.any() else np.ones_like(mask)
 
 
 def goal_cell_of(index: int, map_size: int, grid: int) -> tuple[int, int]:

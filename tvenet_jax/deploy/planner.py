@@ -2,8 +2,9 @@
 
 The planning grid is the one of the JAX planner (`tvenet_jax.planning.distance_field.plan_step`):
 obstacles (explored > 0.5 and occupied > 0.5; unexplored counts as free) max-pooled by the integer
-`downsample`, inflated by the robot radius, the robot's cell always free, a blocked goal moved to the
-nearest free cell; 8-connected moves with octile costs and no corner cutting (`tvenet_jax.planning.grid`).
+`downsample`, inflated by the robot radius rounded up to whole planning cells (`inflation_cells`), the robot's
+cell always free, a blocked goal moved to the nearest free cell; 8-connected moves with octile costs and no
+corner cutting (`tvenet_jax.planning.grid`).
 The short-term goal is the farthest path cell at most `step_m` along the path.
 """
 
@@ -78,6 +79,12 @@ def astar(
     return [divmod(c, w) for c in reversed(path)], cost[g]
 
 
+def inflation_cells(radius_m: float, cell_m: float) -> int:
+    """Obstacle inflation in whole planning cells, rounded up, as `planning.distance_field.inflation_cells` (which
+    imports jax; tests/test_deploy.py checks the two agree)."""
+    return int(math.ceil(radius_m / cell_m - 1e-6))
+
+
 def planning_grid(global_map: np.ndarray, downsample: int, robot_radius: float, res: float) -> np.ndarray:
     """free bool[Md, Md] of the planning grid (before the start cell is freed)."""
     m = global_map.shape[0]
@@ -86,7 +93,7 @@ def planning_grid(global_map: np.ndarray, downsample: int, robot_radius: float, 
     obstacle = (global_map[..., 1] > 0.5) & (global_map[..., 0] > 0.5)
     obstacle = np.pad(obstacle, ((0, md * k - m), (0, md * k - m)))
     obstacle = obstacle.reshape(md, k, md, k).any(axis=(1, 3))
-    return ~inflate_np(obstacle, robot_radius / (res * k))
+    return ~inflate_np(obstacle, inflation_cells(robot_radius, res * k))
 
 
 def plan_short_term_goal(

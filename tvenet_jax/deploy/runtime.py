@@ -1,12 +1,16 @@
 """The TVENet agent on the robot: exported networks + NumPy maps + host A*, one step per camera frame.
 
-Mirrors `tvenet_jax.agents.tvenet` (the JAX agent) step by step:
-1. every `local_steps` steps (before perceiving) the Global Policy samples a long-term goal cell from the
-   G x G view of the current maps;
-2. the mapper predicts the ego map from RGB; odometry (here: the commanded motion of the last action, 0.25 m /
-   10 deg) composes the pose, the pose estimator corrects it from the current ego map and the previous one
-   warped by odometry; the ego map is registered into the global map with the corrected pose;
-3. A* on the global map gives the short-term goal `step_m` along the path;
+Mirrors `tvenet_jax.agents.tvenet` (the JAX agent's `TVENetAgent.act`) step by step:
+1. perceive: the mapper predicts the ego map from RGB; odometry (here: the commanded motion of the last action,
+   0.25 m / 10 deg, unless measured odometry is given) composes the pose, and the pose estimator's correction
+   (from the current ego map and the previous one warped by odometry) is bounded and weighted by the shared rule
+   of `core.pose_rule` (`bounded_correction`, `correction_weight` of the exported register_pose / pose_gate);
+   the ego map is registered into the global map with that pose; the held short-term goal counts as reached if
+   the new pose is within `success_radius` of it;
+2. every `local_steps` steps the Global Policy samples a long-term goal cell from the G x G view of the
+   *updated* maps, masked to goal cells holding frontier of the map (`mapping.goal_mask`);
+3. A* on the global map gives a short-term goal `step_m` along the path, held until reached, a new long-term
+   goal, no path, or `stg_timeout` steps (A* runs only when a new one is needed);
 4. the Local Policy (RGB, distance and angle to the short-term goal, step, GRU state) gives the action
    distribution, and the action is *sampled* from it, as the paper does on the Jetbot.
 Imports only torch, NumPy and OpenCV (never jax).
@@ -22,6 +26,7 @@ import cv2
 import numpy as np
 import torch
 
+from tvenet_jax.core.pose_rule import bounded_correction
 from tvenet_jax.deploy import mapping
 from tvenet_jax.deploy.engines import load_engine, read_manifest
 from tvenet_jax.deploy.planner import PlanResult, plan_short_term_goal
@@ -42,9 +47,13 @@ class StepOutput:
 
     action int: sampled action id; probs float32[A]: the action distribution it was drawn from; value
     float; t int: step index; pose float64[3]: estimated map-frame pose (x, y, yaw) after registration; cell
-    (i, j): its map cell; ego float32[V, V, 2]: predicted ego map; goal_cell (i, j): long-term goal;
-    new_goal: the goal was chosen this step; plan: the planner's result; rho, phi: polar short-term goal;
-    timings: seconds per stage (global, mapper, pose, register, plan, local).
+    (i, j): its map cell; ego float32[V, V, 2]: predicted ego map; correction float64[3]: the pose
+    estimator's correction applied this step (bounded and weighted; zeros when not applied); goal_cell (i, j):
+    long-term goal; new_goal: the goal was chosen this step; goal_mask bool[grid^2]: the goal cells it was
+    sampled among (None on other steps); reached: this move reached the held short-term goal; replanned: A* ran
+    this step and set the short-term goal; plan: the result of the last A* run, whose stg_xy is the held
+    short-term goal; stg_age: steps it has been held; rho, phi: polar short-term goal; timings: seconds per
+    stage (mapper, pose, register, global, plan, local).
     """
 
     action: int
@@ -54,9 +63,14 @@ class StepOutput:
     pose: np.ndarray
     cell: tuple[int, int]
     ego: np.ndarray
+    correction: np.ndarray
     goal_cell: tuple[int, int]
     new_goal: bool
+    goal_mask: np.ndarray | None
+    reached: bool
+    replanned: bool
     plan: PlanResult
+    stg_age: int
     rho: float
     phi: float
     timings: dict[str, float]
@@ -134,6 +148,11 @@ class Agent:
         self.prev_ego = np.zeros((s.ego_size, s.ego_size, 2), np.float32)
         self.h = np.zeros((1, s.lp_hidden), np.float32)
         self.goal_cell = (s.map_size // 2, s.map_size // 2)
+        # the held short-term goal (JAX TVENetState.stg_*): map-frame xy, held?, A* result, steps held
+        self.stg_xy = self.pose[:2].copy()
+        self.stg_valid = False
+        self.stg_age = 0
+        self.plan: PlanResult | None = None
         self.t = 0
         self.last_action: int | None = None
 
@@ -152,12 +171,56 @@ class Agent:
             return np.zeros(3)
         return np.asarray(self.settings.nominal_deltas[self.last_action], np.float64)
 
-    def _decide_goal(self) -> None:
+    def _decide_goal(self) -> np.ndarray:
+        """Sample a long-term goal among the allowed goal cells (`tvenet.decide_goals`); returns the mask."""
         s = self.settings
-        view = mapping.global_input(self.global_map, self.visited, self.pose, self.layout, s.global_map_size)
+        view = mapping.global_input(
+            self.global_map, self.visited, self.pose, self.layout, s.global_map_size, s.marker_radius
+        )
+        mask = mapping.goal_mask(self.global_map, s.goal_grid, s.goal_mask, s.frontier_min_unknown)
         logits, _ = self.global_policy(view.transpose(2, 0, 1)[None])
-        index = int(self.rng.choice(logits.shape[-1], p=softmax(logits[0])))
+        logits = np.where(mask, logits[0].astype(np.float64), -1e9)  # tvenet.masked_logits
+        index = int(self.rng.choice(logits.shape[-1], p=softmax(logits)))
         self.goal_cell = mapping.goal_cell_of(index, s.map_size, s.goal_grid)
+        return mask
+
+    def _perceive(self, ego: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pose of this frame (`tvenet.perceive`): odometry composed with the estimator's correction,
+        bounded to 3 sigma of odometry noise and weighted by the exported rule. Returns (pose, correction)."""
+        correction = np.zeros(3)
+        if self.t == 0:
+            return self.pose, correction
+        weight = self.settings.correction_weight
+        if weight:
+            warped = mapping.warp_ego_by_delta(self.prev_ego, delta, self.layout)
+            nchw = lambda x: x.transpose(2, 0, 1)[None]  # noqa: E731
+            raw = np.asarray(self.pose_net(nchw(ego), nchw(warped))[0][0], np.float32)
+            correction = weight * bounded_correction(raw).astype(np.float64)
+        return mapping.compose(mapping.compose(self.pose, delta), correction), correction
+
+    def _track_short_term_goal(self, new_pose: np.ndarray) -> bool:
+        """Whether the move to new_pose reached the held short-term goal (`tvenet.track_short_term_goal`): it
+        is then dropped."""
+        d = np.asarray(self.stg_xy, np.float64) - new_pose[:2]
+        reached = self.stg_valid and self.t > 0 and float(np.hypot(d[0], d[1])) < self.settings.success_radius
+        self.stg_valid = self.stg_valid and not reached
+        return reached
+
+    def _plan(self, new_goal: bool) -> bool:
+        """Keep the held short-term goal, or plan a new one when none is held, a new long-term goal was chosen,
+        or it was held `stg_timeout` steps (`tvenet.plan`). Returns whether A* ran."""
+        s = self.settings
+        replan = not self.stg_valid or new_goal or self.stg_age >= s.stg_timeout or self.plan is None
+        if replan:
+            self.plan = plan_short_term_goal(
+                self.global_map, self.pose, self.goal_cell, s.res, s.robot_radius, s.step_m, s.planner_downsample
+            )
+            self.stg_xy = np.asarray(self.plan.stg_xy, np.float64)
+            self.stg_valid = bool(self.plan.found and self.plan.stg_dist_m > 0)
+            self.stg_age = 0
+        else:
+            self.stg_age += 1
+        return replan
 
     def act(self, inp: PreparedInput, odom_delta: np.ndarray | None = None) -> StepOutput:
         """One agent step. odom_delta: body-frame motion since the last frame; None uses `commanded_delta`."""
@@ -171,30 +234,24 @@ class Agent:
             times[name] = now - clock
             clock = now
 
-        new_goal = self.t % s.local_steps == 0
-        if new_goal:
-            self._decide_goal()
-        lap("global")
         ego = np.ascontiguousarray(self.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0))
         lap("mapper")
         delta = self.commanded_delta() if odom_delta is None else np.asarray(odom_delta, np.float64)
-        if self.t > 0:
-            pose = mapping.compose(self.pose, delta)
-            if s.register_pose == "estimated":
-                warped = mapping.warp_ego_by_delta(self.prev_ego, delta, self.layout)
-                nchw = lambda x: x.transpose(2, 0, 1)[None]  # noqa: E731
-                correction = self.pose_net(nchw(ego), nchw(warped))[0][0]
-                pose = mapping.compose(pose, correction)
-            self.pose = pose
+        pose, correction = self._perceive(ego, delta)
+        reached = self._track_short_term_goal(pose)
+        self.pose = pose
         lap("pose")
-        mapping.register(self.global_map, ego, self.pose, self.layout, s.register_mode)
+        mapping.register(
+            self.global_map, ego, self.pose, self.layout, s.register_mode, s.register_beta, s.register_explored
+        )
         mapping.mark_visited(self.visited, self.pose, self.layout)
         self.prev_ego = ego
         lap("register")
-        plan = plan_short_term_goal(
-            self.global_map, self.pose, self.goal_cell, s.res, s.robot_radius, s.step_m, s.planner_downsample
-        )
-        rho, phi = mapping.goal_polar(self.pose, plan.stg_xy)
+        new_goal = self.t % s.local_steps == 0
+        mask = self._decide_goal() if new_goal else None
+        lap("global")
+        replanned = self._plan(new_goal)
+        rho, phi = mapping.goal_polar(self.pose, self.stg_xy)
         lap("plan")
         logits, value, h = self.local_policy(
             inp.lp_rgb, np.float32([rho]), np.float32([phi]), np.int32([self.t]), self.h
@@ -214,9 +271,14 @@ class Agent:
             pose=self.pose.copy(),
             cell=cell,
             ego=ego,
+            correction=correction,
             goal_cell=self.goal_cell,
             new_goal=new_goal,
-            plan=plan,
+            goal_mask=mask,
+            reached=reached,
+            replanned=replanned,
+            plan=self.plan,
+            stg_age=self.stg_age,
             rho=rho,
             phi=phi,
             timings=times,

@@ -9,6 +9,8 @@ import dataclasses
 import math
 
 from tvenet_jax.constants import ACTION_NAMES, FORWARD_STEP_M, TURN_STEP_RAD
+from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES, correction_weight
+from tvenet_jax.deploy.mapping import GOAL_MASKS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -17,11 +19,16 @@ class AgentSettings:
 
     mapper: network name of the mapper (`tfpm` or `resnet18`); image_size / lp_image_size: square RGB input
     side S of the mapper and of the local policy; map_size M, ego_size V, res: map layout
-    (docs/CONVENTIONS.md); register_mode: 'max' (ANS) or 'avg' (OccAnt); global_map_size G and goal_grid: the
-    global policy's input side and goal grid; local_steps: steps between global goals; planner_downsample,
-    step_m, robot_radius: planner; register_pose: 'estimated' (pose-estimator correction) or 'odometry';
+    (docs/CONVENTIONS.md); register_mode: 'max' (ANS) or 'avg' (OccAnt, with register_beta the weight of the
+    old value where the new view's explored probability exceeds register_explored); global_map_size G and
+    goal_grid: the global policy's input side and goal grid; local_steps: steps between global goals;
+    planner_downsample, step_m, robot_radius: planner; register_pose: one of `core.pose_rule.REGISTER_POSE_MODES`
+    ('gated' applies the estimator's correction with weight pose_gate, the checkpoint's trained gate 0 / 1);
     allow_stop: whether STOP may be sampled; lp_hidden: GRU width; cam_height, cam_forward, hfov_deg: the
-    camera the networks were trained with; forward_m, turn_rad: the motion of one FORWARD / TURN action;
+    camera the networks were trained with; stg_timeout: steps a short-term goal is held at most; success_radius:
+    a short-term goal counts as reached within it; goal_mask: 'frontier' (long-term goals only on goal cells
+    holding frontier, `frontier_min_unknown` unexplored cells in a 5 x 5 window) or 'none'; marker_radius: the
+    robot's disk in the global view (G cells); forward_m, turn_rad: the motion of one FORWARD / TURN action;
     actions: action name -> id.
     """
 
@@ -44,6 +51,14 @@ class AgentSettings:
     cam_height: float
     cam_forward: float
     hfov_deg: float
+    register_beta: float
+    register_explored: float
+    stg_timeout: int
+    success_radius: float
+    goal_mask: str
+    frontier_min_unknown: int
+    marker_radius: float
+    pose_gate: float = 0.0
     forward_m: float = FORWARD_STEP_M
     turn_rad: float = TURN_STEP_RAD
     actions: dict = dataclasses.field(default_factory=lambda: {n: i for i, n in enumerate(ACTION_NAMES)})
@@ -54,9 +69,14 @@ class AgentSettings:
                 raise ValueError(f"AgentSettings.{field}={getattr(self, field)!r}: {fix}")
 
         need(self.register_mode in ("max", "avg"), "register_mode", "use 'max' or 'avg'")
-        need(
-            self.register_pose in ("estimated", "odometry"), "register_pose", "use 'estimated' or 'odometry'"
-        )
+        need(self.register_pose in REGISTER_POSE_MODES, "register_pose", f"use one of {REGISTER_POSE_MODES}")
+        need(self.pose_gate in (0.0, 1.0), "pose_gate", "must be 0.0 or 1.0 (the checkpoint's trained gate)")
+        need(0.0 <= self.register_beta <= 1.0, "register_beta", "must be in [0, 1]")
+        need(0.0 <= self.register_explored < 1.0, "register_explored", "must be in [0, 1)")
+        need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
+        need(self.stg_timeout >= 1, "stg_timeout", "must be >= 1")
+        need(self.success_radius > 0, "success_radius", "must be > 0 metres")
+        need(self.marker_radius >= 0, "marker_radius", "must be >= 0 G cells")
         need(
             self.map_size % self.global_map_size == 0,
             "global_map_size",
@@ -71,30 +91,49 @@ class AgentSettings:
         )
 
     @classmethod
-    def from_train_config(cls, cfg) -> AgentSettings:
-        """Settings of a `TrainConfig` (read by attribute, so this module needs no training import)."""
-        nets = cfg.nets
+    def from_train_config(cls, cfg, pose_gate=None, agent=None) -> AgentSettings:
+        """Settings of a `TrainConfig`, read by attribute from it and from the agent's view of it (`agent`, default
+        `training.loop.agent_config(cfg)`: imported here only, so the runtime never imports jax). pose_gate: the
+        checkpoint's `variables["pose_gate"]`; None (a checkpoint without one) is 0, as in the JAX agent."""
+        if agent is None:
+            from tvenet_jax.training.loop import agent_config
+
+            agent = agent_config(cfg)
+        nets, maps = agent.nets, agent.maps
         return cls(
             mapper=nets.mapper.kind,
             image_size=int(nets.mapper.image_size),
             lp_image_size=int(nets.local_policy.image_size),
-            map_size=int(cfg.maps.map_size),
-            ego_size=int(cfg.maps.ego_size),
-            res=float(cfg.maps.res),
-            register_mode=cfg.maps.register_mode,
+            map_size=int(maps.map_size),
+            ego_size=int(maps.ego_size),
+            res=float(maps.res),
+            register_mode=maps.register_mode,
+            register_beta=float(maps.register_beta),
+            register_explored=float(maps.register_explored),
             global_map_size=int(nets.global_policy.map_size),
             goal_grid=int(nets.global_policy.goal_grid or math.ceil(nets.global_policy.map_size / 8)),
-            local_steps=int(cfg.local_steps),
-            planner_downsample=int(cfg.planner.downsample),
-            step_m=float(cfg.planner.step_m),
-            robot_radius=float(cfg.planner.robot_radius),
-            register_pose=cfg.register_pose,
-            allow_stop=bool(cfg.allow_stop),
+            local_steps=int(agent.local_steps),
+            planner_downsample=int(agent.planner_downsample),
+            step_m=float(agent.step_m),
+            robot_radius=float(agent.robot_radius),
+            register_pose=agent.register_pose,
+            pose_gate=0.0 if pose_gate is None else float(pose_gate),
+            allow_stop=bool(agent.allow_stop),
             lp_hidden=int(nets.local_policy.hidden),
             cam_height=float(cfg.env.robot.cam_height),
-            cam_forward=float(cfg.env.robot.cam_forward),
+            cam_forward=float(agent.cam_forward),
             hfov_deg=float(cfg.env.robot.hfov_deg),
+            stg_timeout=int(agent.stg_timeout),
+            success_radius=float(agent.success_radius),
+            goal_mask=agent.goal_mask,
+            frontier_min_unknown=int(agent.frontier_min_unknown),
+            marker_radius=float(agent.marker_radius),
         )
+
+    @property
+    def correction_weight(self) -> float:
+        """How much of the pose estimator's correction the runtime applies (`core.pose_rule.correction_weight`)."""
+        return float(correction_weight(self.register_pose, self.pose_gate))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -82,8 +82,8 @@ class VirtualJetbot:
         if image_size:
             cfg = dataclasses.replace(cfg, image_size=int(image_size))
         self.cfg = cfg
+        loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)  # a bad scene fails before any compile
         self.env = JetbotEnv(cfg)
-        loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)
         self.params = make_params(loaded, cfg, noise=actuation.locobot_noise(noise_scale), seed=seed)
         self._jax = jax
         self._step = jax.jit(self.env.step)

@@ -4,9 +4,21 @@
   `build_torch`, `load_torch`); `onnx_export`: `export_onnx`, `check_parity`; `bundle`: `export_all`.
 """
 
-from tvenet_jax.export.bundle import export_all
-from tvenet_jax.export.convert import build_torch, flax_to_state_dict, load_torch, state_dict_from_flax
-from tvenet_jax.export.onnx_export import check_parity, export_onnx
+import importlib
 
-__all__ = ["build_torch", "check_parity", "export_all", "export_onnx", "flax_to_state_dict", "load_torch",
-           "state_dict_from_flax"]
+_WHERE = {
+    "export_all": "bundle",
+    "build_torch": "convert",
+    "flax_to_state_dict": "convert",
+    "load_torch": "convert",
+    "state_dict_from_flax": "convert",
+    "check_parity": "onnx_export",
+    "export_onnx": "onnx_export",
+}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name):  # lazy: `python -m tvenet_jax.export --help` works without torch installed
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"tvenet_jax.export.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'tvenet_jax.export' has no attribute {name!r}")

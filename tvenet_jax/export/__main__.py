@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -59,14 +61,19 @@ def _load(checkpoint: Path, step: int | None):
         )
     try:
         cfg, variables = load_variables(checkpoint, step)
-    except (ConfigError, FileNotFoundError) as e:
-        raise ExportError(f"--checkpoint {checkpoint}: {e}") from e
-    except Exception as e:  # orbax: arrays that do not fit the config's architecture, or a damaged folder
+    except (ConfigError, FileNotFoundError) as e:  # corrupted / mismatching / missing: the message says which
+        raise ExportError(f"--checkpoint {checkpoint}: {e}") from None
+    except Exception as e:  # anything else Orbax raises reading the folder
         raise ExportError(
-            f"--checkpoint {checkpoint}: the saved networks do not match the architecture in its "
-            f"config.json ({type(e).__name__}: {str(e).splitlines()[0][:300]}); export the "
-            "checkpoint with the config.json it was trained with"
-        ) from e
+            f"--checkpoint {checkpoint}: the checkpoint could not be read ({type(e).__name__}: "
+            f"{str(e).splitlines()[0][:200]}); export another --step or re-train"
+        ) from None
+    bad = non_finite_leaves(variables)
+    if bad:
+        raise ExportError(
+            f"--checkpoint {checkpoint}: non-finite weights ({'; '.join(bad[:3])}); the run diverged: export an "
+            "earlier --step or re-train with lower learning rates"
+        )
     kind = cfg.nets.mapper.kind
     missing = sorted({"mapper", "pose", "global_policy", "local_policy"} - set(variables))
     if missing:
@@ -76,7 +83,67 @@ def _load(checkpoint: Path, step: int | None):
         "pose": variables["pose"],
         "global_policy": variables["global_policy"],
         "local_policy": variables["local_policy"],
-    }
+    }, pose_gate_of(variables)
+
+
+def pose_gate_of(variables) -> float | None:
+    """The checkpoint's trained pose gate (`variables["pose_gate"]`, 0 or 1; None if it has none), which the
+    runtime settings carry so register_pose 'gated' weighs the estimator's correction as the JAX agent does."""
+    if "pose_gate" not in variables:
+        return None
+    return float(np.asarray(variables["pose_gate"]) > 0.5)
+
+
+def runtime_settings(cfg, pose_gate: float | None) -> AgentSettings:
+    """The runtime's agent settings (`manifest.json["agent"]`) of a checkpoint: its TrainConfig and pose gate."""
+    return AgentSettings.from_train_config(cfg, pose_gate=pose_gate)
+
+
+def non_finite_leaves(variables) -> list[str]:
+    """'net/path/to/leaf: N of M not finite' for every float array of a variables tree with NaN/inf."""
+    out = []
+
+    def walk(tree, prefix):
+        if isinstance(tree, dict):
+            for k, v in tree.items():
+                walk(v, f"{prefix}/{k}" if prefix else str(k))
+            return
+        a = np.asarray(tree)
+        if a.dtype.kind == "f":
+            n = int(a.size - np.isfinite(a).sum())
+            if n:
+                out.append(f"{prefix}: {n} of {a.size} not finite")
+
+    walk(variables, "")
+    return out
+
+
+def _require_torch() -> None:
+    import importlib
+
+    for module in ("torch", "onnx"):
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            raise ExportError(
+                f"export needs {module}, which is not installed; install the export extra: "
+                "pip install 'tvenet_jax[torch]' (torch, onnx, onnxruntime)"
+            ) from None
+
+
+def _check_out(out: Path) -> None:
+    """--out must be a new or empty folder, or an earlier export (replaced only when this one succeeds)."""
+    if out.exists() and not out.is_dir():
+        raise ExportError(f"--out {out}: is a file, not a folder; choose another --out")
+    if out.is_dir() and any(out.iterdir()) and not (out / "manifest.json").is_file():
+        raise ExportError(f"--out {out}: folder is not empty and holds no export; choose a new or empty --out")
+    probe = out.parent / f".{out.name}.probe"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ExportError(f"--out {out}: cannot write there ({e.strerror or e}); choose a writable --out") from None
 
 
 def _checkpoint_step(checkpoint: Path, step: int | None) -> int | None:
@@ -142,9 +209,9 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
         gmap = np.zeros((s.map_size, s.map_size, 2), np.float32)
         visited = np.zeros((s.map_size, s.map_size), np.float32)
         pose = np.array([0.0, 0.0, 2 * np.pi * k / len(ego)])
-        mapping.register(gmap, e, pose, layout, s.register_mode)
+        mapping.register(gmap, e, pose, layout, s.register_mode, s.register_beta, s.register_explored)
         mapping.mark_visited(visited, pose, layout)
-        views.append(mapping.global_input(gmap, visited, pose, layout, s.global_map_size))
+        views.append(mapping.global_input(gmap, visited, pose, layout, s.global_map_size, s.marker_radius))
     n = len(frames)
     lp_rgb = (
         rgb
@@ -229,21 +296,47 @@ def _summary(manifest: dict) -> str:
 
 
 def run(args) -> int:
-    from tvenet_jax.export.bundle import export_all
+    _require_torch()
     from tvenet_jax.export.onnx_export import PARITY_TOL
 
     tol = PARITY_TOL if args.tol is None else args.tol
-    checkpoint, out = Path(args.checkpoint), Path(args.out)
-    cfg, nets_vars = _load(checkpoint, args.step)
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"export: {checkpoint} ({', '.join(nets_vars)}) -> {out}", flush=True)
+    if not (math.isfinite(tol) and tol > 0):
+        raise ExportError(f"--tol {args.tol}: must be a finite number > 0 (default {PARITY_TOL:g})")
+    checkpoint, final = Path(args.checkpoint), Path(args.out)
+    if args.scene is not None and not Path(args.scene).is_file():
+        raise ExportError(f"--scene {args.scene}: file not found; pass an MJCF scene .xml (or leave it out)")
+    _check_out(final)
+    cfg, nets_vars, pose_gate = _load(checkpoint, args.step)
+    # Written into a staging folder that becomes --out only when every check passed: no bundle from a failure.
+    out = final.parent / f".{final.name}.partial"
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    try:
+        code = _export(args, cfg, nets_vars, checkpoint, out, final, tol, pose_gate)
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    if final.exists():
+        shutil.rmtree(final)
+    out.rename(final)
+    print(
+        f"export: ok, all outputs within {tol:g} of Flax; run it with "
+        f"`python -m tvenet_jax.deploy --export {final} ...`"
+    )
+    return code
+
+
+def _export(args, cfg, nets_vars, checkpoint: Path, out: Path, final: Path, tol: float, pose_gate=None) -> int:
+    from tvenet_jax.export.bundle import export_all
+
+    print(f"export: {checkpoint} ({', '.join(nets_vars)}) -> {final}", flush=True)
     frames, scene = render_frames(cfg, args.frames, args.scene, out / "parity_scene", args.seed)
     examples = example_inputs(cfg, nets_vars, frames, args.seed)
     np.savez_compressed(out / "parity_frames.npz", rgb=frames)
     try:
         report = export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed)
     except RuntimeError as e:
-        raise ExportError(f"parity check failed: {e}") from e
+        raise ExportError(f"parity check failed, nothing written to {final}: {e}") from None
     flax_errors = {n: r["examples"].get("torch", {}) for n, r in report.items()}
     flax_errors = {n: max(e.values()) if e else 0.0 for n, e in flax_errors.items()}
     ts = export_torchscript(cfg, nets_vars, examples, flax_errors, out, tol, args.seed)
@@ -252,7 +345,7 @@ def run(args) -> int:
         entry = manifest["networks"][name]
         entry["files"]["torchscript"] = rep.pop("file")
         entry["parity"]["torchscript"] = rep
-    manifest["agent"] = AgentSettings.from_train_config(cfg).to_dict()
+    manifest["agent"] = runtime_settings(cfg, pose_gate).to_dict()
     manifest["sim"] = dataclasses.asdict(cfg.env)
     manifest["checkpoint"] = {
         "path": str(checkpoint.absolute()),
@@ -260,21 +353,16 @@ def run(args) -> int:
     }
     manifest["parity_frames"] = {
         "file": "parity_frames.npz",
-        "scene": scene,
+        "scene": scene.replace(str(out), str(final)),  # a generated scene moves with the staging folder
         "count": int(len(frames)),
         "seed": args.seed,
     }
+    bad = {n: {"vs_flax_bound": r["vs_flax_bound"], **r["vs_torch"]} for n, r in ts.items() if not r["ok"]}
+    manifest["ok"] = not bad and manifest.get("ok", True)
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
     print(_summary(manifest))
-    bad = {n: {"vs_flax_bound": r["vs_flax_bound"], **r["vs_torch"]} for n, r in ts.items() if not r["ok"]}
     if bad:
-        raise ExportError(
-            f"parity check failed: TorchScript above {tol} for {bad}; see {out / 'manifest.json'}"
-        )
-    print(
-        f"export: ok, all outputs within {tol:g} of Flax; run it with "
-        f"`python -m tvenet_jax.deploy --export {out} ...`"
-    )
+        raise ExportError(f"parity check failed, nothing written to {final}: TorchScript above {tol} for {bad}")
     return 0
 
 

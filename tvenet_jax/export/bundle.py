@@ -99,15 +99,26 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
         "parity_tol": tol,
         "networks": {},
     }
+    for name, variables in variables_by_name.items():
+        leaves = jax.tree_util.tree_flatten_with_path(variables)[0]
+        bad = [
+            jax.tree_util.keystr(p) for p, x in leaves if np.asarray(x).dtype.kind == "f" and not np.isfinite(x).all()
+        ]
+        if bad:
+            raise ValueError(
+                f"export_all: network {name!r} has non-finite weights ({', '.join(bad[:3])}); export a checkpoint "
+                "from before the training run diverged"
+            )
     key = jax.random.key(seed)
     for i, (name, variables) in enumerate(variables_by_name.items()):
         net = make_network(name, config_for(name, cfg))
         manifest["networks"][name] = _export_one(name, net, variables, out_dir, example_inputs.get(name),
                                                  jax.random.fold_in(key, i), tol)
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
     report = {n: e["parity"] for n, e in manifest["networks"].items()}
     bad = {n: {k: r["max_abs_err"] for k, r in p.items() if not r["ok"]} for n, p in report.items()}
     bad = {n: v for n, v in bad.items() if v}
+    manifest["ok"] = not bad  # runtimes refuse a bundle whose manifest is not ok
+    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
     if bad:
         raise RuntimeError(f"export_all: parity above {tol} for {bad}; see {out_dir / 'manifest.json'}")
     return report

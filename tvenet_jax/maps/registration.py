@@ -79,12 +79,13 @@ def register(
     mode: str = "max",
     beta: float = 0.9,
     window: int | None = None,
+    explored_threshold: float = 0.5,
 ):
     """Aggregate ego_map float[V, V, C] (channel 1 = explored) into global_map float[M, M, C].
 
-    mode 'max' (ANS): elementwise max. mode 'avg' (OccAnt): where the new map observes (explored > 0.5),
-    non-explored channels become beta * old + (1 - beta) * new on previously explored cells (old explored
-    > 0.5) and new on newly explored ones; explored = max(old, new).
+    mode 'max' (ANS): elementwise max, so one false positive is permanent. mode 'avg' (OccAnt): where the new
+    map observes (explored > explored_threshold), non-explored channels become beta * old + (1 - beta) * new on
+    previously explored cells (old explored > 0.5) and new on newly explored ones; explored = max(old, new).
     """
     if mode not in ("max", "avg"):
         raise ValueError(f"register mode must be 'max' or 'avg', got {mode!r}")
@@ -100,7 +101,7 @@ def register(
     if mode == "max":
         new = jnp.maximum(old, win)
     else:
-        observed = (win[..., EXPLORED] > 0.5)[..., None]
+        observed = (win[..., EXPLORED] > explored_threshold)[..., None]
         seen_before = (old[..., EXPLORED] > 0.5)[..., None]
         avg = jnp.where(seen_before, beta * old + (1.0 - beta) * win, win)
         new = jnp.where(observed, avg, old)

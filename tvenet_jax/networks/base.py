@@ -105,6 +105,8 @@ def _numpy_rng(key: jax.Array) -> np.random.Generator:
 
 
 _ORTHOGONAL_PARENTS = ("hr", "hz", "hn")  # Flax GRUCell's recurrent kernels
+# Output layers that start at zero (their modules say why): the pose estimator's correction heads.
+_ZERO_PARENTS = ("head_x_fc2", "head_y_fc2", "head_theta_fc2")
 _TRUNC_STD = 0.87962566103423978  # std of a standard normal truncated to [-2, 2] (Flax variance_scaling)
 
 
@@ -116,6 +118,8 @@ def _init_kinds(abstract: dict) -> tuple[list, Any, list[str]]:
         col, name, parent = names[0], names[-1], names[-2] if len(names) > 1 else ""
         if col == "batch_stats":
             kinds.append("one" if name == "var" else "zero")
+        elif name == "kernel" and parent in _ZERO_PARENTS:
+            kinds.append("zero")
         elif name == "kernel":
             kinds.append("orthogonal" if parent in _ORTHOGONAL_PARENTS else "lecun")
         elif name == "embedding":
@@ -134,7 +138,8 @@ def init_variables(module: nn.Module, key: jax.Array, *example_inputs: Any) -> d
     dev machine, so `module.init` with ~200 parameters spent up to a minute compiling. Here the tree comes
     from `jax.eval_shape(module.init)` and the values follow Flax's defaults: kernels lecun-normal (normal
     truncated to +-2 std, variance 1 / fan_in); GRUCell recurrent kernels orthogonal; `nn.Embed` tables normal
-    with variance 1 / features; biases and norm offsets 0, norm scales 1; BatchNorm running mean 0, var 1.
+    with variance 1 / features; biases and norm offsets 0, norm scales 1; BatchNorm running mean 0, var 1;
+    the kernels of `_ZERO_PARENTS` 0.
     Any other leaf name raises, so a new layer type cannot silently get a wrong initialiser. With a concrete
     key the numbers come from NumPy (PCG64 seeded by the key's bits, no compilation); under jit/vmap the
     same rules run in JAX from two pooled draws.

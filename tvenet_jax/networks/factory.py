@@ -64,8 +64,8 @@ class NetworksConfig:
                 f"NetworksConfig.pose.map_size={self.pose.map_size} must equal the mapper's map_size={v}")
 
     @classmethod
-    def small(cls, kind: str = "tfpm") -> NetworksConfig:
-        s, v, g = 64, 32, 64
+    def small(cls, kind: str = "tfpm", ego_size: int = 32) -> NetworksConfig:
+        s, v, g = 64, ego_size, 64
         dims = (32, 64, 128, 256)
         return cls(
             mapper=MapperConfig(

@@ -53,7 +53,8 @@ class PoseEstimator(nn.Module):
         outs = []
         for axis in ("x", "y", "theta"):
             h = nn.relu(nn.Dense(cfg.head_hidden, name=f"head_{axis}_fc1")(x))
-            outs.append(nn.Dense(1, name=f"head_{axis}_fc2")(h))
+            # Zero-initialised output: an untrained estimator predicts no correction (plain odometry).
+            outs.append(nn.Dense(1, kernel_init=nn.initializers.zeros, name=f"head_{axis}_fc2")(h))
         return jnp.concatenate(outs, axis=-1)
 
 

@@ -28,6 +28,8 @@ class PlanStep:
     stg_dist_m:  float32[] geodesic distance from the robot's cell to the short-term goal.
     found:       bool[] the long-term goal is reachable.
     converged:   bool[] the wavefront converged within `num_iters`.
+    field:       float32[P, P] geodesic distance (planning cells) of every planning cell to the goal (inf where
+                 unreachable); `distance_at` reads it at any point (progress rewards).
     """
 
     stg_xy: jnp.ndarray
@@ -37,6 +39,29 @@ class PlanStep:
     stg_dist_m: jnp.ndarray
     found: jnp.ndarray
     converged: jnp.ndarray
+    field: jnp.ndarray
+
+
+def inflation_cells(radius_m: float, cell_m: float) -> int:
+    """Obstacle inflation in whole planning cells, rounded up: an obstacle anywhere in a coarse cell may lie at
+    its edge, so rounding down (to 0 cells at 0.2 m cells for a 0.12 m robot) would plan paths through walls."""
+    return int(math.ceil(radius_m / cell_m - 1e-6))
+
+
+def distance_at(field, xy, origin, cell_m: float):
+    """Geodesic distance (metres) from world point xy float[2] to the goal of `field` float32[P, P] (planning
+    cells of side cell_m, grid origin `origin`): the best of the 3 x 3 planning cells around xy, each reached by a
+    straight line from xy. Continuous in xy (a 0.25 m step changes it smoothly), inf if none is reachable."""
+    p = field.shape[0]
+    ox, oy = origin
+    ij = jnp.floor(jnp.stack([(xy[1] - oy) / cell_m, (xy[0] - ox) / cell_m])).astype(jnp.int32)
+    off = jnp.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)], jnp.int32)
+    cells = ij[None] + off
+    ok = jnp.all((cells >= 0) & (cells < p), axis=-1)
+    cells = jnp.clip(cells, 0, p - 1)
+    centres = jnp.stack([ox + (cells[:, 1] + 0.5) * cell_m, oy + (cells[:, 0] + 0.5) * cell_m], axis=-1)
+    via = field[cells[:, 0], cells[:, 1]] * cell_m + jnp.linalg.norm(centres - xy[None], axis=-1)
+    return jnp.min(jnp.where(ok, via, jnp.inf))
 
 
 def inflate(obstacle, radius: float):
@@ -163,7 +188,8 @@ def plan_step(
 ) -> PlanStep:
     """One planning step on global_map float[M, M, 2] (obstacle = explored > 0.5 & occupied > 0.5).
 
-    The obstacle grid is max-pooled by the integer `downsample` factor k and inflated by robot_radius; the
+    The obstacle grid is max-pooled by the integer `downsample` factor k and inflated by robot_radius (rounded up
+    to whole planning cells, `inflation_cells`); the
     robot's cell is always free and a blocked goal moves to the nearest free cell. The geodesic field to the
     goal cell (i, j) of the full map (at most `num_iters` relaxation sweeps, default enough for exactness)
     then gives the short-term goal at most `step_m` of path away.
@@ -179,7 +205,7 @@ def plan_step(
     obstacle = (global_map[..., 1] > 0.5) & (global_map[..., 0] > 0.5)
     obstacle = jnp.pad(obstacle, ((0, md * k - m), (0, md * k - m)))
     obstacle = obstacle.reshape(md, k, md, k).any(axis=(1, 3))
-    free = ~inflate(obstacle, robot_radius / cell_m)
+    free = ~inflate(obstacle, inflation_cells(robot_radius, cell_m))
 
     pose = jnp.asarray(pose, jnp.float32)
     start = jnp.clip(world_to_cell_index(pose[:2], mapg), 0, m - 1) // k
@@ -193,5 +219,5 @@ def plan_step(
     stg_xy = jnp.stack([ox + (stg[1] + 0.5) * cell_m, oy + (stg[0] + 0.5) * cell_m]).astype(jnp.float32)
     return PlanStep(
         stg_xy=stg_xy, stg_cell=stg, goal_cell=goal, goal_dist_m=here * cell_m, stg_dist_m=along * cell_m,
-        found=jnp.isfinite(here), converged=converged,
+        found=jnp.isfinite(here), converged=converged, field=dist,
     )

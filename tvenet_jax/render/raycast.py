@@ -172,6 +172,27 @@ def _texture(geoms: SceneGeoms, idx, p_world, n_world):
     return geoms.tex[idx, ij[:, 1], ij[:, 0]]
 
 
+def shade(geoms: SceneGeoms, lights: Lights, safe, hit, p_w, n_w, dirs, rgb_scale=None):
+    """Lambertian colour float[R, 3] in [0, 1] of the hit points (black where nothing is hit).
+
+    safe int[R] winning geom slot (0 where none); hit bool[R]; p_w float[R, 3] world hit points; n_w float[R, 3]
+    unit world normals; dirs float[R, 3] world ray directions; rgb_scale optional float[G, 3] colour multiplier.
+    """
+    albedo = geoms.rgb[safe] * _texture(geoms, safe, p_w, n_w)
+    if rgb_scale is not None:
+        albedo = albedo * rgb_scale[safe]
+    to_light = jnp.where(
+        lights.directional[None, :, None], -lights.dir[None], lights.pos[None] - p_w[:, None]
+    )  # [R, L, 3]
+    to_light = to_light / jnp.maximum(jnp.linalg.norm(to_light, axis=-1, keepdims=True), _EPS)
+    lambert = jnp.maximum(jnp.einsum("rlk,rk->rl", to_light, n_w), 0.0) * lights.valid[None]
+    view = -dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
+    head = jnp.maximum(jnp.sum(view * n_w, axis=-1), 0.0)
+    light = lights.ambient[None] + lambert @ lights.diffuse + head[:, None] * lights.headlight[None]
+    color = jnp.clip(albedo * light, 0.0, 1.0)
+    return jnp.where(hit[:, None], color, 0.0)
+
+
 @functools.partial(jax.jit, static_argnames=("size", "chunk"))
 def render(
     geoms: SceneGeoms,
@@ -206,20 +227,7 @@ def render(
     n_w = jnp.einsum("rjk,rk->rj", geoms.rot[safe], n_l)
     n_w = n_w / jnp.maximum(jnp.linalg.norm(n_w, axis=-1, keepdims=True), _EPS)
     p_w = cam_pos[None] + t[:, None] * dirs
-
-    albedo = geoms.rgb[safe] * _texture(geoms, safe, p_w, n_w)
-    if rgb_scale is not None:
-        albedo = albedo * rgb_scale[safe]
-    to_light = jnp.where(
-        lights.directional[None, :, None], -lights.dir[None], lights.pos[None] - p_w[:, None]
-    )  # [R, L, 3]
-    to_light = to_light / jnp.maximum(jnp.linalg.norm(to_light, axis=-1, keepdims=True), _EPS)
-    lambert = jnp.maximum(jnp.einsum("rlk,rk->rl", to_light, n_w), 0.0) * lights.valid[None]
-    view = -dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
-    head = jnp.maximum(jnp.sum(view * n_w, axis=-1), 0.0)
-    light = lights.ambient[None] + lambert @ lights.diffuse + head[:, None] * lights.headlight[None]
-    color = jnp.clip(albedo * light, 0.0, 1.0)
-    color = jnp.where(hit[:, None], color, 0.0)
+    color = shade(geoms, lights, safe, hit, p_w, n_w, dirs, rgb_scale)
 
     depth = jnp.where(hit & (t < far), t, far)
     seg = jnp.where(hit, geoms.seg[safe], 0)

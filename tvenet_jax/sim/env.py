@@ -23,9 +23,10 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from tvenet_jax.constants import FORWARD_STEP_M, NUM_ACTIONS, STOP, TURN_STEP_RAD
+from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, NUM_ACTIONS, STOP, TURN_STEP_RAD
 from tvenet_jax.maps.frames import compose, relative, wrap_angle
-from tvenet_jax.render.raycast import Lights, RenderOut, render, yaw_camera_rot
+from tvenet_jax.render import render_view
+from tvenet_jax.render.raycast import Lights, RenderOut, yaw_camera_rot
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.geoms import SceneGeoms
 from tvenet_jax.sim.jetbot import JetbotConfig
@@ -43,6 +44,10 @@ class EnvConfig:
     render_chunk: int = 32
     physics: PhysicsConfig = PhysicsConfig()
     robot: JetbotConfig = JetbotConfig()
+    # Renderer (tvenet_jax.render): "fast" (column method, render/fast.py) or "reference" (raycast.py); outputs
+    # "rgb_depth_seg" (all), "depth_seg" (no shading) or "rgb_depth" (no segmentation; zeros where not rendered).
+    render_method: str = "fast"
+    render_outputs: str = "rgb_depth_seg"
 
 
 @flax.struct.dataclass
@@ -112,8 +117,8 @@ class Observation:
 @flax.struct.dataclass
 class EnvState:
     """qpos float32[nq] of the template model; pose float32[3] true (x, y, yaw), for ground truth and metrics only;
-    odom_pose float32[3] the pose integrated from noisy odometry; obs Observation; collided bool (last step hit
-    something); t int32 steps since reset; key PRNG key; appearance Appearance."""
+    odom_pose float32[3] the pose integrated from noisy odometry; obs Observation; collided bool (the last step was a
+    forward move blocked by something); t int32 steps since reset; key PRNG key; appearance Appearance."""
 
     qpos: jnp.ndarray
     pose: jnp.ndarray
@@ -188,7 +193,7 @@ class JetbotEnv:
     def render(self, params: EnvParams, pose, appearance: Appearance) -> RenderOut:
         lights = params.lights.replace(diffuse=params.lights.diffuse * appearance.light_scale)
         pos, rot = self.camera(pose, appearance)
-        return render(
+        return render_view(
             params.geoms,
             lights,
             pos,
@@ -198,6 +203,8 @@ class JetbotEnv:
             far=self.cfg.far,
             chunk=self.cfg.render_chunk,
             rgb_scale=appearance.rgb_scale,
+            method=self.cfg.render_method,
+            outputs=self.cfg.render_outputs,
         )
 
     def _observe(self, params, pose, appearance, odom_delta) -> Observation:
@@ -254,7 +261,10 @@ class JetbotEnv:
         true_delta = relative(state.pose, pose)
         odom_delta = actuation.odometry(k_odom, true_delta, params.noise, action != STOP)
         odom_pose = compose(state.odom_pose, odom_delta)
-        collided = (action != STOP) & (min_dist < self.cfg.robot.contact_margin)  # skin engaged
+        # A collision is a blocked forward move (less than half the commanded distance achieved while touching):
+        # turning away from a wall in contact with it is not one.
+        blocked = (action == FORWARD) & (true_delta[0] < 0.5 * delta[0])
+        collided = blocked & (min_dist < 2.0 * self.cfg.robot.contact_margin)
         obs = self._observe(params, pose, state.appearance, odom_delta)
         return state.replace(
             qpos=qpos, pose=pose, odom_pose=odom_pose, obs=obs, collided=collided, t=state.t + 1, key=key

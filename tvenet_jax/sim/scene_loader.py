@@ -208,6 +208,11 @@ def load_scene(path: str | Path, *, capacity: int = 160, robot: JetbotConfig | N
     spec = read_spec(path)
     _check_structure(spec, where)
     scene_model = _compile(spec, where)
+    from scenes.validate import non_finite_field
+
+    bad = non_finite_field(scene_model)
+    if bad:
+        raise SceneError(f"{where}: {bad} is NaN or infinite; give finite numbers in the XML")
     table, n = extract_geoms(scene_model, capacity, where)
     zmin, _ = table.vertical_extent()
     table.collide[:] &= zmin < ROBOT_TOP_M

@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
+import sys
+import time
+import zlib
 from pathlib import Path
 
 import jax
@@ -45,17 +49,113 @@ def architecture_diff(saved: C.TrainConfig, current: C.TrainConfig) -> list[str]
     ]
 
 
+class CheckpointError(C.ConfigError):
+    """A checkpoint that cannot be used; the message names the file or folder and the fix."""
+
+
+class CorruptedCheckpoint(CheckpointError):
+    pass
+
+
+class ArchitectureMismatch(CheckpointError):
+    pass
+
+
+INTEGRITY = "tvenet_integrity.json"  # {relative path: [size, crc32]} of every file of one step, written after it
+
+
+def _crc(path: Path) -> int:
+    crc = 0
+    with path.open("rb") as f:
+        while chunk := f.read(1 << 22):
+            crc = zlib.crc32(chunk, crc)
+    return crc
+
+
+def _files(step_dir: Path) -> dict[str, list[int]]:
+    return {
+        str(p.relative_to(step_dir)): [p.stat().st_size, _crc(p)]
+        for p in sorted(step_dir.rglob("*"))
+        if p.is_file() and p.name != INTEGRITY
+    }
+
+
+def write_integrity(step_dir: Path) -> None:
+    tmp = step_dir / (INTEGRITY + ".tmp")
+    tmp.write_text(json.dumps(_files(step_dir)))
+    tmp.replace(step_dir / INTEGRITY)
+
+
+def verify_integrity(step_dir: Path, items: tuple[str, ...]) -> None:
+    """Raise CorruptedCheckpoint naming the first missing, truncated or changed file of `items` (and the
+    step's own metadata). A step saved before integrity records existed (or killed right after Orbax committed
+    it) has no record and passes; Orbax's own checks then apply."""
+    record_path = step_dir / INTEGRITY
+    if not step_dir.is_dir():
+        raise CorruptedCheckpoint(f"{step_dir}: checkpoint folder missing")
+    if not record_path.is_file():
+        return
+    try:
+        record = json.loads(record_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        raise CorruptedCheckpoint(f"{record_path}: corrupted integrity record") from None
+    for rel, (size, crc) in record.items():
+        top = rel.split("/", 1)[0]
+        if "/" in rel and top not in items:
+            continue
+        p = step_dir / rel
+        if not p.is_file():
+            raise CorruptedCheckpoint(f"{p}: file missing from the checkpoint")
+        if p.stat().st_size != size:
+            raise CorruptedCheckpoint(f"{p}: truncated or resized ({p.stat().st_size} bytes, saved {size})")
+        if _crc(p) != crc:
+            raise CorruptedCheckpoint(f"{p}: contents changed since it was saved (checksum mismatch)")
+
+
+def _key(path) -> str:
+    return ".".join(str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k)))) for k in path)
+
+
+def structure_diff(template, item_dir: Path) -> list[str]:
+    """Differences between the arrays saved in `item_dir` and `template` (names and shapes), without reading
+    array data. Raises CorruptedCheckpoint when the saved metadata cannot be read."""
+    try:
+        md = ocp.StandardCheckpointHandler().metadata(item_dir)
+        saved = {
+            _key(p): tuple(getattr(m, "shape", ()) or ())
+            for p, m in jax.tree_util.tree_flatten_with_path(md)[0]
+            if m is not None
+        }
+    except Exception as e:  # missing/garbled _METADATA or OCDBT manifest
+        meta = item_dir / "_METADATA"
+        where = meta if not meta.is_file() or isinstance(e, (UnicodeDecodeError, json.JSONDecodeError)) else item_dir
+        raise CorruptedCheckpoint(f"{where}: unreadable checkpoint metadata ({type(e).__name__})") from None
+    want = {_key(p): tuple(np.shape(x)) for p, x in jax.tree_util.tree_flatten_with_path(template)[0]}
+    out = [f"{k}: missing from the checkpoint" for k in want if k not in saved]
+    out += [f"{k}: in the checkpoint but not in the config" for k in saved if k not in want]
+    out += [f"{k}: shape {saved[k]} saved, {want[k]} expected" for k in want if k in saved and saved[k] != want[k]]
+    return out
+
+
 class Checkpointer:
     def __init__(self, workdir: str | Path, keep: int = 2):
         self.dir = Path(workdir).absolute() / "checkpoints"
+        self.keep = keep
+        self.restored_step: int | None = None
+        self._open()
+
+    def _open(self) -> None:
         self.manager = ocp.CheckpointManager(
             self.dir,
             item_names=("runner", "variables"),
-            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True),
+            options=ocp.CheckpointManagerOptions(max_to_keep=self.keep, create=True),
         )
 
     def latest(self) -> int | None:
         return self.manager.latest_step()
+
+    def steps(self) -> list[int]:
+        return sorted(self.manager.all_steps())
 
     def save(self, step: int, runner, cfg: C.TrainConfig) -> None:
         C.save_json(cfg, self.dir / "config.json")
@@ -66,24 +166,70 @@ class Checkpointer:
             ),
         )
         self.manager.wait_until_finished()
+        if jax.process_index() == 0:
+            write_integrity(self.dir / str(step))
+
+    def _set_aside(self, step: int) -> Path:
+        """Move a damaged step out of the checkpoints folder (so a later save of that step can happen)."""
+        dest = self.dir.parent / "checkpoints_damaged" / f"{step}-{int(time.time())}"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(self.dir / str(step)), str(dest))
+        return dest
 
     def restore_runner(self, template, cfg: C.TrainConfig, step: int | None = None):
-        """Restore into the structure of `template` (a freshly initialised Runner for `cfg`)."""
+        """Restore into the structure of `template` (a freshly initialised Runner for `cfg`).
+
+        Without `step`, the newest intact step: a damaged newer one (missing, truncated or changed files) is
+        reported, moved to `<workdir>/checkpoints_damaged/` and the next older one is tried."""
         saved = C.load_json(self.dir / "config.json")
         diff = architecture_diff(saved, cfg)
         if diff:
-            raise C.ConfigError(
+            raise ArchitectureMismatch(
                 f"{self.dir}: checkpoint was written by another architecture ({'; '.join(diff[:6])}); "
                 "use the same config/--set values, or a fresh --workdir"
             )
-        step = self.latest() if step is None else step
+        candidates = self.steps()[::-1] if step is None else [step]
+        if not candidates:
+            raise CheckpointError(f"{self.dir}: no checkpoint steps found; train without --resume first")
         abstract = jax.tree_util.tree_map(ocp.utils.to_shape_dtype_struct, template)
-        restored = self.manager.restore(step, args=ocp.args.Composite(runner=ocp.args.StandardRestore(abstract)))
-        return restored.runner
+        errors = []
+        for s in candidates:
+            step_dir = self.dir / str(s)
+            try:
+                verify_integrity(step_dir, ("runner",))
+                mismatch = structure_diff(abstract, step_dir / "runner")
+                if mismatch:
+                    raise ArchitectureMismatch(
+                        f"{step_dir / 'runner'}: saved arrays do not match the architecture in "
+                        f"{self.dir / 'config.json'} ({'; '.join(mismatch[:3])}); restore the run's own config.json"
+                    )
+                restored = self.manager.restore(s, args=ocp.args.Composite(runner=ocp.args.StandardRestore(abstract)))
+            except ArchitectureMismatch:
+                raise
+            except CorruptedCheckpoint as e:
+                errors.append(str(e))
+            except Exception as e:  # Orbax/TensorStore read errors of a step without an integrity record
+                errors.append(f"{step_dir}: unreadable ({type(e).__name__}: {str(e).splitlines()[0][:160]})")
+            else:
+                self.restored_step = s
+                if errors:
+                    self._open()  # the manager forgets the steps set aside
+                return restored.runner
+            if step is not None:
+                break
+            moved = self._set_aside(s)
+            print(f"warning: checkpoint step {s} is damaged: {errors[-1]}; moved to {moved}", file=sys.stderr)
+        raise CorruptedCheckpoint(
+            f"{errors[0]}; no intact checkpoint left in {self.dir}: start again in a fresh --workdir"
+            if step is None
+            else f"{errors[0]}; pick another step ({', '.join(map(str, self.steps())) or 'none'})"
+        )
 
 
 def load_variables(checkpoint: str | Path, step: int | None = None):
-    """(TrainConfig, networks' variables) of a training run or of its checkpoints folder."""
+    """(TrainConfig, networks' variables) of a training run or of its checkpoints folder.
+
+    Raises CheckpointError (a ConfigError) for a missing, corrupted or mismatching checkpoint, naming the file."""
     from tvenet_jax.agents.tvenet import Nets
 
     path = Path(checkpoint).absolute()
@@ -91,11 +237,36 @@ def load_variables(checkpoint: str | Path, step: int | None = None):
         path = path / "checkpoints"
     cfg = C.load_json(path / "config.json")
     manager = ocp.CheckpointManager(path, item_names=("runner", "variables"))
-    step = manager.latest_step() if step is None else step
+    steps = sorted(manager.all_steps())
+    step = (steps[-1] if steps else None) if step is None else step
     if step is None:
-        raise FileNotFoundError(f"{path}: no checkpoint steps found; train first with `python -m train.run`")
-    template = jax.eval_shape(Nets(cfg.nets).init, jax.random.PRNGKey(0))
-    restored = manager.restore(step, args=ocp.args.Composite(variables=ocp.args.StandardRestore(template)))
+        raise CheckpointError(f"{path}: no checkpoint steps found; train first with `python -m train.run`")
+    if step not in steps:
+        raise CheckpointError(f"{path}: no checkpoint step {step} (have {', '.join(map(str, steps))}); pick one")
+    step_dir = path / str(step)
+    try:
+        template = jax.eval_shape(Nets(cfg.nets).init, jax.random.PRNGKey(0))
+    except Exception as e:
+        raise CheckpointError(f"{path / 'config.json'}: its networks cannot be built ({e}); fix config.json") from e
+    try:
+        verify_integrity(step_dir, ("variables",))
+        mismatch = structure_diff(template, step_dir / "variables")
+    except CorruptedCheckpoint as e:
+        older = [s for s in steps if s < step]
+        hint = f"; try an older step (--step {older[-1]})" if older else "; re-train or restore it from a copy"
+        raise CorruptedCheckpoint(f"corrupted checkpoint: {e}{hint}") from None
+    if mismatch:
+        raise ArchitectureMismatch(
+            f"{step_dir / 'variables'}: saved arrays do not match the architecture in {path / 'config.json'} "
+            f"({'; '.join(mismatch[:3])}); use the config.json the checkpoint was trained with"
+        )
+    try:
+        restored = manager.restore(step, args=ocp.args.Composite(variables=ocp.args.StandardRestore(template)))
+    except Exception as e:
+        raise CorruptedCheckpoint(
+            f"corrupted checkpoint: {step_dir / 'variables'} is unreadable ({type(e).__name__}: "
+            f"{str(e).splitlines()[0][:160]}); try an older --step or restore it from a copy"
+        ) from None
     return cfg, jax.tree_util.tree_map(np.asarray, restored.variables)
 
 

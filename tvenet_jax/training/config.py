@@ -9,11 +9,15 @@ from __future__ import annotations
 import ast
 import dataclasses
 import difflib
+import fnmatch
 import json
+import math
 import typing
 from pathlib import Path
 
 from tvenet_jax.agents.base import MapConfig
+from tvenet_jax.agents.tvenet import GOAL_MASKS
+from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
@@ -52,6 +56,7 @@ class PlannerConfig:
     num_iters: int = 0  # 0: enough sweeps for an exact field
     step_m: float = 0.5  # short-term goal distance along the path (OccAnt: 0.5 m)
     robot_radius: float = 0.12
+    stg_timeout: int = 12  # steps a short-term goal is held before replanning (also on arrival / new goal)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,9 +94,13 @@ class AuxTrainConfig:
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
-    episodes: int = 4
+    """End-of-run evaluation: `episodes` episodes of `steps` steps over `scenes` apartments of `split` (test for
+    reported numbers; val only for model selection)."""
+
+    episodes: int = 20
     steps: int = 500
-    split: str = "val"
+    split: str = "test"
+    scenes: int = 10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +115,10 @@ class TrainConfig:
     noise_scale: float = 1.0
     randomize: bool = True
     allow_stop: bool = False
-    register_pose: str = "estimated"  # 'estimated' (pose estimator) or 'odometry'
+    # 'gated': the pose estimator's correction is used once its error on fresh frames beats odometry's;
+    # 'estimated': always; 'odometry': never
+    register_pose: str = "gated"
+    goal_mask: str = "frontier"  # long-term goals: 'frontier' cells of the agent's map, or 'none' (any cell)
     env: EnvConfig = EnvConfig()
     maps: MapConfig = MapConfig()
     nets: NetworksConfig = NetworksConfig()
@@ -135,6 +147,8 @@ class TrainConfig:
             if not ok:
                 raise ConfigError(f"config {key}: {msg}")
 
+        check_values(self)  # every leaf: finite, in range (before the cross-field checks divide by any of them)
+        check_cross_fields(self)
         need(
             self.global_segments % self.mapper_every == 0,
             "global_segments",
@@ -165,7 +179,8 @@ class TrainConfig:
             "nets.global_policy.map_size",
             f"G={self.nets.global_policy.map_size} must divide maps.map_size={self.maps.map_size}",
         )
-        need(self.register_pose in ("estimated", "odometry"), "register_pose", "use 'estimated' or 'odometry'")
+        need(self.register_pose in REGISTER_POSE_MODES, "register_pose", f"use one of {REGISTER_POSE_MODES}")
+        need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
         need(
             self.num_envs % self.ppo_local.minibatches == 0,
             "ppo_local.minibatches",
@@ -179,6 +194,157 @@ class TrainConfig:
         need(self.mapper.batch_size <= self.mapper.replay_size, "mapper.batch_size", "must be <= mapper.replay_size")
         need(self.mapper.occupied_pos_weight > 0, "mapper.occupied_pos_weight", "must be > 0 (1.0 = plain BCE)")
         return self
+
+
+# ---------------------------------------------------------------------------------------------- value checks
+
+# Range rules by dotted key (fnmatch patterns; the first matching rule of a leaf applies). Leaves no rule names
+# (e.g. fields added later) are still checked for finiteness and int32 range by `check_values`.
+_GE1 = (1, None, False, "must be an integer >= 1")
+_GE0 = (0, None, False, "must be >= 0")
+_POS = (0, None, True, "must be > 0")
+_PROB = (0, 1, False, "must be a probability in [0, 1]")
+RULES: tuple[tuple[str, tuple], ...] = (
+    ("seed", (0, 2**32 - 1, False, "must be in 0..2**32-1")),
+    ("planner.num_iters", (0, None, False, "must be >= 0 (0 = enough sweeps for an exact field)")),
+    ("nets.global_policy.goal_grid", (0, None, False, "must be >= 0 (0 = map_size / 8)")),
+    ("env.physics.*_slots", _GE0),
+    ("nets.*neck_convs", _GE0),
+    ("*_coef", _GE0),
+    ("noise_scale", (0, None, False, "must be >= 0 (0 = no actuation/odometry noise)")),
+    ("mapper.tmf.power", _GE0),
+    ("env.robot.contact_margin", _GE0),
+    ("planner.robot_radius", _GE0),
+    ("env.robot.cam_forward", (None, None, False, "")),
+    ("env.robot.hfov_deg", (0, 180, True, "must be in (0, 180) degrees")),
+    ("env.robot.servo_response", (0, 1, True, "must be a fraction in (0, 1]")),
+    ("*dropout", (0, 1, False, "must be a fraction in [0, 1)")),
+    ("*gamma", _PROB),
+    ("*lam", _PROB),
+    ("*prob", _PROB),
+    ("*_prob*", _PROB),
+    ("*frac*", _PROB),
+    ("*lr", (0, None, True, "must be a learning rate > 0, e.g. 1e-4")),
+    ("*.clip", _POS),
+    ("*max_grad_norm", _POS),
+    ("mapper.occupied_pos_weight", (0, None, True, "must be > 0 (1.0 = plain BCE)")),
+    ("maps.res", _POS),
+    ("env.far", _POS),
+    ("env.physics.timestep", _POS),
+    ("env.robot.*", _POS),
+    ("rewards.success_radius", _POS),
+    ("planner.step_m", _POS),
+    ("scenes.*_area", _POS),
+    ("nets.*mlp_ratio", _POS),
+    ("rewards.*", (None, None, False, "")),
+    ("nets.*_buckets.count", _GE1),
+    ("nets.*_buckets.*", (None, None, False, "")),
+    # counts, sizes, periods
+    ("num_envs", _GE1),
+    ("total_steps", _GE1),
+    ("episode_steps", _GE1),
+    ("local_steps", _GE1),
+    ("mapper_every", _GE1),
+    ("global_segments", _GE1),
+    ("checkpoint_every", (1, None, False, "must be >= 1 epoch")),
+    ("keep_checkpoints", (1, None, False, "must be >= 1 (2 or more lets a resume fall back past a damaged one)")),
+    ("scenes.*_count", _GE1),
+    ("scenes.*_rooms", _GE1),
+    ("env.*", _GE1),
+    ("maps.*_size", _GE1),
+    ("planner.downsample", _GE1),
+    ("*.epochs", _GE1),
+    ("*.minibatches", _GE1),
+    ("*_size", _GE1),
+    ("*_updates", _GE1),
+    ("aux.frames", _GE1),
+    ("*.steps", _GE1),
+    ("*.episodes", _GE1),
+    ("*count", _GE1),
+    ("*num_*", _GE1),
+    ("*_every", _GE1),
+    ("nets.*", _GE1),  # network widths, depths, heads, ratios (also each element of a tuple)
+)
+_INT32 = 2**31 - 1
+
+
+def _leaves(obj, prefix=""):
+    """(dotted key, value) of every leaf of a dataclass tree; tuples/lists are leaves (their items checked)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            yield from _leaves(getattr(obj, f.name, None), f"{prefix}{f.name}.")
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _leaves(v, f"{prefix}{k}.")
+    else:
+        yield prefix[:-1], obj
+
+
+def _numbers(value):
+    if isinstance(value, bool):
+        return []
+    if isinstance(value, (int, float)):
+        return [value]
+    if isinstance(value, (tuple, list)):
+        return [x for v in value for x in _numbers(v)]
+    return []
+
+
+def _rule(key: str):
+    for pattern, rule in RULES:
+        if fnmatch.fnmatchcase(key, pattern):
+            return rule
+    return None
+
+
+def check_values(cfg) -> None:
+    """Every numeric leaf of the config tree (known or not) is finite and fits int32 if an int; known keys are in
+    range (counts >= 1, probabilities in [0, 1], learning rates > 0, ...). Raises ConfigError naming the key."""
+    for key, value in _leaves(cfg):
+        for x in _numbers(value):
+            shown = value if not isinstance(value, (tuple, list)) else f"{value!r} (item {x!r})"
+            if isinstance(x, float) and not math.isfinite(x):
+                raise ConfigError(f"config {key}={shown}: must be a finite number; set it with --set {key}=<number>")
+            if isinstance(x, int) and abs(x) > _INT32 and key != "seed":
+                raise ConfigError(f"config {key}={shown}: too large (limit {_INT32}); use a smaller value")
+            rule = _rule(key)
+            if rule is None:
+                continue
+            lo, hi, open_lo, fix = rule
+            if fix.startswith("must be an integer") and not isinstance(x, int):
+                continue  # count rules are about ints; a float leaf of that name has no known range
+            bad = (lo is not None and (x <= lo if open_lo else x < lo)) or (hi is not None and x > hi)
+            if key.endswith("dropout") and x >= 1:
+                bad = True
+            if bad:
+                raise ConfigError(f"config {key}={shown}: {fix}; set it with --set {key}=<value>")
+
+
+def check_cross_fields(cfg: TrainConfig) -> None:
+    """Consistency between leaves that `check_values` cannot see one at a time."""
+
+    def need(ok, key, msg):
+        if not ok:
+            raise ConfigError(f"config {key}: {msg}")
+
+    for key, value in _leaves(cfg):  # any (low, high) pair, e.g. bucket ranges
+        if key.endswith(".low"):
+            high = dict(_leaves(cfg)).get(key[: -len("low")] + "high")
+            if isinstance(high, (int, float)) and isinstance(value, (int, float)):
+                need(value < high, key, f"{value} must be < {key[:-3]}high={high}")
+    s = cfg.scenes
+    need(s.min_rooms <= s.max_rooms, "scenes.min_rooms", f"{s.min_rooms} must be <= scenes.max_rooms={s.max_rooms}")
+    need(s.max_rooms <= 12, "scenes.max_rooms", f"{s.max_rooms}: use at most 12 rooms")
+    need(s.min_area <= s.max_area, "scenes.min_area", f"{s.min_area} must be <= scenes.max_area={s.max_area}")
+    need(cfg.env.max_geoms >= 8, "env.max_geoms", "use at least 8 (floors, walls and ceiling need room)")
+    t = cfg.mapper.tmf
+    need(
+        t.min_updates <= t.start_updates,
+        "mapper.tmf.min_updates",
+        f"{t.min_updates} must be <= mapper.tmf.start_updates={t.start_updates}",
+    )
+    need(cfg.maps.register_mode in ("max", "avg"), "maps.register_mode", "use 'max' or 'avg'")
+    need(cfg.eval.split in ("train", "val", "test"), "eval.split", "use 'train', 'val' or 'test'")
 
 
 # ---------------------------------------------------------------------------------------------- overrides
@@ -216,29 +382,36 @@ def _parse(text: str, current, key: str):
     raise ConfigError(f"--set {key}: cannot override a {typ.__name__} value")
 
 
-def override(cfg, key: str, text: str):
-    """A copy of `cfg` with the dotted leaf `key` set from its string form."""
+def override(cfg, key: str, text: str, where: str = ""):
+    """A copy of `cfg` with the dotted leaf `key` set from its string form (`where`: the sections above it)."""
     head, _, rest = key.partition(".")
+    full = where + key
     fields = _fields(cfg)
     if head not in fields:
         close = difflib.get_close_matches(head, list(fields), n=3)
-        hint = f" — did you mean {', '.join(close)}?" if close else f" (valid: {', '.join(sorted(fields))})"
-        raise ConfigError(f"unknown config key {key!r}{hint}")
+        valid = ", ".join(sorted(fields))
+        hint = f" — did you mean {', '.join(where + c for c in close)}?" if close else f" (valid: {valid})"
+        raise ConfigError(f"unknown config key {full!r}{hint}")
     current = getattr(cfg, head)
     if rest:
         if not dataclasses.is_dataclass(current):
-            raise ConfigError(f"config key {key!r}: {head} is a value, not a section")
-        return dataclasses.replace(cfg, **{head: override(current, rest, text)})
+            raise ConfigError(f"config key {full!r}: {where + head} is a value, not a section")
+        try:
+            return dataclasses.replace(cfg, **{head: override(current, rest, text, f"{where}{head}.")})
+        except ConfigError:
+            raise
+        except (ValueError, TypeError) as e:  # a section's own __post_init__ check
+            raise ConfigError(f"--set {full}={text}: {e}") from e
     if dataclasses.is_dataclass(current):
         raise ConfigError(
-            f"config key {key!r} is a section; set one of its fields, e.g. {key}.{next(iter(_fields(current)))}"
+            f"config key {full!r} is a section; set one of its fields, e.g. {full}.{next(iter(_fields(current)))}"
         )
     try:
-        return dataclasses.replace(cfg, **{head: _parse(text, current, key)})
+        return dataclasses.replace(cfg, **{head: _parse(text, current, full)})
     except ConfigError:
         raise
     except (ValueError, TypeError) as e:
-        raise ConfigError(f"--set {key}={text}: {e}") from e
+        raise ConfigError(f"--set {full}={text}: {e}") from e
 
 
 def apply_overrides(cfg, items: list[str]):
@@ -293,4 +466,21 @@ def load_json(path: str | Path) -> TrainConfig:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no config.json; is this a tvenet_jax checkpoint directory?")
-    return from_dict(TrainConfig, json.loads(path.read_text()), str(path))
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(
+            f"{path}: corrupted config.json ({type(e).__name__}: {str(e)[:120]}); restore it from a copy of the run "
+            "(it must match the checkpoints beside it)"
+        ) from e
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: corrupted config.json (not a JSON object); restore it from a copy of the run")
+    try:
+        return from_dict(TrainConfig, data, str(path))
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, AttributeError) as e:
+        raise ConfigError(
+            f"{path}: config.json does not describe a valid config ({str(e).splitlines()[0][:160]}); restore it "
+            "from a copy of the run"
+        ) from e

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -22,7 +23,10 @@ def flatten_metrics(tree, prefix: str = "") -> dict[str, float]:
 
 
 class Logger:
-    def __init__(self, workdir: str | Path, tensorboard: bool = True):
+    """purge_step: on a resume, the first env step that is logged again; TensorBoard drops the events at and after
+    it (written by the interrupted run), so no step appears twice."""
+
+    def __init__(self, workdir: str | Path, tensorboard: bool = True, purge_step: int | None = None):
         self.path = Path(workdir) / "metrics.jsonl"
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tb = None
@@ -32,7 +36,7 @@ class Logger:
             except ImportError:  # metrics.jsonl still has everything
                 print("tensorboardX is not installed: no TensorBoard events (pip install tensorboardX)")
             else:
-                self._tb = SummaryWriter(str(Path(workdir) / "tb"))
+                self._tb = SummaryWriter(str(Path(workdir) / "tb"), purge_step=purge_step)
 
     def write(self, step: int, metrics: Mapping[str, float]) -> None:
         row = {"step": int(step), **{k: (None if not math.isfinite(v) else v) for k, v in metrics.items()}}
@@ -48,8 +52,18 @@ class Logger:
         """Drop rows past `step` (a resumed run re-logs the epochs it repeats)."""
         if not self.path.is_file():
             return
-        rows = [r for r in self.path.read_text().splitlines() if r and json.loads(r)["step"] <= step]
-        self.path.write_text("".join(r + "\n" for r in rows))
+        rows = []
+        for i, r in enumerate(self.path.read_text(errors="replace").splitlines(), 1):
+            try:
+                row_step = json.loads(r)["step"] if r.strip() else None
+            except (json.JSONDecodeError, KeyError, TypeError):  # a line cut by a kill mid-write, or damage
+                print(f"warning: {self.path}:{i}: damaged line dropped ({r[:60]!r})", file=sys.stderr)
+                continue
+            if row_step is not None and row_step <= step:
+                rows.append(r)
+        tmp = self.path.with_suffix(".jsonl.tmp")
+        tmp.write_text("".join(r + "\n" for r in rows))
+        tmp.replace(self.path)
 
     def close(self) -> None:
         if self._tb is not None:

@@ -1,12 +1,15 @@
 """The three training loops of the paper (Fig. 5) as one jit-compiled epoch.
 
 One epoch = `global_segments` local segments of `local_steps` env steps (500 by default):
-- each segment: `lax.scan` over time of [agent step (vmap over envs) → env step (vmap)], then a Local Policy PPO
-  update on the segment (eq. 13 reward), and the segment's frames go into the mapper replay;
+- each segment: the Global Policy picks goals on maps that hold the newest frame, then `lax.scan` over time of
+  [plan + Local Policy (vmap over envs) → env step (vmap) → perceive the new frame], then a Local Policy PPO
+  update on the segment (eq. 13 reward), and the segment's frames go into the mapper replay; the pose gate is
+  updated from the estimator's error on these fresh frames;
 - every `mapper_every` segments: Mapper + pose-estimator updates from the replay (count from the TMF schedule);
 - at the end: a Global Policy PPO update over the epoch's `global_segments` decisions (eq. 14 reward).
-`make_train(cfg, env)` returns pure functions: `init(key, params) -> Runner`, `reset(runner, params) -> Runner`,
-`epoch(runner, params) -> (Runner, EpochMetrics)`; the host loop in `train/run.py` only logs and checkpoints.
+`make_trainer(cfg, env)` returns a `Trainer` of pure functions: `init(key, params) -> Runner`,
+`reset(runner, params) -> Runner`, `epoch(runner, params) -> (Runner, EpochMetrics)`; the host loop in
+`training/session.py` only logs and checkpoints.
 """
 
 from __future__ import annotations
@@ -20,37 +23,46 @@ import optax
 
 from tvenet_jax.agents import base
 from tvenet_jax.agents.tvenet import (
+    ActRecord,
     AgentConfig,
     Nets,
-    StepRecord,
+    Percept,
     TVENetState,
-    agent_step,
     decide_goals,
     global_input,
-    goal_polar,
     mask_actions,
+    masked_logits,
+    perceive,
+    plan_and_act,
 )
 from tvenet_jax.agents.tvenet import init_state as init_agent_state
-from tvenet_jax.maps.frames import compose
+from tvenet_jax.maps.frames import compose, relative
+from tvenet_jax.planning.distance_field import distance_at
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 from tvenet_jax.training import ppo, replay
 from tvenet_jax.training.config import TrainConfig
 from tvenet_jax.training.mapper import MapperStats, make_mapper_optimizer, tmf_updates, train_mapper
+from tvenet_jax.training.rewards import global_reward, local_reward
+
+POSE_GATE_MARGIN = 0.9  # the estimator is used once its squared error is below 90 % of odometry's
+POSE_EMA = 0.9
 
 
 @flax.struct.dataclass
 class Runner:
     """Complete training state (everything a resumed run needs).
 
-    env: EnvState [B]; agent: TVENetState [B]; prev_true float32[B, 3] true map-frame pose before the last action;
-    variables: {'mapper','pose','global_policy','local_policy'} Flax variables; opt_mapper / opt_local /
-    opt_global optax states; replay: replay.Replay; loss0, loss_ema float32 mapper loss at start / running (TMF);
+    env: EnvState [B]; agent: TVENetState [B] (its maps already hold the current observation); true_pose
+    float32[B, 3] true map-frame pose of the current observation (pose-estimator targets only); variables:
+    {'mapper','pose','global_policy','local_policy','pose_gate'}; opt_mapper / opt_local / opt_global optax
+    states; replay: replay.Replay; loss0, loss_ema float32 mapper loss at start / running (TMF); pose_sq
+    float32[2] running mean squared pose error (estimator, odometry) on fresh rollout frames (-1 before any);
     key PRNG key; epoch int32 completed epochs; env_steps int32 steps per env since the start.
     """
 
     env: EnvState
     agent: TVENetState
-    prev_true: jnp.ndarray
+    true_pose: jnp.ndarray
     variables: dict
     opt_mapper: optax.OptState
     opt_local: optax.OptState
@@ -58,24 +70,74 @@ class Runner:
     replay: replay.Replay
     loss0: jnp.ndarray
     loss_ema: jnp.ndarray
+    pose_sq: jnp.ndarray
     key: jnp.ndarray
     epoch: jnp.ndarray
     env_steps: jnp.ndarray
 
 
 @flax.struct.dataclass
+class StepOut:
+    """One env step of all envs, as `lax.scan` stacks it (leading axis B here, T after the scan).
+
+    act: ActRecord of the action taken; percept: Percept of the observation it led to, whose rgb uint8[S, S, 3]
+    is `rgb`; pose_target float32[3] the true correction of that observation's odometry pose; reward float32
+    (eq. 13); collided bool."""
+
+    act: ActRecord
+    percept: Percept
+    rgb: jnp.ndarray
+    pose_target: jnp.ndarray
+    reward: jnp.ndarray
+    collided: jnp.ndarray
+
+
+@flax.struct.dataclass
+class GlobalStep:
+    """One Global Policy decision of all envs (leading axis B): input float32[G, G, 4], mask bool[grid^2],
+    action int32, logp, value and reward float32 (eq. 14 over the segment that followed)."""
+
+    input: jnp.ndarray
+    mask: jnp.ndarray
+    action: jnp.ndarray
+    logp: jnp.ndarray
+    value: jnp.ndarray
+    reward: jnp.ndarray
+
+
+@flax.struct.dataclass
+class SegmentMetrics:
+    """Per-segment scalars (stacked over the epoch's segments)."""
+
+    local_reward: jnp.ndarray
+    collisions: jnp.ndarray
+    coverage: jnp.ndarray
+    successes: jnp.ndarray
+    lp: ppo.PPOStats
+    mapper: MapperStats
+    do_map: jnp.ndarray
+    pose_err_odom: jnp.ndarray
+    pose_err_est: jnp.ndarray
+
+
+@flax.struct.dataclass
 class EpochMetrics:
-    """Means over the epoch (float32 scalars unless noted)."""
+    """Means over the epoch (float32 scalars unless noted). pose_err_odom / pose_err_est: mean xy error (m) of
+    the odometry pose increment and of the estimator-corrected one, on fresh frames; pose_gate: whether the agent
+    registers with the estimator; successes: short-term goals reached per env step."""
 
     local_reward: jnp.ndarray
     global_reward: jnp.ndarray
     global_return: jnp.ndarray
     coverage_m2: jnp.ndarray
     collisions: jnp.ndarray
+    successes: jnp.ndarray
     mapper: MapperStats
     local_ppo: ppo.PPOStats
     global_ppo: ppo.PPOStats
-    pose_error: jnp.ndarray
+    pose_err_odom: jnp.ndarray
+    pose_err_est: jnp.ndarray
+    pose_gate: jnp.ndarray
     mapper_updates: jnp.ndarray
 
 
@@ -92,11 +154,18 @@ def agent_config(cfg: TrainConfig) -> AgentConfig:
         register_pose=cfg.register_pose,
         cam_forward=cfg.env.robot.cam_forward,
         far=cfg.env.far,
+        success_radius=cfg.rewards.success_radius,
+        stg_timeout=cfg.planner.stg_timeout,
+        goal_mask=cfg.goal_mask,
     )
 
 
 def _seen_area(agent: TVENetState, res: float):
     return agent.maps.seen_gt.sum(axis=(-1, -2)).astype(jnp.float32) * res * res
+
+
+def _ema(old, new):
+    return jnp.where(old < 0, new, POSE_EMA * old + (1.0 - POSE_EMA) * new)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,12 +188,12 @@ class Trainer:
 
     def init_from_variables(self, variables, k_env, k_run, params: EnvParams) -> Runner:
         cfg = self.cfg
-        env_state, agent, prev_true = self._fresh_episode(params, k_env)
+        env_state, agent, true_pose = self._fresh_episode(params, k_env, variables)
         trainable = {"mapper": variables["mapper"]["params"], "pose": variables["pose"]["params"]}
         return Runner(
             env=env_state,
             agent=agent,
-            prev_true=prev_true,
+            true_pose=true_pose,
             variables=variables,
             opt_mapper=self.opt_mapper.init(trainable),
             opt_local=self.opt_local.init(variables["local_policy"]["params"]),
@@ -132,67 +201,76 @@ class Trainer:
             replay=replay.init_replay(cfg.mapper.replay_size, cfg.env.image_size, cfg.maps.ego_size),
             loss0=jnp.float32(-1.0),
             loss_ema=jnp.float32(-1.0),
+            pose_sq=jnp.full((2,), -1.0, jnp.float32),
             key=k_run,
             epoch=jnp.int32(0),
             env_steps=jnp.int32(0),
         )
 
-    def _fresh_episode(self, params: EnvParams, key):
+    def _fresh_episode(self, params: EnvParams, key, variables):
+        """New episodes whose first observation the agents have already perceived."""
         b = params.spawn_count.shape[0]
         env_state = jax.vmap(self.env.reset)(params, jax.random.split(key, b))
         agent = jax.vmap(lambda p, s: init_agent_state(self.acfg, p, s))(params, env_state)
-        prev_true = jax.vmap(base.to_map_frame)(env_state.pose, params)
-        return env_state, agent, prev_true
+        agent, _ = jax.vmap(lambda p, s, a: perceive(self.acfg, self.nets, variables, p, s, a))(
+            params, env_state, agent
+        )
+        true_pose = jax.vmap(base.to_map_frame)(env_state.pose, params)
+        return env_state, agent, true_pose
 
     def reset(self, runner: Runner, params: EnvParams) -> Runner:
         """Start new episodes in every env (possibly with other scenes in `params`)."""
         key, k = jax.random.split(runner.key)
-        env_state, agent, prev_true = self._fresh_episode(params, k)
-        return runner.replace(env=env_state, agent=agent, prev_true=prev_true, key=key)
+        env_state, agent, true_pose = self._fresh_episode(params, k, runner.variables)
+        return runner.replace(env=env_state, agent=agent, true_pose=true_pose, key=key)
 
     # -- one env step (all envs) ----------------------------------------------------------------------------
     def _step(self, params, carry, key):
-        env_state, agent, prev_true, variables = carry
-        b = prev_true.shape[0]
-        keys = jax.random.split(key, b)
-        action, agent_next, rec = jax.vmap(
-            lambda p, s, a, k, pt: agent_step(self.acfg, self.nets, variables, p, s, a, k, pt)
-        )(params, env_state, agent, keys, prev_true)
-        new_prev_true = jax.vmap(base.to_map_frame)(env_state.pose, params)
+        """Plan and act on the perceived observation, step the envs, perceive the new observation, reward."""
+        env_state, agent, true_pose, variables = carry
+        acfg = self.acfg
+        keys = jax.random.split(key, true_pose.shape[0])
+        action, agent, act, plan = jax.vmap(
+            lambda s, a, k: plan_and_act(acfg, self.nets, variables, s, a, k)
+        )(env_state, agent, keys)
         env_next = jax.vmap(self.env.step)(params, env_state, action)
-        reward = self._local_reward(agent_next, env_next, rec)
-        carry = (env_next, agent_next, new_prev_true, variables)
-        return carry, (rec, reward, env_next.collided, agent_next.maps.pose)
-
-    def _local_reward(self, agent_next: TVENetState, env_next: EnvState, rec: StepRecord):
-        """Eq. (13) with the post-step pose estimated from odometry: geodesic progress to the short-term goal
-        (straight-line within the 0.5 m look-ahead), slack C0, success x SPL, collision C1."""
-        r = self.cfg.rewards
-        pose0 = agent_next.maps.pose
-        pose1 = jax.vmap(compose)(pose0, env_next.obs.odom_delta)
-        d0 = jnp.linalg.norm(agent_next.stg_xy - pose0[:, :2], axis=-1)
-        d1 = jnp.linalg.norm(agent_next.stg_xy - pose1[:, :2], axis=-1)
-        travelled = jnp.linalg.norm(env_next.obs.odom_delta[:, :2], axis=-1)
-        success = d1 < r.success_radius
-        spl = d0 / jnp.maximum(jnp.maximum(d0, travelled), 1e-6)
-        return (d0 - d1) + r.slack + success * spl + r.collision * env_next.collided
+        origin, cell_m = acfg.maps.mapg.origin, acfg.maps.res * acfg.planner_downsample
+        at = jax.vmap(lambda f, xy: distance_at(f, xy, origin, cell_m))
+        dist_before = at(plan.field, agent.maps.pose[:, :2])
+        agent, percept = jax.vmap(lambda p, s, a: perceive(acfg, self.nets, variables, p, s, a))(
+            params, env_next, agent
+        )
+        dist_after = at(plan.field, agent.maps.pose[:, :2])
+        true_next = jax.vmap(base.to_map_frame)(env_next.pose, params)
+        # Target correction: the true pose in the frame of (true previous pose + odometry reading).
+        pose_target = jax.vmap(lambda tp, d, tn: relative(compose(tp, d), tn))(
+            true_pose, env_next.obs.odom_delta, true_next
+        )
+        reward = local_reward(
+            self.cfg.rewards, dist_before, dist_after, plan.found, percept.reached, percept.spl, env_next.collided
+        )
+        out = StepOut(act=act, percept=percept, rgb=env_next.obs.rgb, pose_target=pose_target, reward=reward,
+                      collided=env_next.collided)
+        return (env_next, agent, true_next, variables), out
 
     # -- local segment: rollout + LP PPO ------------------------------------------------------------------
     def _segment(self, params, runner: Runner, seg_index, episode_end):
         cfg = self.cfg
-        key, k_roll, k_ppo, k_map, k_goal = jax.random.split(runner.key, 5)
+        key, k_roll, k_ppo, k_map, k_goal, k_boot = jax.random.split(runner.key, 6)
         cov_start = _seen_area(runner.agent, cfg.maps.res)
         h0 = runner.agent.h
         agent, goal = decide_goals(self.acfg, self.nets, runner.variables, runner.agent, k_goal)
-        carry = (runner.env, agent, runner.prev_true, runner.variables)
-        carry, (rec, reward, collided, _) = jax.lax.scan(
+        carry = (runner.env, agent, runner.true_pose, runner.variables)
+        carry, out = jax.lax.scan(
             lambda c, k: self._step(params, c, k), carry, jax.random.split(k_roll, cfg.local_steps)
         )
-        env_state, agent, prev_true, variables = carry
+        env_state, agent, true_pose, variables = carry
         cov_end = _seen_area(agent, cfg.maps.res)
+        rec, reward = out.act, out.reward
 
-        # Local PPO: env-major sequences [B, T] so minibatches keep whole sequences for the GRU.
-        last_value = self._local_value(variables, env_state, agent)
+        # Local PPO: env-major sequences [B, T] so minibatches keep whole sequences for the GRU. The bootstrap
+        # value is that of the state reached, still driving to this segment's goal.
+        last_value = self._local_value(variables, env_state, agent, k_boot)
         dones = jnp.zeros_like(reward).at[-1].set(episode_end.astype(jnp.float32))
         adv, ret = ppo.gae(
             reward, rec.value, dones, jnp.where(episode_end, 0.0, last_value), cfg.ppo_local.gamma, cfg.ppo_local.lam
@@ -218,24 +296,33 @@ class Trainer:
         )
         variables = {**variables, "local_policy": {**variables["local_policy"], "params": lp_params}}
 
-        # Mapper replay: every frame of the segment.
+        # Pose gate: the estimator's error on these fresh frames (not yet trained on) vs odometry's.
+        pc = out.percept
+        est_sq = jnp.mean(jnp.sum((pc.pose_pred - out.pose_target) ** 2, axis=-1))
+        odom_sq = jnp.mean(jnp.sum(out.pose_target**2, axis=-1))
+        pose_sq = jnp.stack([_ema(runner.pose_sq[0], est_sq), _ema(runner.pose_sq[1], odom_sq)])
+        variables = {**variables, "pose_gate": (pose_sq[0] < POSE_GATE_MARGIN * pose_sq[1]).astype(jnp.float32)}
+
+        # Mapper replay: every observation of the segment.
         flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
         rep = replay.add(
             runner.replay,
             replay.MapperSample(
-                rgb=flat(rec.rgb),
-                ego_gt=flat(rec.ego_gt),
-                prev_warped=flat(rec.prev_warped),
-                pose_target=flat(rec.pose_target),
+                rgb=flat(out.rgb),
+                ego_gt=flat(pc.ego_gt),
+                ego_pred=flat(pc.ego_pred),
+                prev_warped=flat(pc.prev_warped),
+                pose_target=flat(out.pose_target),
             ),
         )
         runner = runner.replace(
             env=env_state,
             agent=agent,
-            prev_true=prev_true,
+            true_pose=true_pose,
             variables=variables,
             opt_local=opt_local,
             replay=rep,
+            pose_sq=pose_sq,
             key=key,
             env_steps=runner.env_steps + cfg.local_steps,
         )
@@ -246,23 +333,22 @@ class Trainer:
             do_map, lambda r: self._mapper_phase(r, k_map), lambda r: (r, _zero_mapper_stats()), runner
         )
 
-        gp = {
-            "input": goal.input,
-            "action": goal.action,
-            "logp": goal.logp,
-            "value": goal.value,
-            "reward": cfg.rewards.coverage * (cov_end - cov_start),
-        }
-        pose_err = jnp.mean(jnp.linalg.norm(rec.pose_target[..., :2], axis=-1))
-        seg_metrics = {
-            "local_reward": reward.mean(),
-            "collisions": collided.mean(),
-            "coverage": cov_end.mean(),
-            "lp": lp_stats,
-            "mapper": mstats,
-            "do_map": do_map,
-            "pose_err": pose_err,
-        }
+        gp = GlobalStep(
+            input=goal.input, mask=goal.mask, action=goal.action, logp=goal.logp, value=goal.value,
+            reward=global_reward(cfg.rewards, cov_start, cov_end),
+        )
+        xy_err = lambda e: jnp.mean(jnp.linalg.norm(e[..., :2], axis=-1))  # noqa: E731
+        seg_metrics = SegmentMetrics(
+            local_reward=reward.mean(),
+            collisions=out.collided.mean(),
+            coverage=cov_end.mean(),
+            successes=pc.reached.mean(),
+            lp=lp_stats,
+            mapper=mstats,
+            do_map=do_map,
+            pose_err_odom=xy_err(out.pose_target),
+            pose_err_est=xy_err(out.pose_target - pc.pose_pred),
+        )
         return runner, (gp, seg_metrics)
 
     def _local_evaluate(self, variables, lp_params, x):
@@ -275,11 +361,12 @@ class Trainer:
         logits = mask_actions(logits, self.cfg.allow_stop)
         return sw(logits), sw(values)
 
-    def _local_value(self, variables, env_state: EnvState, agent: TVENetState):
-        rho, phi = jax.vmap(goal_polar)(agent.maps.pose, agent.stg_xy)
-        rgb = env_state.obs.rgb.astype(jnp.float32) / 255.0
-        _, value, _ = self.nets.local_policy.apply(variables["local_policy"], rgb, rho, phi, agent.t, agent.h)
-        return value
+    def _local_value(self, variables, env_state: EnvState, agent: TVENetState, key):
+        keys = jax.random.split(key, agent.t.shape[0])
+        _, _, rec, _ = jax.vmap(lambda s, a, k: plan_and_act(self.acfg, self.nets, variables, s, a, k))(
+            env_state, agent, keys
+        )
+        return rec.value
 
     def _mapper_phase(self, runner: Runner, key):
         cfg = self.cfg
@@ -305,10 +392,10 @@ class Trainer:
         variables = runner.variables
         gp_in = jax.vmap(lambda m: global_input(self.acfg, m))(runner.agent.maps)
         _, last_v = self.nets.global_policy.apply(variables["global_policy"], gp_in)
-        dones = jnp.zeros_like(gp["reward"]).at[-1].set(episode_end_epoch.astype(jnp.float32))
+        dones = jnp.zeros_like(gp.reward).at[-1].set(episode_end_epoch.astype(jnp.float32))
         adv, ret = ppo.gae(
-            gp["reward"],
-            gp["value"],
+            gp.reward,
+            gp.value,
             dones,
             jnp.where(episode_end_epoch, 0.0, last_v),
             cfg.ppo_global.gamma,
@@ -316,39 +403,42 @@ class Trainer:
         )
         flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
         batch = ppo.PPOBatch(
-            inputs=flat(gp["input"]),
-            actions=flat(gp["action"]),
-            old_logp=flat(gp["logp"]),
+            inputs={"maps": flat(gp.input), "mask": flat(gp.mask)},
+            actions=flat(gp.action),
+            old_logp=flat(gp.logp),
             advantages=flat(adv),
             returns=flat(ret),
             mask=jnp.ones_like(flat(adv)),
         )
+
+        def gp_evaluate(p, x):
+            logits, value = self.nets.global_policy.apply({**variables["global_policy"], "params": p}, x["maps"])
+            return masked_logits(logits, x["mask"]), value
+
         gp_params, opt_global, gp_stats = ppo.ppo_update(
-            variables["global_policy"]["params"],
-            runner.opt_global,
-            batch,
-            k_ppo,
-            lambda p, x: self.nets.global_policy.apply({**variables["global_policy"], "params": p}, x),
-            self.opt_global,
+            variables["global_policy"]["params"], runner.opt_global, batch, k_ppo, gp_evaluate, self.opt_global,
             cfg.ppo_global,
         )
         variables = {**variables, "global_policy": {**variables["global_policy"], "params": gp_params}}
         runner = runner.replace(variables=variables, opt_global=opt_global, key=key, epoch=runner.epoch + 1)
 
-        w = segm["do_map"].astype(jnp.float32)
+        w = segm.do_map.astype(jnp.float32)
         wsum = jnp.maximum(w.sum(), 1.0)
-        mstats = jax.tree_util.tree_map(lambda x: (x * w).sum() / wsum, segm["mapper"])
+        mstats = jax.tree_util.tree_map(lambda x: (x * w).sum() / wsum, segm.mapper)
         metrics = EpochMetrics(
-            local_reward=segm["local_reward"].mean(),
-            global_reward=gp["reward"].mean(),
-            global_return=gp["reward"].sum(0).mean(),
-            coverage_m2=segm["coverage"][-1],
-            collisions=segm["collisions"].mean(),
+            local_reward=segm.local_reward.mean(),
+            global_reward=gp.reward.mean(),
+            global_return=gp.reward.sum(0).mean(),
+            coverage_m2=segm.coverage[-1],
+            collisions=segm.collisions.mean(),
+            successes=segm.successes.mean(),
             mapper=mstats,
-            local_ppo=jax.tree_util.tree_map(jnp.mean, segm["lp"]),
+            local_ppo=jax.tree_util.tree_map(jnp.mean, segm.lp),
             global_ppo=gp_stats,
-            pose_error=segm["pose_err"].mean(),
-            mapper_updates=(segm["mapper"].updates * w).sum(),
+            pose_err_odom=segm.pose_err_odom.mean(),
+            pose_err_est=segm.pose_err_est.mean(),
+            pose_gate=variables["pose_gate"],
+            mapper_updates=(segm.mapper.updates * w).sum(),
         )
         return runner, metrics
 

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import optax
 
 from tvenet_jax.constants import NUM_SEMANTIC_CLASSES
+from tvenet_jax.core.pose_rule import bounded_correction
 from tvenet_jax.training.config import MapperTrainConfig, TMFConfig
 from tvenet_jax.training.replay import MapperSample, Replay, sample
 
@@ -32,7 +33,8 @@ def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float, occ
     """Loss of the mapper (BCE vs ground-truth ego maps) plus the pose estimator (MSE vs the true correction).
 
     variables: {'mapper': ..., 'pose': ...}; returns (loss, (bce, pose_mse, new_batch_stats of the mapper)).
-    The pose estimator sees the mapper's prediction without gradient, so each network keeps its own objective.
+    The pose estimator trains on the pair of maps the agent gave it at rollout time (current prediction and the
+    previous one warped by odometry, both from the same eval-mode mapper), so it learns what it will see.
     """
     rgb = batch.rgb.astype(jnp.float32) / 255.0
     out, mapper_updates = nets.mapper.apply(
@@ -41,11 +43,12 @@ def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float, occ
     bce = bce_with_logits(out.logits, batch.ego_gt, occupied_pos_weight)
     pred, _ = nets.pose.apply(
         variables["pose"],
-        jax.lax.stop_gradient(out.probs),
-        batch.prev_warped,
+        batch.ego_pred.astype(jnp.float32),
+        batch.prev_warped.astype(jnp.float32),
         train=True,
         rngs={"dropout": jax.random.fold_in(key, 1)},
     )
+    pred = bounded_correction(pred)
     pose_mse = jnp.mean((pred - batch.pose_target) ** 2)
     return bce + pose_coef * pose_mse, (bce, pose_mse, mapper_updates)
 

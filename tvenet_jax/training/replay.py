@@ -9,11 +9,13 @@ import jax.numpy as jnp
 
 @flax.struct.dataclass
 class MapperSample:
-    """rgb uint8[..., S, S, 3]; ego_gt float32[..., V, V, 2]; prev_warped float32[..., V, V, 2] (previous
-    predicted ego map warped by odometry); pose_target float32[..., 3]."""
+    """rgb uint8[..., S, S, 3]; ego_gt float32[..., V, V, 2] (smoothed ground truth); ego_pred and prev_warped
+    float16[..., V, V, 2]: the mapper's prediction at rollout time and the previous one warped by odometry (the
+    pose estimator's inputs, as the agent saw them); pose_target float32[..., 3]."""
 
     rgb: jnp.ndarray
     ego_gt: jnp.ndarray
+    ego_pred: jnp.ndarray
     prev_warped: jnp.ndarray
     pose_target: jnp.ndarray
 
@@ -36,7 +38,8 @@ def init_replay(capacity: int, image_size: int, ego_size: int) -> Replay:
     data = MapperSample(
         rgb=jnp.zeros((capacity, s, s, 3), jnp.uint8),
         ego_gt=jnp.zeros((capacity, v, v, 2), jnp.float32),
-        prev_warped=jnp.zeros((capacity, v, v, 2), jnp.float32),
+        ego_pred=jnp.zeros((capacity, v, v, 2), jnp.float16),
+        prev_warped=jnp.zeros((capacity, v, v, 2), jnp.float16),
         pose_target=jnp.zeros((capacity, 3), jnp.float32),
     )
     return Replay(data=data, ptr=jnp.int32(0), size=jnp.int32(0))

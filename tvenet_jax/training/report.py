@@ -1,5 +1,6 @@
-"""End-of-training report: the trained agent vs the untrained mapper and the frontier baseline on val scenes,
-plus an episode video (RGB | ego map | global map with trajectory) and top-down PNGs."""
+"""End-of-training report: the trained agent, its diagnostics and the frontier baseline on held-out test scenes
+(mean +- 95 % CI, per-episode rows), the mapper alone on held-out views, and an episode video (RGB | ego map |
+global map with trajectory) with a top-down PNG."""
 
 from __future__ import annotations
 
@@ -10,10 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tvenet_jax.agents.base import gt_ego_map, to_map_frame
+from tvenet_jax.agents.base import gt_ego_map
 from tvenet_jax.agents.frontier import FrontierAgent
+from tvenet_jax.agents.registry import learned_family
 from tvenet_jax.agents.rollout import make_rollout
-from tvenet_jax.agents.tvenet import TVENetAgent, agent_step, init_state
+from tvenet_jax.agents.tvenet import TVENetAgent, decide_goals, init_state, perceive, plan_and_act
+from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95
 from tvenet_jax.maps.metrics import classify, iou
 from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
@@ -22,80 +25,91 @@ EVERY = 25
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
 
 
-def _cycled(val_params, n: int):
-    """Stacked env params of n envs cycling through the val scenes."""
-    return jax.tree_util.tree_map(jnp.asarray, stack_params([val_params[i % len(val_params)] for i in range(n)]))
+def _cycled(params_list, n: int):
+    """Stacked env params of n envs cycling through the given scenes."""
+    return jax.tree_util.tree_map(jnp.asarray, stack_params([params_list[i % len(params_list)] for i in range(n)]))
 
 
-def _final(metrics) -> dict[str, float]:
-    return {k: float(np.mean(np.asarray(getattr(metrics, k))[-1])) for k in METRICS}
+def _rows(metrics) -> dict[str, list[float]]:
+    """Per-episode final values of each metric."""
+    return {k: np.asarray(getattr(metrics, k))[-1].astype(float).tolist() for k in METRICS}
 
 
 def evaluate_and_report(session) -> dict:
+    """Every agent of the table on the same held-out episodes (same scenes, starts and noise): the trained
+    agent, its diagnostics (ground-truth maps, random global policy, frontier on its map, fully untrained) and
+    the frontier baseline on ground-truth depth. Prints mean +- 95 % CI and writes eval.json with per-episode rows."""
     cfg = session.cfg
     t0 = time.time()
-    _, val_params = session._scene_params("val", cfg.scenes.val_count, randomize=False)
-    n = cfg.eval.episodes
-    params = _cycled(val_params, n)
+    split, n, steps = cfg.eval.split, cfg.eval.episodes, cfg.eval.steps
+    _, eval_params = session._scene_params(split, cfg.eval.scenes, randomize=False)
+    params = _cycled(eval_params, n)
     keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), n)
     acfg, nets = session.trainer.acfg, session.trainer.nets  # the ones the training program used
     trained = jax.tree_util.tree_map(np.asarray, session.runner.variables)
-    agents = {
-        "tvenet (trained)": TVENetAgent(acfg, nets, trained),
-        "tvenet (untrained mapper)": TVENetAgent(
-            acfg, nets, {**trained, "mapper": session.untrained_variables["mapper"]}
-        ),
-        "frontier (GT depth)": FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far),
-    }
-    results = {}
+    main = TVENetAgent(acfg, nets, trained, name="tvenet (trained)")
+    agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
+    agents["frontier (GT depth)"] = FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
+    rows, curves = {}, {}
     for name, agent in agents.items():
-        run = make_rollout(session.env, agent, cfg.maps, cfg.eval.steps, every=EVERY)
+        run = make_rollout(session.env, agent, cfg.maps, steps, every=EVERY)
         out = run(params, keys)
-        results[name] = _final(out.metrics)
-        results[name]["curve_iou_mean"] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
+        rows[name] = _rows(out.metrics)
+        curves[name] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
+    table = {name: {k: mean_ci95(v) for k, v in r.items()} for name, r in rows.items()}
+    gain = paired_diff_ci95(rows["tvenet (trained)"]["iou_mean"], rows["untrained"]["iou_mean"])
     frames = ego_map_scores(
-        session, val_params, {"trained": trained["mapper"], "untrained": session.untrained_variables["mapper"]}
+        session, eval_params, {"trained": trained["mapper"], "untrained": session.untrained_variables["mapper"]}
     )
     write_json(
         session.workdir / "eval.json",
-        {"episodes": n, "steps": cfg.eval.steps, "results": results, "mapper_frames": frames},
+        {"split": split, "scenes": cfg.eval.scenes, "episodes": n, "steps": steps,
+         "results": {name: {k: {"mean": m, "ci95": c} for k, (m, c) in t.items()} for name, t in table.items()},
+         "per_episode": rows, "curve_iou_mean": curves, "curve_steps": list(range(EVERY, steps + 1, EVERY)),
+         "trained_minus_untrained_iou": {"mean": gain[0], "ci95": gain[1]}, "mapper_frames": frames},
     )
-    print(f"\nEvaluation on {n} held-out val episodes x {cfg.eval.steps} steps ({time.time() - t0:.0f} s):")
-    print(f"{'agent':28s} " + " ".join(f"{k:>11s}" for k in METRICS))
-    for name, r in results.items():
-        print(f"{name:28s} " + " ".join(f"{r[k]:11.3f}" for k in METRICS))
-    print(f"mapper alone on {FRAMES} held-out val views (egocentric map IoU vs the depth ground truth):")
+    print(f"\nEvaluation on {n} held-out {split} episodes ({cfg.eval.scenes} apartments) x {steps} steps "
+          f"({time.time() - t0:.0f} s); mean +- 95 % CI over episodes:")
+    print(f"{'agent':22s} " + " ".join(f"{k:>15s}" for k in METRICS))
+    for name, t in table.items():
+        print(f"{name:22s} " + " ".join(f"{m:7.3f} +-{c:5.3f}" for m, c in (t[k] for k in METRICS)))
+    print(f"trained - untrained mean IoU (paired, same episodes): {gain[0]:+.3f} +- {gain[1]:.3f}")
+    print(f"mapper alone on {FRAMES} held-out {split} views (egocentric IoU vs the smoothed depth ground truth, "
+          "cells it knows):")
     for name, r in frames.items():
         print(f"  {name + ' mapper':18s} free {r['ego_iou_free']:.3f}  occupied {r['ego_iou_occ']:.3f}")
     if cfg.video:
-        path = write_episode_video(session, val_params[0], trained, session.workdir / "episode.mp4")
+        path = write_episode_video(session, eval_params[0], trained, session.workdir / "episode.mp4")
         print(f"episode video: {path}")
-    return results
+    return table
 
 
 FRAMES = 64
 
 
-def ego_map_scores(session, val_params, mappers: dict, frames: int = FRAMES) -> dict[str, dict[str, float]]:
-    """Pooled egocentric-map IoU (free, occupied) of each mapper's prediction vs the depth ground truth on the
-    same `frames` views (random spawns and headings in the val scenes): the mapper alone, no policy involved."""
+def ego_map_scores(session, eval_params, mappers: dict, frames: int = FRAMES) -> dict[str, dict[str, float]]:
+    """Pooled egocentric-map IoU (free, occupied) of each mapper's prediction vs the smoothed depth ground truth
+    (the mapper's training target) on the same `frames` views (random spawns and headings in held-out scenes),
+    over the cells the ground truth knows, as the allocentric IoU leaves unknown cells out: the mapper alone,
+    no policy involved."""
     cfg, env, nets = session.cfg, session.env, session.trainer.nets
-    params = _cycled(val_params, frames)
+    params = _cycled(eval_params, frames)
     states = jax.jit(jax.vmap(env.reset))(params, jax.random.split(jax.random.PRNGKey(20_000 + cfg.seed), frames))
-    gt = jax.vmap(lambda s: gt_ego_map(cfg.maps, s, cfg.env.robot.cam_forward, cfg.env.far))(states)
+    gt = jax.vmap(lambda s: gt_ego_map(cfg.maps, s, cfg.env.robot.cam_forward, cfg.env.far, smooth=True))(states)
     rgb = states.obs.rgb.astype(jnp.float32) / 255.0
     gt_free, gt_occ = classify(gt)
+    known = gt_free | gt_occ
 
     @jax.jit
     def score(variables):
         free, occ = classify(nets.mapper.apply(variables, rgb).probs)
-        return {"ego_iou_free": iou(jnp, free, gt_free), "ego_iou_occ": iou(jnp, occ, gt_occ)}
+        return {"ego_iou_free": iou(jnp, free & known, gt_free), "ego_iou_occ": iou(jnp, occ & known, gt_occ)}
 
     return {name: {k: float(x) for k, x in score(mv).items()} for name, mv in mappers.items()}
 
 
 def write_episode_video(session, params_np, variables, path, steps: int | None = None):
-    """Roll out the trained agent in one val scene and write RGB | ego map | global map frames + a top-down PNG."""
+    """Roll out the trained agent in one held-out scene and write RGB | ego map | global map frames + a PNG."""
     from tvenet_jax.render.video import ego_to_rgb, map_to_rgb, write_video
 
     cfg = session.cfg
@@ -105,17 +119,21 @@ def write_episode_video(session, params_np, variables, path, steps: int | None =
     params = jax.tree_util.tree_map(jnp.asarray, params_np)
 
     @jax.jit
-    def step(variables, state, ast, prev_true, key):  # weights as arguments: not folded into the program
-        action, ast, _ = agent_step(acfg, nets, variables, params, state, ast, key, prev_true)
-        return env.step(params, state, action), ast, to_map_frame(state.pose, params)
+    def step(variables, state, ast, key):  # weights as arguments: not folded into the program
+        k_goal, k_act = jax.random.split(key)
+        ast, _ = perceive(acfg, nets, variables, params, state, ast)
+        decided, _ = decide_goals(acfg, nets, variables, jax.tree_util.tree_map(lambda x: x[None], ast), k_goal)
+        now = (ast.t % acfg.local_steps) == 0
+        ast = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, ast)
+        action, ast, _, _ = plan_and_act(acfg, nets, variables, state, ast, k_act)
+        return env.step(params, state, action), ast
 
     state = env.reset(params, jax.random.PRNGKey(7))
     ast = init_state(acfg, params, state)
-    prev_true = to_map_frame(state.pose, params)
     frames, traj = [], []
     size = 256
     for t in range(steps):
-        state, ast, prev_true = step(variables, state, ast, prev_true, jax.random.PRNGKey(t))
+        state, ast = step(variables, state, ast, jax.random.PRNGKey(t))
         traj.append(np.asarray(ast.maps.pose[:2]))
         if t % 2 == 0 or t == steps - 1:
             rgb = cv2.resize(np.asarray(state.obs.rgb), (size, size), interpolation=cv2.INTER_NEAREST)

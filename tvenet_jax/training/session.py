@@ -8,6 +8,7 @@ is a pure function of the epoch, so a resumed run sees exactly what an uninterru
 from __future__ import annotations
 
 import functools
+import shutil
 import time
 from pathlib import Path
 
@@ -27,12 +28,62 @@ from tvenet_jax.training.scene_set import ensure_scenes
 from tvenet_jax.training.sharding import shard_params, shard_runner
 
 
+class NonFiniteError(RuntimeError):
+    """A loss or metric went NaN/inf: training stopped before checkpointing the bad state."""
+
+
+RUN_FILES = ("checkpoints", "checkpoints_damaged", "metrics.jsonl", "tb", "config.json")
+
+
+def _saved_steps(ckpt_dir: Path) -> list[int]:
+    if not ckpt_dir.is_dir():
+        return []
+    return sorted(int(p.name) for p in ckpt_dir.iterdir() if p.is_dir() and p.name.isdigit())
+
+
+def check_workdir(cfg: C.TrainConfig, workdir: Path, resume: bool, overwrite: bool) -> str:
+    """Decide what to do with `workdir` before anything is written: 'new' (fresh or --overwrite: the old run's
+    files are removed), 'resume', or 'fresh-resume' (--resume found nothing: a new run, said so). Raises
+    ConfigError for a used workdir without --resume/--overwrite, or a checkpoint of another architecture."""
+    from tvenet_jax.training.checkpoint import architecture_diff
+
+    if workdir.exists() and not workdir.is_dir():
+        raise C.ConfigError(f"--workdir {workdir}: is a file, not a folder; choose another --workdir")
+    steps = _saved_steps(workdir / "checkpoints")
+    used = bool(steps) or (workdir / "metrics.jsonl").is_file()
+    if resume and overwrite:
+        raise C.ConfigError("--resume and --overwrite contradict each other; pass one of them")
+    if not resume:
+        if used and not overwrite:
+            what = f"checkpoints up to epoch {steps[-1]}" if steps else "metrics.jsonl of an earlier run"
+            raise C.ConfigError(
+                f"--workdir {workdir}: holds a previous run ({what}); pass --resume to continue it, --overwrite to "
+                "replace it, or choose another --workdir"
+            )
+        return "new"
+    if not steps:
+        return "fresh-resume"
+    saved = C.load_json(workdir / "checkpoints" / "config.json")
+    diff = architecture_diff(saved, cfg)
+    if diff:
+        raise C.ConfigError(
+            f"--resume {workdir / 'checkpoints'}: checkpoint was written by another architecture "
+            f"({'; '.join(diff[:6])}); use the same config/--set values, or a fresh --workdir"
+        )
+    return "resume"
+
+
+def first_non_finite(flat: dict[str, float]) -> str | None:
+    """The first NaN/inf entry, losses before other metrics."""
+    bad = [k for k, v in flat.items() if not np.isfinite(v)]
+    losses = [k for k in bad if "loss" in k or "bce" in k]
+    return (losses or bad or [None])[0]
+
+
 class TrainingSession:
     def __init__(self, cfg: C.TrainConfig, workdir: str | Path):
         self.cfg = cfg
-        self.workdir = Path(workdir)
-        self.workdir.mkdir(parents=True, exist_ok=True)
-        C.save_json(cfg, self.workdir / "config.json")
+        self.workdir = Path(workdir)  # nothing is written before prepare() accepts the workdir
 
     # -- setup --------------------------------------------------------------------------------------------
     def _scene_params(self, split: str, count: int, randomize: bool):
@@ -52,8 +103,25 @@ class TrainingSession:
         chosen = [self.train_params[(i + episode) % k] for i in range(self.cfg.num_envs)]
         return shard_params(jax.tree_util.tree_map(jnp.asarray, stack_params(chosen)))
 
-    def prepare(self, resume: bool = False) -> None:
+    def prepare(self, resume: bool = False, overwrite: bool = False) -> None:
         cfg = self.cfg
+        mode = check_workdir(cfg, self.workdir, resume, overwrite)
+        if mode != "resume":  # a new run: the files of an old one (--overwrite, or an unfinished one) go first
+            for name in RUN_FILES:
+                path = self.workdir / name
+                if path.is_dir():
+                    shutil.rmtree(path)
+                elif path.exists():
+                    path.unlink()
+        if mode == "fresh-resume":
+            print(f"note: --resume: no checkpoint in {self.workdir / 'checkpoints'}; starting a new run at epoch 0")
+        try:
+            self.workdir.mkdir(parents=True, exist_ok=True)
+            C.save_json(cfg, self.workdir / "config.json")
+        except OSError as e:
+            raise C.ConfigError(
+                f"--workdir {self.workdir}: cannot write there ({e.strerror or e}); choose a writable --workdir"
+            ) from None
         print(f"devices: {jax.devices()}")
         self.env = JetbotEnv(cfg.env)
         t = time.time()
@@ -64,17 +132,20 @@ class TrainingSession:
         self.reset_fn = jax.jit(self.trainer.reset)
         self.epoch_fn = jax.jit(self.trainer.epoch, donate_argnums=0)
         self.ckpt = Checkpointer(self.workdir, keep=cfg.keep_checkpoints)
-        self.logger = Logger(self.workdir)
         params = self.params_for_epoch(0)
         runner = self.init_fn(jax.random.PRNGKey(cfg.seed), params)
         self.untrained_variables = jax.tree_util.tree_map(np.asarray, runner.variables)
-        if resume and self.ckpt.latest() is not None:
-            step = self.ckpt.latest()
+        if mode == "resume":
             runner = self.ckpt.restore_runner(runner, cfg)
+            step = self.ckpt.restored_step
             print(f"resumed from epoch {step} ({self.ckpt.dir})")
-            self.logger.truncate_after(step * cfg.epoch_steps * cfg.num_envs)
-        elif cfg.aux.enabled:
-            runner = self._aux_stage(runner, params)
+            env_step = step * cfg.epoch_steps * cfg.num_envs
+            self.logger = Logger(self.workdir, purge_step=env_step + 1)
+            self.logger.truncate_after(env_step)
+        else:
+            self.logger = Logger(self.workdir)
+            if cfg.aux.enabled:
+                runner = self._aux_stage(runner, params)
         self.runner = shard_runner(runner)
 
     def _aux_stage(self, runner, params):
@@ -102,6 +173,12 @@ class TrainingSession:
         )
         aux_vars, losses, accs = run(aux_vars, rgb, seg, jax.random.PRNGKey(cfg.seed + 3))
         losses, accs = np.asarray(losses), np.asarray(accs)
+        if not np.isfinite(losses).all():
+            i = int(np.argmin(np.isfinite(losses)))
+            raise NonFiniteError(
+                f"aux stage: loss is {losses[i]} at step {i + 1} of {cfg.aux.steps}; nothing was saved: lower aux.lr "
+                f"(now {cfg.aux.lr:g}, e.g. --set aux.lr={cfg.aux.lr / 10:g}) or skip it (--set aux.enabled=false)"
+            )
         k = max(1, len(losses) // 10)
         print(
             f"aux stage: {n} frames, {cfg.aux.steps} steps, loss {losses[:k].mean():.3f} -> {losses[-k:].mean():.3f},"
@@ -140,6 +217,16 @@ class TrainingSession:
             flat["perf/epoch_s"] = dt
             step = (epoch + 1) * cfg.epoch_steps * cfg.num_envs
             self.logger.write(step, flat)
+            bad = first_non_finite(flat)
+            if bad is not None:
+                bar.close()
+                last = self.ckpt.latest()
+                kept = f"the last good checkpoint is epoch {last} in {self.ckpt.dir}" if last else "none was saved"
+                raise NonFiniteError(
+                    f"epoch {epoch + 1} (env step {step}): {bad} = {flat[bad]}; training stopped without saving "
+                    f"this epoch ({kept}); lower the learning rates (ppo_local.lr, ppo_global.lr, mapper.lr) or the "
+                    "reward/noise scales, then continue with --resume"
+                )
             bar.set_postfix(
                 {
                     "fps": f"{flat['perf/env_frames_per_s']:.1f}",

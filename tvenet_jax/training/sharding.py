@@ -37,10 +37,10 @@ def shard_runner(runner):
     """Env/agent states split over devices along B; networks, optimisers, replay and counters replicated."""
     if jax.device_count() == 1:
         return runner
-    check_divisible(runner.prev_true.shape[0])
-    batched = {"env": runner.env, "agent": runner.agent, "prev_true": runner.prev_true}
+    check_divisible(runner.true_pose.shape[0])
+    batched = {"env": runner.env, "agent": runner.agent, "true_pose": runner.true_pose}
     batched = _put(batched, PartitionSpec("envs"))
-    rest = _put(runner.replace(env=None, agent=None, prev_true=None), PartitionSpec())
+    rest = _put(runner.replace(env=None, agent=None, true_pose=None), PartitionSpec())
     return rest.replace(**batched)
 
 

@@ -1,0 +1,154 @@
+"""The rules that decide whether the agent can learn: the local reward on hand-made trajectories, the global
+policy's goal mask, the pose-estimator gate and bound, map aggregation, and what counts as a collision."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tvenet_jax.agents import base
+from tvenet_jax.agents.tvenet import (
+    AgentConfig,
+    Nets,
+    TVENetState,
+    decide_goals,
+    goal_mask,
+    plan,
+    track_short_term_goal,
+)
+from tvenet_jax.constants import FORWARD, TURN_LEFT
+from tvenet_jax.core.pose_rule import CORRECTION_LIMIT, bounded_correction, correction_weight
+from tvenet_jax.networks.factory import NetworksConfig
+from tvenet_jax.planning.distance_field import distance_at
+from tvenet_jax.training.config import RewardConfig
+from tvenet_jax.training.rewards import global_reward, local_reward
+
+M, V = 96, 32
+CFG = AgentConfig(maps=base.MapConfig(map_size=M, ego_size=V), nets=NetworksConfig.tiny(), planner_downsample=2,
+                  step_m=0.5)
+R = RewardConfig()
+
+
+def _state(global_map=None, pose=(0.0, 0.0, 0.0), goal_cell=(M // 2, M // 2 + 45)) -> TVENetState:
+    """An agent at `pose` (map frame) on `global_map` (default: nothing explored) driving to `goal_cell`."""
+    gm = jnp.zeros((M, M, 2), jnp.float32) if global_map is None else jnp.asarray(global_map)
+    maps = base.MapState(global_map=gm, visited=jnp.zeros((M, M)), pose=jnp.asarray(pose, jnp.float32),
+                         seen_gt=jnp.zeros((M, M), bool))
+    return TVENetState(
+        maps=maps, prev_ego=jnp.zeros((V, V, 2)), goal_cell=jnp.asarray(goal_cell, jnp.int32), goal_index=jnp.int32(0),
+        new_goal=jnp.bool_(True), stg_xy=maps.pose[:2], stg_valid=jnp.bool_(False), stg_len=jnp.float32(0.0),
+        stg_travelled=jnp.float32(0.0), stg_age=jnp.int32(0), h=jnp.zeros(8), t=jnp.int32(1),
+    )
+
+
+def _rollout(moves):
+    """Step an agent by hand-made pose increments (body frame dx, dyaw), replanning as the agent does, and
+    return the per-step eq. (13) rewards and arrivals."""
+    ast = _state()
+    cell_m = CFG.maps.res * CFG.planner_downsample
+    rewards, arrivals = [], []
+    for dx, dyaw in moves:
+        ast, p = plan(CFG, ast)
+        pose = ast.maps.pose
+        new = jnp.stack([pose[0] + dx * jnp.cos(pose[2]), pose[1] + dx * jnp.sin(pose[2]), pose[2] + dyaw])
+        d0 = distance_at(p.field, pose[:2], CFG.maps.mapg.origin, cell_m)
+        d1 = distance_at(p.field, new[:2], CFG.maps.mapg.origin, cell_m)
+        ast, reached, spl = track_short_term_goal(CFG, ast, new[:2])
+        ast = ast.replace(maps=ast.maps.replace(pose=new), t=ast.t + 1)
+        rewards.append(float(local_reward(R, d0, d1, p.found, reached, spl, jnp.bool_(False))))
+        arrivals.append(bool(reached))
+    return np.array(rewards), np.array(arrivals)
+
+
+def test_turning_in_place_pays_only_the_slack():
+    rewards, arrivals = _rollout([(0.0, np.deg2rad(10))] * 12)
+    assert not arrivals.any()
+    np.testing.assert_allclose(rewards, R.slack, atol=1e-4)
+
+
+def test_driving_to_the_goal_pays_progress_and_each_arrival_once():
+    rewards, arrivals = _rollout([(0.25, 0.0)] * 8)
+    # 0.5 m short-term goals, 0.25 m steps, 0.25 m radius: reached every other step, each paid once with SPL 1.
+    assert arrivals.sum() == 4 and not (arrivals[1:] & arrivals[:-1]).any()
+    progress = rewards - R.slack - arrivals * 1.0
+    np.testing.assert_allclose(progress, 0.25, atol=0.02)  # geodesic progress on an empty map = distance driven
+
+
+def test_standing_at_a_reached_goal_pays_nothing_more():
+    ast = _state()
+    ast, _ = plan(CFG, ast)
+    ast = ast.replace(stg_xy=ast.maps.pose[:2] + jnp.array([0.1, 0.0]))
+    ast, reached, _ = track_short_term_goal(CFG, ast, ast.maps.pose[:2])
+    assert bool(reached)
+    _, again, _ = track_short_term_goal(CFG, ast, ast.maps.pose[:2])
+    assert not bool(again)
+
+
+def test_no_plan_no_progress_and_collision_costs():
+    r = local_reward(R, jnp.float32(jnp.inf), jnp.float32(1.0), jnp.bool_(False), jnp.bool_(False),
+                     jnp.float32(1.0), jnp.bool_(True))
+    assert float(r) == pytest.approx(R.slack + R.collision)
+    assert float(global_reward(R, jnp.float32(3.0), jnp.float32(5.0))) == pytest.approx(2.0 * R.coverage)
+
+
+def test_goal_mask_keeps_frontier_cells_only():
+    gm = np.zeros((M, M, 2), np.float32)
+    gm[:, : M // 2, 1] = 1.0  # the left half is explored free; the right half unknown
+    mask = np.asarray(goal_mask(CFG, _state(gm).maps)).reshape(CFG.nets.global_policy.grid, -1)
+    g = mask.shape[1]
+    cols = np.where(mask.any(0))[0]
+    assert mask[:, cols].all() and len(cols) in (1, 2) and abs(cols.mean() - (g - 1) / 2) <= 0.5
+    # Nothing explored: every cell is allowed.
+    assert np.asarray(goal_mask(CFG, _state().maps)).all()
+    # Sampled goals respect the mask, whatever the policy's logits.
+    nets = Nets(CFG.nets)
+    variables = nets.init(jax.random.PRNGKey(0))
+    batch = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 64), _state(gm))
+    _, goal = decide_goals(CFG, nets, variables, batch, jax.random.PRNGKey(1))
+    assert mask.reshape(-1)[np.asarray(goal.action)].all()
+
+
+def test_pose_correction_is_bounded_and_gated():
+    big = np.array([0.5, -0.5, 0.2], np.float32)
+    np.testing.assert_allclose(bounded_correction(big), [CORRECTION_LIMIT[0], -CORRECTION_LIMIT[1],
+                                                         CORRECTION_LIMIT[2]])
+    np.testing.assert_allclose(np.asarray(bounded_correction(jnp.asarray(big))), bounded_correction(big))
+    assert correction_weight("odometry", 1.0) == 0.0 and correction_weight("estimated", 0.0) == 1.0
+    assert correction_weight("gated", 0.0) == 0.0 and correction_weight("gated", 1.0) == 1.0
+    # An untrained estimator predicts no correction, and the gate starts closed.
+    nets = Nets(CFG.nets)
+    variables = nets.init(jax.random.PRNGKey(3))
+    x = jax.random.uniform(jax.random.PRNGKey(4), (2, V, V, 2))
+    np.testing.assert_array_equal(np.asarray(nets.pose.apply(variables["pose"], x, x[::-1])), 0.0)
+    assert float(variables["pose_gate"]) == 0.0
+
+
+def test_moving_average_forgets_a_false_obstacle():
+    cfg = base.MapConfig(map_size=M, ego_size=V)
+    assert cfg.register_mode == "avg"
+    ego_fp = jnp.zeros((V, V, 2)).at[V // 2, :, :].set(1.0)  # a false wall seen once
+    ego_free = jnp.zeros((V, V, 2)).at[..., 1].set(1.0)
+    pose = jnp.zeros(3)
+    avg = cfg.register(jnp.zeros((M, M, 2)), ego_fp, pose)
+    mx = dataclasses.replace(cfg, register_mode="max").register(jnp.zeros((M, M, 2)), ego_fp, pose)
+    for _ in range(8):
+        avg = cfg.register(avg, ego_free, pose)
+        mx = dataclasses.replace(cfg, register_mode="max").register(mx, ego_free, pose)
+    assert float(jnp.max(avg[..., 0])) < 0.5 < float(jnp.max(mx[..., 0]))
+
+
+def test_only_a_blocked_forward_move_is_a_collision(small_env, parity_room):
+    from tvenet_jax.sim import actuation
+    from tvenet_jax.sim.batch import make_params
+    from tvenet_jax.sim.scene_loader import load_scene
+
+    scene = load_scene(parity_room, capacity=small_env.cfg.max_geoms, robot=small_env.cfg.robot)
+    params = make_params(scene, small_env.cfg, noise=actuation.locobot_noise(0.0))
+    step = jax.jit(small_env.step)
+    s = small_env.reset(params, jax.random.PRNGKey(0))
+    pose = jnp.array([2.5 - small_env.cfg.robot.radius - 0.02, -1.6, 0.0], jnp.float32)  # touching wall_0
+    s = s.replace(pose=pose, odom_pose=pose, qpos=s.qpos.at[:3].set(pose))
+    assert bool(step(params, s, jnp.int32(FORWARD)).collided)
+    assert not bool(step(params, s, jnp.int32(TURN_LEFT)).collided)

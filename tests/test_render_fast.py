@@ -1,0 +1,139 @@
+"""The fast column ray caster (render/fast.py) against the reference ray caster (render/raycast.py)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tvenet_jax.render import render_view
+from tvenet_jax.render.fast import render_fast, supports_fast_path
+from tvenet_jax.render.raycast import render, yaw_camera_rot
+from tvenet_jax.sim.scene_loader import load_scene
+
+SIZE = 48
+CAP = 160
+
+
+def _views(scene, n, seed):
+    """n random views (cam float[n, 3], yaw float[n], hfov float[n]) from reachable points of the scene."""
+    from tvenet_jax.sim.spawn import spawn_points
+
+    rng = np.random.default_rng(seed)
+    xy, count = spawn_points(scene, 0.1, 4 * n, seed)
+    xy = xy[rng.integers(0, max(int(count), 1), n)]
+    cam = np.concatenate([xy, 0.21 + rng.uniform(-0.02, 0.02, (n, 1))], axis=1).astype(np.float32)
+    yaw = rng.uniform(-np.pi, np.pi, n).astype(np.float32)
+    hfov = np.deg2rad(90.0 + rng.uniform(-5.0, 5.0, n)).astype(np.float32)
+    return cam, yaw, hfov
+
+
+def _both(scene, views, seed, chunk=16, size=SIZE, outputs="rgb_depth_seg"):
+    """(reference, fast) RenderOut batches over the views, with random colour and light scales."""
+    rng = np.random.default_rng(seed)
+    g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    lights = lights.replace(diffuse=lights.diffuse * np.float32(rng.uniform(0.7, 1.3)))
+    scale = jnp.asarray(1.0 + 0.15 * rng.uniform(-1, 1, (g.capacity, 3)), jnp.float32)
+
+    def one(fn, c, y, h, **kw):
+        return fn(g, lights, c, yaw_camera_rot(y), h, size=size, far=10.0, chunk=chunk, rgb_scale=scale, **kw)
+
+    ref = jax.jit(jax.vmap(lambda c, y, h: one(render, c, y, h)))(*views)
+    fast = jax.jit(jax.vmap(lambda c, y, h: one(render_fast, c, y, h, outputs=outputs)))(*views)
+    return ref, fast
+
+
+def _agree(ref, fast, rgb=True, seg=True):
+    depth_ok = np.abs(np.asarray(ref.depth) - np.asarray(fast.depth)) <= 1e-3
+    assert depth_ok.mean() >= 0.999, depth_ok.mean()
+    if seg:
+        seg_ok = np.asarray(ref.seg) == np.asarray(fast.seg)
+        assert seg_ok.mean() >= 0.999, seg_ok.mean()
+    if rgb:
+        diff = np.abs(np.asarray(ref.rgb, np.int32) - np.asarray(fast.rgb, np.int32)).max(-1)
+        assert (diff <= 2).mean() >= 0.99, (diff <= 2).mean()
+
+
+@pytest.fixture(scope="module")
+def apartments(tmp_path_factory):
+    gen = pytest.importorskip("scenes.generate")
+    from scenes.config import GenConfig
+    from scenes.mjcf import write_scene
+    from tvenet_jax.sim.scene_loader import SceneError
+
+    tmp = tmp_path_factory.mktemp("fast_scenes")
+    out, index = [], 0
+    while len(out) < 3 and index < 12:
+        spec = gen.sample_spec(gen.scene_seed("train", index), "train", GenConfig(max_geoms=CAP))
+        index += 1
+        try:
+            out.append(load_scene(write_scene(spec, tmp), capacity=CAP))
+        except SceneError:
+            continue
+    assert len(out) == 3
+    return out
+
+
+def test_fast_matches_reference_on_generated_apartments(apartments):
+    for i, scene in enumerate(apartments):
+        assert supports_fast_path(scene.geoms)
+        views = _views(scene, 6, seed=i)
+        ref, fast = _both(scene, views, seed=i)
+        _agree(ref, fast)
+
+
+def test_chunking_is_exact(apartments):
+    """Small chunks (several nearest-first passes, early exit) give the single-pass picture."""
+    scene = apartments[1]
+    views = _views(scene, 4, seed=7)
+    _, one_pass = _both(scene, views, seed=7, chunk=CAP)
+    _, chunked = _both(scene, views, seed=7, chunk=4)
+    np.testing.assert_array_equal(np.asarray(one_pass.seg), np.asarray(chunked.seg))
+    np.testing.assert_allclose(np.asarray(one_pass.depth), np.asarray(chunked.depth), atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(one_pass.rgb), np.asarray(chunked.rgb))
+
+
+def test_output_modes(apartments):
+    scene = apartments[0]
+    views = _views(scene, 3, seed=3)
+    _, full = _both(scene, views, seed=3)
+    _, ds = _both(scene, views, seed=3, outputs="depth_seg")
+    _, rd = _both(scene, views, seed=3, outputs="rgb_depth")
+    np.testing.assert_array_equal(np.asarray(ds.depth), np.asarray(full.depth))
+    np.testing.assert_array_equal(np.asarray(ds.seg), np.asarray(full.seg))
+    assert not np.asarray(ds.rgb).any()
+    np.testing.assert_array_equal(np.asarray(rd.rgb), np.asarray(full.rgb))
+    assert not np.asarray(rd.seg).any()
+
+
+def test_hand_written_room_with_sphere_and_cylinders(parity_room):
+    scene = load_scene(parity_room, capacity=64)
+    xy = np.array([[0.0, 0.0], [-1.5, 1.0], [0.5, -1.5], [-0.3, -0.6]], np.float32)
+    yaw = np.array([0.3, -0.8, 2.0, -2.2], np.float32)  # the last looks at the plant (cylinder + sphere)
+    cam = np.concatenate([xy, np.full((4, 1), 0.21, np.float32)], axis=1)
+    ref, fast = _both(scene, (cam, yaw, np.full(4, np.pi / 2, np.float32)), seed=0, size=64)
+    _agree(ref, fast)
+
+
+def test_odd_size_and_env_default(small_env, parity_room):
+    """An odd image size (a row with a horizontal ray) and the env's default method; reference by method name."""
+    scene = load_scene(parity_room, capacity=64)
+    g, lights = scene.geoms, scene.lights
+    cam, rot = jnp.array([0.2, 0.1, 0.21]), yaw_camera_rot(jnp.float32(0.5))
+    kw = dict(size=33, far=10.0, chunk=8)
+    ref = render_view(g, lights, cam, rot, jnp.float32(1.5), method="reference", **kw)
+    fast = render_view(g, lights, cam, rot, jnp.float32(1.5), **kw)
+    _agree(jax.tree_util.tree_map(lambda x: x[None], ref), jax.tree_util.tree_map(lambda x: x[None], fast))
+    assert small_env.cfg.render_method == "fast" and small_env.cfg.render_outputs == "rgb_depth_seg"
+    with pytest.raises(ValueError):
+        render_view(g, lights, cam, rot, jnp.float32(1.5), method="opengl", **kw)
+
+
+def test_supports_fast_path_flags_tilted_geoms(parity_room):
+    scene = load_scene(parity_room, capacity=64)
+    assert supports_fast_path(scene.geoms)
+    rot = np.asarray(scene.geoms.rot).copy()
+    i = int(np.flatnonzero(np.asarray(scene.geoms.valid))[0])
+    c, s = np.cos(0.3), np.sin(0.3)
+    rot[i] = rot[i] @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]], np.float32)  # tilt about local x
+    assert not supports_fast_path(scene.geoms.replace(rot=rot))
