@@ -82,26 +82,36 @@ def test_runtime_modules_import_without_jax():
     assert res.returncode == 0, res.stderr
 
 
-@pytest.mark.parametrize("mode", ["max", "avg"])
-def test_numpy_registration_matches_jax(mode):
+@pytest.mark.parametrize("mode, beta, explored", [("max", 0.9, 0.6), ("avg", 0.9, 0.6), ("avg", 0.7, 0.3)])
+def test_numpy_registration_matches_jax(mode, beta, explored):
     import jax
     import jax.numpy as jnp
 
-    from tvenet_jax.maps.frames import EgoGeometry, MapGeometry
-    from tvenet_jax.maps.registration import register, warp_ego_by_delta
+    from tvenet_jax.agents.base import MapConfig
+    from tvenet_jax.maps.frames import EgoGeometry
+    from tvenet_jax.maps.registration import warp_ego_by_delta
 
     rng = np.random.default_rng(0)
     m, v = 96, 16
     layout = mapping.MapLayout(m, v, 0.05)
-    mapg, ego = MapGeometry.centered(m, 0.05, (0.0, 0.0)), EgoGeometry(v, 0.05)
+    # the agent's own registration path (MapConfig.register), with its settings
+    mc = MapConfig(map_size=m, ego_size=v, register_mode=mode, register_beta=beta, register_explored=explored)
+    ego = EgoGeometry(v, 0.05)
     g0 = (rng.uniform(0, 1, (m, m, 2)) * (rng.uniform(size=(m, m, 1)) > 0.5)).astype(np.float32)
     e = rng.uniform(0, 1, (v, v, 2)).astype(np.float32)
-    ref_register = jax.jit(lambda g, e, p: register(g, e, p, mapg, ego, mode))
+    ref_register = jax.jit(mc.register)
     for pose in ([0.37, -0.81, 2.2], [0.0, 0.0, 0.0], [-2.3, 2.2, -1.0]):  # the last one at the map's edge
         pose = np.array(pose)
         ref = np.asarray(ref_register(g0, e, jnp.asarray(pose, jnp.float32)))
-        got = mapping.register(g0.copy(), e, pose, layout, mode)
+        got = mapping.register(g0.copy(), e, pose, layout, mode, beta, explored)
         np.testing.assert_allclose(got, ref, atol=1e-5)
+    if (beta, explored) == (0.9, 0.6):  # the defaults are MapConfig's
+        d = MapConfig()
+        assert (d.register_mode, d.register_beta, d.register_explored) == ("avg", 0.9, 0.6)
+        np.testing.assert_array_equal(
+            mapping.register(g0.copy(), e, pose, layout), mapping.register(g0.copy(), e, pose, layout, **{
+                "mode": d.register_mode, "beta": d.register_beta, "explored_threshold": d.register_explored})
+        )
     delta = np.array([0.25, 0.02, 0.17])
     ref = np.asarray(jax.jit(lambda e, d: warp_ego_by_delta(e, d, ego))(e, jnp.asarray(delta, jnp.float32)))
     np.testing.assert_allclose(mapping.warp_ego_by_delta(e, delta, layout), ref, atol=1e-5)
@@ -128,17 +138,25 @@ def test_numpy_poses_and_global_view_match_jax():
         np.float32
     )
     visited = (rng.uniform(size=(m, m)) > 0.98).astype(np.float32)
-    ms = base.MapState(
-        global_map=jnp.asarray(gm),
-        visited=jnp.asarray(visited),
-        pose=jnp.asarray(p, jnp.float32),
-        seen_gt=jnp.zeros((m, m), bool),
-    )
-    got = mapping.global_input(gm, visited, p, mapping.MapLayout(m, 16), 32)
-    np.testing.assert_allclose(
-        got, np.asarray(jax.jit(lambda x: tvenet.global_input(acfg, x))(ms)), atol=1e-6
-    )
-    assert got[..., 2].sum() == 1.0
+    layout = mapping.MapLayout(m, 16)
+    for radius in (acfg.marker_radius, 1.0, 3.5):
+        cfg_r = dataclasses.replace(acfg, marker_radius=radius)
+        ref_view = jax.jit(lambda x, c=cfg_r: tvenet.global_input(c, x))
+        # random poses, the map's centre, edge and off the map (not on cell borders, where float32 / float64 floor
+        # differently)
+        poses = [p + 0.013, np.array([0.0, 0.0, 0.0]), np.array([-2.39, 2.37, 1.0]), np.array([2.61, -0.31, 0.0])]
+        poses += [np.r_[rng.uniform(-2.4, 2.4, 2), 0.0] for _ in range(6)]
+        for pose in poses:
+            ms = base.MapState(
+                global_map=jnp.asarray(gm),
+                visited=jnp.asarray(visited),
+                pose=jnp.asarray(pose, jnp.float32),
+                seen_gt=jnp.zeros((m, m), bool),
+            )
+            got = mapping.global_input(gm, visited, pose.astype(np.float32), layout, 32, radius)
+            np.testing.assert_allclose(got, np.asarray(ref_view(ms)), atol=1e-6)
+    got = mapping.global_input(gm, visited, np.zeros(3), layout, 32, acfg.marker_radius)
+    assert got[..., 2].sum() == 13.0  # a disk of radius 2 G cells around the robot, not one pixel
     grid = acfg.nets.global_policy.grid
     ref = np.asarray(jax.jit(jax.vmap(lambda k: tvenet.goal_cell_of(acfg, k)))(jnp.arange(grid * grid)))
     assert [mapping.goal_cell_of(k, m, grid) for k in range(grid * grid)] == [tuple(map(int, c)) for c in ref]
@@ -179,11 +197,77 @@ def test_astar_matches_the_jax_distance_field(downsample):
         path = np.asarray(got.path)
         assert free[path[:, 0], path[:, 1]].all()
         steps = np.diff(path, axis=0)
-        assert np.abs(steps).max() == 1
+        assert len(path) == 1 or np.abs(steps).max() == 1  # one cell: the (moved) goal is the robot's cell
         for (i, j), (di, dj) in zip(path[:-1], steps, strict=True):
             if di and dj:
                 assert free[i + di, j] and free[i, j + dj]  # no corner cutting
     assert any(found) and not all(found)  # the walls make one goal unreachable
+
+
+def _random_explored_map(rng, m):
+    """A map with explored blobs (free, some obstacles) in unexplored space, so frontiers exist."""
+    import cv2
+
+    seeds = (rng.uniform(size=(m // 8, m // 8)) > 0.6).astype(np.float32)
+    explored = cv2.resize(seeds, (m, m), interpolation=cv2.INTER_LINEAR) > 0.5
+    gm = np.zeros((m, m, 2), np.float32)
+    gm[..., 1] = np.where(explored, rng.uniform(0.5, 1.0, (m, m)), rng.uniform(0.0, 0.5, (m, m)))
+    gm[..., 0] = np.where(rng.uniform(size=(m, m)) > 0.9, 0.9, rng.uniform(0.0, 0.5, (m, m)))
+    return gm
+
+
+@pytest.mark.parametrize("goal_grid", [3, 7, 30])  # 7 and 30 do not divide M = 96
+def test_goal_mask_matches_jax(goal_grid):
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents import base, tvenet
+    from tvenet_jax.agents.frontier import frontier_cells
+    from tvenet_jax.networks.factory import NetworksConfig
+
+    assert mapping.GOAL_MASKS == tvenet.GOAL_MASKS
+    m = 96
+    nets = NetworksConfig.tiny()
+    nets = dataclasses.replace(nets, global_policy=dataclasses.replace(nets.global_policy, goal_grid=goal_grid))
+    acfg = tvenet.AgentConfig(maps=base.MapConfig(map_size=m, ego_size=16), nets=nets)
+    grid = acfg.nets.global_policy.grid
+
+    def state(gm):
+        return base.MapState(global_map=jnp.asarray(gm), visited=jnp.zeros((m, m)), pose=jnp.zeros(3),
+                             seen_gt=jnp.zeros((m, m), bool))
+
+    ref_mask = jax.jit(lambda ms: tvenet.goal_mask(acfg, ms))
+    ref_frontier = jax.jit(lambda g: frontier_cells(g, 1, acfg.frontier_min_unknown, 1))
+    rng = np.random.default_rng(goal_grid)
+    partial = 0
+    for _ in range(4):
+        gm = _random_explored_map(rng, m)
+        np.testing.assert_array_equal(mapping.frontier_cells(gm, acfg.frontier_min_unknown),
+                                      np.asarray(ref_frontier(jnp.asarray(gm))))
+        got = mapping.goal_mask(gm, grid, acfg.goal_mask, acfg.frontier_min_unknown)
+        np.testing.assert_array_equal(got, np.asarray(ref_mask(state(gm))))
+        partial += int(not got.all())
+    assert partial > 0 or grid == 3  # the frontier is a strict subset of the goal cells
+    one = np.zeros((m, m, 2), np.float32)
+    one[40:60, 10:30, 1] = 1.0  # one explored free square: frontier only on its rim
+    got = mapping.goal_mask(one, grid, "frontier")
+    np.testing.assert_array_equal(got, np.asarray(ref_mask(state(one))))
+    assert got.any() and not got.all()
+    for gm in (np.zeros((m, m, 2), np.float32), np.ones((m, m, 2), np.float32)):  # no frontier: every cell
+        np.testing.assert_array_equal(mapping.goal_mask(gm, grid, "frontier"), np.ones(grid * grid, bool))
+        np.testing.assert_array_equal(np.asarray(ref_mask(state(gm))), np.ones(grid * grid, bool))
+    none = dataclasses.replace(acfg, goal_mask="none")
+    gm = _random_explored_map(rng, m)
+    np.testing.assert_array_equal(mapping.goal_mask(gm, grid, "none"), np.asarray(tvenet.goal_mask(none, state(gm))))
+
+
+def test_planner_inflation_rounds_up_like_jax():
+    from tvenet_jax.planning.distance_field import inflation_cells
+
+    for r in (0.0, 0.05, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4, 0.6):
+        for cell in (0.05, 0.1, 0.2, 0.25):
+            assert planner.inflation_cells(r, cell) == inflation_cells(r, cell), (r, cell)
+    assert planner.inflation_cells(0.12, 0.2) == 1  # rounding down would plan through walls
 
 
 def _settings(**kw):
@@ -207,11 +291,20 @@ def _settings(**kw):
         cam_height=0.21,
         cam_forward=0.05,
         hfov_deg=90.0,
+        register_beta=0.9,
+        register_explored=0.6,
+        stg_timeout=12,
+        success_radius=0.25,
+        goal_mask="frontier",
+        frontier_min_unknown=8,
+        marker_radius=2.0,
     )
     return AgentSettings(**{**base, **kw})
 
 
 def test_settings_round_trip_and_clear_errors():
+    from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
+
     s = _settings()
     assert AgentSettings.from_dict(s.to_dict()) == s
     d = s.to_dict()
@@ -220,7 +313,43 @@ def test_settings_round_trip_and_clear_errors():
         AgentSettings.from_dict(d)
     with pytest.raises(ValueError, match="register_mode"):
         _settings(register_mode="mean")
+    for mode in REGISTER_POSE_MODES:
+        assert _settings(register_pose=mode).register_pose == mode
+    with pytest.raises(ValueError, match="register_pose"):
+        _settings(register_pose="gate")
+    with pytest.raises(ValueError, match="pose_gate"):
+        _settings(register_pose="gated", pose_gate=0.5)
+    with pytest.raises(ValueError, match="goal_mask"):
+        _settings(goal_mask="frontiers")
+    assert [_settings(register_pose="gated", pose_gate=g).correction_weight for g in (0.0, 1.0)] == [0.0, 1.0]
+    assert _settings(register_pose="estimated").correction_weight == 1.0
+    assert _settings(register_pose="odometry", pose_gate=1.0).correction_weight == 0.0
     assert s.nominal_deltas[1] == (0.0, 0.0, pytest.approx(math.radians(10)))
+
+
+def test_settings_come_from_the_training_config():
+    from train_tiny import tiny_config
+
+    from tvenet_jax.training.config import PlannerConfig, RewardConfig
+    from tvenet_jax.training.loop import agent_config
+
+    cfg = tiny_config(
+        register_pose="gated",
+        goal_mask="none",
+        planner=PlannerConfig(downsample=2, stg_timeout=7, robot_radius=0.15),
+        rewards=RewardConfig(success_radius=0.3),
+    )
+    cfg = dataclasses.replace(cfg, maps=dataclasses.replace(cfg.maps, register_beta=0.8, register_explored=0.55))
+    a = agent_config(cfg)
+    for gate in (None, 0.0, 1.0):
+        s = AgentSettings.from_train_config(cfg, pose_gate=gate)
+        assert s.pose_gate == (gate or 0.0) and s.register_pose == "gated"
+        got = {k: getattr(s, k) for k in ("stg_timeout", "success_radius", "goal_mask", "frontier_min_unknown",
+                                           "marker_radius", "local_steps", "step_m", "robot_radius", "allow_stop")}
+        assert got == {k: getattr(a, k) for k in got}
+        assert (s.register_mode, s.register_beta, s.register_explored) == ("avg", 0.8, 0.55)
+        assert s.planner_downsample == a.planner_downsample and s.goal_grid == a.nets.global_policy.grid
+        assert AgentSettings.from_dict(s.to_dict()) == s
 
 
 class FakeCamera:
@@ -290,6 +419,109 @@ def test_exceptions_and_overrunning_motions_stop_the_motors(agent, monkeypatch):
     assert result.reason == "motion timeout" and result.steps == 1
     assert slow.calls[:2] == [("execute", slow.calls[0][1]), ("stop",)]  # stopped during the motion
     assert not slow.running
+
+
+def test_runtime_pose_follows_the_shared_rule(agent, monkeypatch):
+    """The pose estimator's correction is bounded and weighted by `core.pose_rule`, as in `tvenet.perceive`."""
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.core.pose_rule import CORRECTION_LIMIT, bounded_correction, correction_weight
+    from tvenet_jax.maps import frames
+
+    raw = np.array([[0.5, -0.02, -0.4]], np.float32)  # far beyond odometry noise in x and yaw
+    monkeypatch.setattr(agent, "pose_net", lambda ego, warped: [raw])
+    settings = agent.settings
+    rgb = np.full((40, 52, 3), 100, np.uint8)
+    delta = np.array([0.25, 0.0, 0.05])
+    compose = jax.jit(frames.compose)
+    for mode, gate in (("gated", 0.0), ("gated", 1.0), ("estimated", 0.0), ("odometry", 1.0)):
+        monkeypatch.setattr(agent, "settings", dataclasses.replace(settings, register_pose=mode, pose_gate=gate))
+        agent.reset()
+        first = agent.step(rgb, delta)
+        assert not first.correction.any() and not agent.pose.any()  # the first frame is the origin
+        before = agent.pose.copy()
+        out = agent.step(rgb, delta)
+        w = correction_weight(mode, gate)
+        np.testing.assert_allclose(out.correction, w * np.clip(raw[0], -np.array(CORRECTION_LIMIT),
+                                                               CORRECTION_LIMIT), atol=1e-7)
+        ref = compose(compose(jnp.asarray(before, jnp.float32), jnp.asarray(delta, jnp.float32)),
+                      w * bounded_correction(jnp.asarray(raw[0])))
+        np.testing.assert_allclose(agent.pose, np.asarray(ref), atol=1e-5)
+
+
+def test_runtime_steps_like_the_jax_agent(tiny_export, agent, monkeypatch):
+    """Perceive first, then choose the goal on the updated map (masked to its frontier), then hold the
+    short-term goal until reached / new goal / timeout: the runtime's `act` against `tvenet.track_short_term_goal`
+    and `tvenet.plan` (whose planner is the host A* here, so only the holding rule is compared)."""
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents import base, tvenet
+    from tvenet_jax.planning.distance_field import PlanStep
+    from tvenet_jax.training.loop import agent_config
+
+    cfg, _ = tiny_export
+    timeout = 4
+    acfg = dataclasses.replace(agent_config(cfg), stg_timeout=timeout, local_steps=15)
+    s = dataclasses.replace(agent.settings, stg_timeout=timeout, local_steps=15)
+    monkeypatch.setattr(agent, "settings", s)
+    assert (s.success_radius, s.robot_radius, s.step_m) == (acfg.success_radius, acfg.robot_radius, acfg.step_m)
+
+    def host_plan_step(gm, pose, goal, mapg, robot_radius, step_m, downsample, num_iters=None):
+        r = planner.plan_short_term_goal(np.asarray(gm), np.asarray(pose, np.float64), tuple(np.asarray(goal)),
+                                         mapg.res, robot_radius, step_m, downsample)
+        f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        return PlanStep(stg_xy=f32(r.stg_xy), stg_cell=jnp.asarray(r.stg_cell), goal_cell=jnp.asarray(r.goal_cell),
+                        goal_dist_m=f32(r.length_m), stg_dist_m=f32(r.stg_dist_m), found=jnp.bool_(r.found),
+                        converged=jnp.bool_(True), field=jnp.zeros((1, 1)))
+
+    monkeypatch.setattr(tvenet, "plan_step", host_plan_step)
+    m = s.map_size
+    zeros = jnp.zeros((m, m), jnp.float32)
+    ast = tvenet.TVENetState(
+        maps=base.MapState(global_map=jnp.zeros((m, m, 2)), visited=zeros, pose=jnp.zeros(3), seen_gt=zeros > 0),
+        prev_ego=jnp.zeros((s.ego_size, s.ego_size, 2)), goal_cell=jnp.full((2,), m // 2, jnp.int32),
+        goal_index=jnp.int32(0), new_goal=jnp.bool_(True), stg_xy=jnp.zeros(2), stg_valid=jnp.bool_(False),
+        stg_len=jnp.float32(0.0), stg_travelled=jnp.float32(0.0), stg_age=jnp.int32(0),
+        h=jnp.zeros(s.lp_hidden), t=jnp.int32(0),
+    )
+    agent.reset(seed=5)
+    rng = np.random.default_rng(0)
+    inp = agent.prepare(np.full((40, 52, 3), 100, np.uint8))
+    delta, seen = None, {"reached": 0, "held": 0, "timeout": 0, "new_goal": 0}
+    for t in range(40):
+        age_before, valid_before = agent.stg_age, agent.stg_valid
+        out = agent.act(inp, delta)
+        if t == 0:  # the goal was drawn among the frontier cells of the map holding the first frame
+            assert out.new_goal and (agent.global_map[..., 1] > 0.5).any()
+            np.testing.assert_array_equal(out.goal_mask, mapping.goal_mask(agent.global_map, s.goal_grid))
+            assert not out.goal_mask.all() and out.goal_mask[out.goal_cell[0] * s.goal_grid // m * s.goal_grid
+                                                             + out.goal_cell[1] * s.goal_grid // m]
+        # the JAX agent's step on the same pose, map and long-term goal
+        pose = jnp.asarray(agent.pose, jnp.float32)
+        ast, reached, _ = tvenet.track_short_term_goal(acfg, ast, pose[:2], t == 0)
+        ast = ast.replace(maps=ast.maps.replace(pose=pose, global_map=jnp.asarray(agent.global_map)))
+        assert out.new_goal == (t % acfg.local_steps == 0)
+        if out.new_goal:
+            ast = ast.replace(goal_cell=jnp.asarray(out.goal_cell, jnp.int32), new_goal=jnp.bool_(True))
+        ast, _ = tvenet.plan(acfg, ast)
+        assert out.reached == bool(reached), t
+        assert agent.stg_valid == bool(ast.stg_valid) and agent.stg_age == int(ast.stg_age) == out.stg_age, t
+        np.testing.assert_allclose(agent.stg_xy, np.asarray(ast.stg_xy), atol=1e-5)
+        np.testing.assert_allclose((out.rho, out.phi), tvenet.goal_polar(pose, ast.stg_xy), atol=1e-4)
+        seen["reached"] += out.reached
+        seen["held"] += not out.replanned
+        seen["new_goal"] += out.new_goal
+        seen["timeout"] += out.replanned and valid_before and age_before >= timeout and not out.reached
+        # drive: stall for a while (to time out), else turn towards the short-term goal or step 0.2 m to it
+        jitter = rng.uniform(-1e-3, 1e-3)
+        if 8 <= t < 16:
+            delta = np.array([0.0, 0.0, jitter])
+        elif abs(out.phi) > 0.3:
+            delta = np.array([0.0, 0.0, math.copysign(0.17, out.phi) + jitter])
+        else:
+            delta = np.array([min(0.2, out.rho) + jitter, 0.0, out.phi * 0.5])
+    assert all(seen.values()), seen
 
 
 def test_jetbot_motors_command_calibrated_motions():

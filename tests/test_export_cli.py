@@ -71,7 +71,10 @@ def test_export_writes_files_settings_and_parity(checkpoint, exported):
             entry["parity"]["torchscript"]["ok"] and entry["parity"]["torchscript"]["vs_flax_bound"] <= 1e-4
         )
         assert entry["parity"]["examples"]["batch"] == 2  # the two rendered frames
-    assert AgentSettings.from_dict(manifest["agent"]) == AgentSettings.from_train_config(cfg)
+    gate = float(np.asarray(checkpoint[1]["pose_gate"]))
+    assert AgentSettings.from_dict(manifest["agent"]) == AgentSettings.from_train_config(cfg, pose_gate=gate)
+    # 'gated' travels with the checkpoint's trained gate, so the runtime weighs the correction as the JAX agent
+    assert (manifest["agent"]["register_pose"], manifest["agent"]["pose_gate"]) == (cfg.register_pose, gate)
     assert manifest["checkpoint"]["step"] == 7
     assert manifest["sim"]["image_size"] == cfg.env.image_size
     assert manifest["parity_frames"]["count"] == 2
@@ -115,6 +118,20 @@ def test_runtime_agent_runs_the_export_like_the_mirrors(checkpoint, exported):
     np.testing.assert_allclose(onnx_step.ego, step.ego, atol=1e-4)
     np.testing.assert_allclose(onnx_step.probs, step.probs, atol=1e-4)
     assert onnx_step.goal_cell == step.goal_cell and onnx_step.plan.stg_cell == step.plan.stg_cell
+
+
+def test_runtime_settings_carry_the_pose_gate():
+    from tvenet_jax.core.pose_rule import correction_weight
+    from tvenet_jax.export.__main__ import pose_gate_of, runtime_settings
+
+    cfg = tiny_train_config()
+    assert cfg.register_pose == "gated"
+    assert pose_gate_of({}) is None
+    for gate in (0.0, 1.0):
+        assert pose_gate_of({"pose_gate": np.float32(gate)}) == gate
+        s = runtime_settings(cfg, pose_gate_of({"pose_gate": np.float32(gate)}))
+        assert s.pose_gate == gate and s.correction_weight == correction_weight("gated", np.float32(gate))
+    assert runtime_settings(cfg, None).correction_weight == 0.0  # no gate in the checkpoint: odometry, as in JAX
 
 
 def test_missing_folder_is_a_clear_error(tmp_path, capsys):

@@ -43,6 +43,8 @@ def parse_args(argv):
     )
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     p.add_argument("--stop-after", type=int, default=0, help="stop after this many epochs (testing resume)")
+    p.add_argument("--budget-minutes", type=float, default=0.0,
+                   help="stop (checkpointed) after the epoch that passes this wall-clock budget; --resume continues")
     return p.parse_args(argv)
 
 
@@ -66,6 +68,9 @@ def main(argv=None) -> int:
     workdir = Path(args.workdir or f"runs/{args.config}")
     from tvenet_jax.training.session import NonFiniteError, TrainingSession
 
+    if not args.budget_minutes >= 0:
+        print(f"error: --budget-minutes {args.budget_minutes}: must be >= 0 (0 = no budget)", file=sys.stderr)
+        return 2
     if args.stop_after < 0:
         print(f"error: --stop-after {args.stop_after}: must be >= 0 (0 = run all epochs)", file=sys.stderr)
         return 2
@@ -80,7 +85,7 @@ def main(argv=None) -> int:
         return 1
     t0 = time.time()
     try:
-        session.train(stop_after=args.stop_after)
+        session.train(stop_after=args.stop_after, budget_s=60.0 * args.budget_minutes)
     except NonFiniteError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

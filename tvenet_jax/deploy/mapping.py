@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 
 EXPLORED = 1  # channel of the explored probability
@@ -207,12 +208,11 @@ def global_input(
 
 
 def box_count(mask: np.ndarray, size: int) -> np.ndarray:
-    """int64[H, W]: True cells of mask bool[H, W] in the size x size window centred on each cell (odd size;
+    """uint16[H, W]: True cells of mask bool[H, W] in the size x size window centred on each cell (odd size;
     outside the map counts as False), as `jax.lax.reduce_window(..., 'SAME')` of `agents.frontier`."""
-    r = size // 2
-    s = np.pad(np.asarray(mask, np.int64), ((r + 1, r), (r + 1, r))).cumsum(axis=0).cumsum(axis=1)
-    h, w = mask.shape
-    return s[size:, size:][:h, :w] - s[:-size, size:][:h, :w] - s[size:, :-size][:h, :w] + s[:-size, :-size][:h, :w]
+    return cv2.boxFilter(
+        np.asarray(mask, np.uint8), cv2.CV_16U, (size, size), normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
 
 
 def frontier_cells(global_map: np.ndarray, min_unknown: int = 8) -> np.ndarray:
@@ -231,10 +231,13 @@ def goal_mask(global_map: np.ndarray, grid: int, mode: str = "frontier", min_unk
     if mode not in GOAL_MASKS:
         raise ValueError(f"goal_mask must be one of {GOAL_MASKS}, got {mode!r}")
     m = global_map.shape[0]
-    frontier = frontier_cells(global_map, min_unknown).astype(np.float32)
+    if not 1 <= grid <= m:
+        raise ValueError(f"goal grid {grid} must be in [1, map_size={m}]")
+    frontier = frontier_cells(global_map, min_unknown)
     # goal cell (r, c) spans map rows [r * m / grid, (r + 1) * m / grid): pool by cell-centre membership
-    rows = (np.arange(grid)[:, None] == (np.arange(m) * grid) // m).astype(np.float32)
-    mask = ((rows @ frontier @ rows.T) > 0).reshape(-1)
+    starts = np.flatnonzero(np.diff((np.arange(m) * grid) // m, prepend=-1))  # grid <= m: every cell has rows
+    pooled = np.logical_or.reduceat(np.logical_or.reduceat(frontier, starts, axis=0), starts, axis=1)
+    mask = pooled.reshape(-1)
     return mask if mask.any() else np.ones_like(mask)
 
 

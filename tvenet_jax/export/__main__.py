@@ -7,7 +7,8 @@ pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `
 torch mirror to TorchScript (`<name>.ts`, what `tvenet_jax.deploy` runs without jax), and checks every
 back-end against Flax on random inputs and on inputs built from frames the JAX renderer draws in a scene (env
 resets at random spawn points; the pose/global-policy inputs come from the mapper's predictions on those
-frames, which are kept in `parity_frames.npz`). `manifest.json` gains the runtime's agent settings (`agent`),
+frames, which are kept in `parity_frames.npz`). `manifest.json` gains the runtime's agent settings (`agent`, with
+the checkpoint's trained `pose_gate`, which register_pose 'gated' applies as the JAX agent does),
 the simulator config (`sim`, for the virtual Jetbot), the TorchScript files and their parity. Exit status 1
 (with the reason) if any output differs from Flax by more than `--tol` (1e-4), or if the checkpoint cannot
 be read.

@@ -232,7 +232,16 @@ def load_variables(checkpoint: str | Path, step: int | None = None):
     Raises CheckpointError (a ConfigError) for a missing, corrupted or mismatching checkpoint, naming the file."""
     from tvenet_jax.agents.tvenet import Nets
 
+    from tvenet_jax.training.weights import is_weights_dir, load_weights
+
     path = Path(checkpoint).absolute()
+    if is_weights_dir(path):  # shipped weights (training.weights)
+        cfg = C.load_json(path / "config.json")
+        template = jax.eval_shape(Nets(cfg.nets).init, jax.random.PRNGKey(0))
+        try:
+            return cfg, load_weights(path, template)
+        except ValueError as e:
+            raise ArchitectureMismatch(str(e)) from None
     if (path / "checkpoints").is_dir():
         path = path / "checkpoints"
     cfg = C.load_json(path / "config.json")

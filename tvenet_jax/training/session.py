@@ -196,9 +196,12 @@ class TrainingSession:
         return runner.replace(variables={**runner.variables, "mapper": mapper})
 
     # -- training -----------------------------------------------------------------------------------------
-    def train(self, stop_after: int = 0) -> None:
+    def train(self, stop_after: int = 0, budget_s: float = 0.0) -> None:
+        """Run the remaining epochs; stop early after `stop_after` epochs or once `budget_s` seconds of wall clock
+        have passed (the epoch that crosses it is finished and checkpointed, so `--resume` continues there)."""
         from tqdm import tqdm
 
+        t_start = time.time()
         cfg = self.cfg
         start = int(self.runner.epoch)
         epochs_per_episode = cfg.episode_steps // cfg.epoch_steps
@@ -235,10 +238,13 @@ class TrainingSession:
                     "cov": f"{flat['coverage_m2']:.1f}",
                 }
             )
-            if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.num_epochs:
+            over_budget = budget_s and time.time() - t_start >= budget_s
+            if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.num_epochs or over_budget:
                 self.ckpt.save(epoch + 1, self.runner, cfg)
             done += 1
-            if stop_after and done >= stop_after:
+            if (stop_after and done >= stop_after) or over_budget:
+                if over_budget:
+                    print(f"\nwall-clock budget reached after epoch {epoch + 1}; continue with --resume")
                 break
         bar.close()
 

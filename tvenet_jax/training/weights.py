@@ -1,0 +1,118 @@
+"""Compact shipped weights: a checkpoint's network variables as one float16 `.npz` next to its config.
+
+    python -m tvenet_jax.training.weights --checkpoint runs/gpu --out weights/small-gpu
+
+writes `weights.npz` (every variable, '/'-joined names), `config.json` (the training config) and `meta.json`
+(step, dtype, parameter count, code revision). `training.checkpoint.load_variables` reads such a folder like a
+checkpoint, so `train.evaluate --checkpoint weights/<name>` and `tvenet_jax.export --checkpoint weights/<name>`
+work on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from tvenet_jax.training import config as C
+
+WEIGHTS_FILE = "weights.npz"
+
+
+def _flat(tree, prefix=""):
+    out = {}
+    for k, v in tree.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, name + "/"))
+        else:
+            out[name] = np.asarray(v)
+    return out
+
+
+def is_weights_dir(path: str | Path) -> bool:
+    return (Path(path) / WEIGHTS_FILE).is_file()
+
+
+def save_weights(variables, cfg: C.TrainConfig, out: str | Path, meta: dict | None = None,
+                 dtype=np.float16) -> Path:
+    """Write `variables` (cast to `dtype`) and `cfg` to the folder `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    flat = {k: v.astype(dtype) if np.issubdtype(v.dtype, np.floating) else v
+            for k, v in _flat(jax.device_get(variables)).items()}
+    tmp = out / (WEIGHTS_FILE + ".tmp.npz")
+    np.savez_compressed(tmp, **flat)
+    tmp.replace(out / WEIGHTS_FILE)
+    C.save_json(cfg, out / "config.json")
+    params = sum(int(v.size) for k, v in flat.items() if "/params/" in f"/{k}")
+    info = {"dtype": np.dtype(dtype).name, "parameters": params, "arrays": len(flat), **(meta or {})}
+    (out / "meta.json").write_text(json.dumps(info, indent=2, sort_keys=True))
+    return out
+
+
+def load_weights(path: str | Path, template) -> dict:
+    """Variables of a weights folder, as float32 and shaped like `template` (an eval_shape of `Nets.init`).
+    A missing, extra or wrongly shaped array is a ValueError naming it."""
+    path = Path(path)
+    try:
+        data = np.load(path / WEIGHTS_FILE)
+        flat = {k: data[k] for k in data.files}
+    except Exception as e:
+        raise ValueError(f"{path / WEIGHTS_FILE}: unreadable ({type(e).__name__}); re-export the weights") from None
+    want = _flat(jax.tree_util.tree_map(lambda x: np.zeros(x.shape, x.dtype), template))
+    missing, extra = sorted(set(want) - set(flat)), sorted(set(flat) - set(want))
+    bad = [f"{k} {flat[k].shape} != {want[k].shape}" for k in want if k in flat and flat[k].shape != want[k].shape]
+    if missing or extra or bad:
+        parts = [f"missing {missing[:3]}" if missing else "", f"unexpected {extra[:3]}" if extra else "",
+                 f"shapes {bad[:3]}" if bad else ""]
+        raise ValueError(f"{path / WEIGHTS_FILE}: arrays do not match {path / 'config.json'} "
+                         f"({'; '.join(p for p in parts if p)}); use the config.json they were saved with")
+
+    def build(tree, prefix=""):
+        return {k: build(v, f"{prefix}{k}/") if isinstance(v, dict) else
+                np.asarray(flat[f"{prefix}{k}"]).astype(want[f"{prefix}{k}"].dtype) for k, v in tree.items()}
+
+    return build(jax.tree_util.tree_map(lambda x: x, template))
+
+
+def _revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tvenet_jax.training.weights", description=__doc__.splitlines()[0])
+    p.add_argument("--checkpoint", required=True, type=Path, help="train.run workdir or its checkpoints folder")
+    p.add_argument("--out", required=True, type=Path, help="output folder, e.g. weights/<name>")
+    p.add_argument("--step", type=int, help="checkpoint step (default: the latest)")
+    args = p.parse_args(argv)
+    from tvenet_jax.training.checkpoint import load_variables
+
+    try:
+        cfg, variables = load_variables(args.checkpoint, args.step)
+    except C.ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    metrics = args.checkpoint / "metrics.jsonl"
+    frames = None
+    if metrics.is_file():
+        rows = [json.loads(r) for r in metrics.read_text().splitlines() if r.strip().startswith("{")]
+        frames = max((r.get("step", 0) for r in rows), default=None)
+    out = save_weights(variables, cfg, args.out, {"source": str(args.checkpoint), "revision": _revision(),
+                                                  "env_frames": frames})
+    size = (out / WEIGHTS_FILE).stat().st_size
+    print(f"wrote {out / WEIGHTS_FILE} ({size / 1e6:.1f} MB), config.json, meta.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
