@@ -231,7 +231,6 @@ def load_variables(checkpoint: str | Path, step: int | None = None):
 
     Raises CheckpointError (a ConfigError) for a missing, corrupted or mismatching checkpoint, naming the file."""
     from tvenet_jax.agents.tvenet import Nets
-
     from tvenet_jax.training.weights import is_weights_dir, load_weights
 
     path = Path(checkpoint).absolute()
