@@ -261,13 +261,11 @@ def test_goal_mask_matches_jax(goal_grid):
     np.testing.assert_array_equal(mapping.goal_mask(gm, grid, "none"), np.asarray(tvenet.goal_mask(none, state(gm))))
 
 
-def test_planner_inflation_rounds_up_like_jax():
-    from tvenet_jax.planning.distance_field import inflation_cells
+def test_planner_inflation_rounds_up():
+    from tvenet_jax.planning.grid import inflation_cells
 
-    for r in (0.0, 0.05, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4, 0.6):
-        for cell in (0.05, 0.1, 0.2, 0.25):
-            assert planner.inflation_cells(r, cell) == inflation_cells(r, cell), (r, cell)
-    assert planner.inflation_cells(0.12, 0.2) == 1  # rounding down would plan through walls
+    assert planner.inflation_cells is inflation_cells  # one rule, shared with the JAX planner
+    assert inflation_cells(0.12, 0.2) == 1 and inflation_cells(0.1, 0.1) == 1 and inflation_cells(0.12, 0.1) == 2
 
 
 def _settings(**kw):

@@ -35,13 +35,13 @@ def get_config() -> TrainConfig:
         nets=NetworksConfig.small(ego_size=64),
         scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
         planner=PlannerConfig(downsample=2),  # 0.1 m planning cells: 0.8 m doorways stay open after inflation
-        # Occupied cells are a few percent of an ego map; with only 600 steps plain BCE never predicts them
-        # (held-out occupied IoU 0.000); weighting their positives 3x gives 0.12 (docs/PERFORMANCE.md).
+        # Occupied cells are a few percent of an ego map: with this little data plain BCE predicts none of them, so
+        # their positives weigh 6x; TMF starts at 40 mapper updates per phase (docs/RESULTS.md).
         mapper=MapperTrainConfig(
-            replay_size=2000, batch_size=32, occupied_pos_weight=3.0, tmf=TMFConfig(start_updates=24, min_updates=4)
+            replay_size=2000, batch_size=32, occupied_pos_weight=6.0, tmf=TMFConfig(start_updates=40, min_updates=8)
         ),
-        aux=AuxTrainConfig(frames=512, steps=200, batch_size=16),
+        aux=AuxTrainConfig(frames=512, steps=150, batch_size=16),
         ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=2),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
-        eval=EvalConfig(episodes=16, steps=200, scenes=8),
+        eval=EvalConfig(episodes=10, steps=150, scenes=5),
     )

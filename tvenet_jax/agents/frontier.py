@@ -28,7 +28,8 @@ import jax.numpy as jnp
 from tvenet_jax.agents import base
 from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, TURN_LEFT, TURN_RIGHT, TURN_STEP_RAD
 from tvenet_jax.maps.frames import body_to_world, world_to_cell_index, wrap_angle
-from tvenet_jax.planning.distance_field import geodesic_distance, inflate, inflation_cells, plan_step
+from tvenet_jax.planning.distance_field import geodesic_distance, inflate, plan_step
+from tvenet_jax.planning.grid import clear_around, inflation_cells
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 
 _SPIN_STEPS = 36  # a full turn in 10 degree steps
@@ -134,11 +135,11 @@ def planning_map(global_map, bumps):
     return jnp.stack([jnp.maximum(global_map[..., 0], b), jnp.maximum(global_map[..., 1], b)], axis=-1)
 
 
-def planning_free(pmap, start, downsample: int, inflate_cells: float):
-    """bool[P, P] free planning cells, built exactly as `plan_step` builds them (robot cell forced free)."""
+def planning_free(pmap, start, downsample: int, inflate_cells: int):
+    """bool[P, P] free planning cells, built exactly as `plan_step` builds them (the robot's surroundings free)."""
     obstacle = (pmap[..., 1] > 0.5) & (pmap[..., 0] > 0.5)
     free = ~inflate(_pool_any(obstacle, downsample), inflate_cells)
-    return free.at[start[0], start[1]].set(True)
+    return clear_around(free, start, inflate_cells)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from tvenet_jax.agents import base
 from tvenet_jax.agents.frontier import frontier_cells
 from tvenet_jax.constants import NUM_ACTIONS, STOP
+from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported for the config)
 from tvenet_jax.core.pose_rule import bounded_correction, correction_weight
 from tvenet_jax.maps.frames import compose, world_to_cell_index, wrap_angle
 from tvenet_jax.maps.registration import warp_ego_by_delta
@@ -36,8 +37,6 @@ from tvenet_jax.networks.local_policy import make_local_policy
 from tvenet_jax.networks.pose import make_pose
 from tvenet_jax.planning.distance_field import PlanStep, plan_step
 from tvenet_jax.sim.env import EnvParams, EnvState
-
-GOAL_MASKS = ("frontier", "none")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,9 +219,10 @@ def decide_goals(cfg: AgentConfig, nets: Nets, variables, ast: TVENetState, key)
     gp_in = jax.vmap(lambda m: global_input(cfg, m))(ast.maps)
     mask = jax.vmap(lambda m: goal_mask(cfg, m))(ast.maps)
     logits, value = nets.global_policy.apply(variables["global_policy"], gp_in)
-    logits = jnp.where(_switch(variables, "random_goal"), 0.0, logits)
-    logits = masked_logits(logits, mask)
-    index = jax.random.categorical(key, logits).astype(jnp.int32)
+    random = _switch(variables, "random_goal")
+    logits = masked_logits(jnp.where(random, 0.0, logits), mask)
+    # Its own draw: with the same key, Gumbel-max on near-uniform logits would mostly repeat the policy's choice.
+    index = jax.random.categorical(jnp.where(random, jax.random.fold_in(key, 1), key), logits).astype(jnp.int32)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), index[:, None], axis=-1)[:, 0]
     cells = jax.vmap(lambda i: goal_cell_of(cfg, i))(index)
     ast = ast.replace(goal_index=index, goal_cell=cells, new_goal=jnp.ones_like(ast.new_goal))

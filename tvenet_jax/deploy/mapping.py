@@ -15,8 +15,9 @@ import math
 import cv2
 import numpy as np
 
+from tvenet_jax.core.modes import GOAL_MASKS
+
 EXPLORED = 1  # channel of the explored probability
-GOAL_MASKS = ("frontier", "none")  # as `agents.tvenet.GOAL_MASKS` (tests/test_deploy.py checks)
 
 
 def wrap_angle(a):

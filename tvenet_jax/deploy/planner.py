@@ -17,7 +17,7 @@ import math
 import cv2
 import numpy as np
 
-from tvenet_jax.planning.grid import MOVES, SQRT2, inflate_np, nearest_free_np
+from tvenet_jax.planning.grid import MOVES, SQRT2, clear_around, inflate_np, inflation_cells, nearest_free_np
 
 
 @dataclasses.dataclass
@@ -79,14 +79,8 @@ def astar(
     return [divmod(c, w) for c in reversed(path)], cost[g]
 
 
-def inflation_cells(radius_m: float, cell_m: float) -> int:
-    """Obstacle inflation in whole planning cells, rounded up, as `planning.distance_field.inflation_cells` (which
-    imports jax; tests/test_deploy.py checks the two agree)."""
-    return int(math.ceil(radius_m / cell_m - 1e-6))
-
-
 def planning_grid(global_map: np.ndarray, downsample: int, robot_radius: float, res: float) -> np.ndarray:
-    """free bool[Md, Md] of the planning grid (before the start cell is freed)."""
+    """free bool[Md, Md] of the planning grid (before the robot's surroundings are freed)."""
     m = global_map.shape[0]
     k = int(downsample)
     md = -(-m // k)
@@ -118,7 +112,7 @@ def plan_short_term_goal(
     xy = np.asarray(pose, np.float64)[:2]
     start_full = np.clip(np.floor([(xy[1] + half) / res, (xy[0] + half) / res]), 0, m - 1).astype(np.int64)
     start = (int(start_full[0] // k), int(start_full[1] // k))
-    free[start] = True
+    free = clear_around(free, start, inflation_cells(robot_radius, cell_m))
     goal = nearest_free_np(free, np.clip(np.asarray(goal_cell, np.int64), 0, m - 1) // k)
     # Without corner cutting, every diagonal move has a 4-connected detour, so A* reaches exactly the cells of
     # the start's 4-connected component: an unreachable goal is found in C instead of a full flood in Python.

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tvenet_jax.maps.frames import MapGeometry, cell_to_world, world_to_cell_index
-from tvenet_jax.planning.grid import MOVES, SQRT2, inflate_np, nearest_free_np
+from tvenet_jax.planning.grid import MOVES, SQRT2, clear_around, inflate_np, inflation_cells, nearest_free_np
 
 
 @dataclass
@@ -33,16 +33,15 @@ def _check_cell(name: str, cell, shape) -> tuple[int, int]:
 
 def plan(occupancy, start, goal, inflate_cells: float = 0.0) -> AStarResult:
     """Shortest 8-connected path (octile costs, no corner cutting) on occupancy float/bool[H, W]
-    (True or > 0.5 = obstacle), obstacles inflated by a disk of `inflate_cells`. The start cell is always
-    allowed; a goal inside an obstacle is moved to the nearest free cell."""
+    (True or > 0.5 = obstacle), obstacles inflated by a disk of `inflate_cells`. The cells within that radius of
+    the start are always allowed (`grid.clear_around`); a goal inside an obstacle is moved to the nearest free cell."""
     occ = np.asarray(occupancy)
     if occ.ndim != 2:
         raise ValueError(f"occupancy must be a 2-D grid [H, W], got shape {occ.shape}")
     h, w = occ.shape
     start = _check_cell("start", start, occ.shape)
     goal = _check_cell("goal", goal, occ.shape)
-    free = ~inflate_np(occ > 0.5, inflate_cells)
-    free[start] = True
+    free = clear_around(~inflate_np(occ > 0.5, inflate_cells), start, int(math.floor(inflate_cells + 1e-9)))
     goal = nearest_free_np(free, goal)
     if not free[goal]:
         return AStarResult([], math.inf, False, goal)
@@ -138,7 +137,7 @@ def plan_on_map(global_map, pose, goal, mapg: MapGeometry, robot_radius: float, 
     m = mapg.size
     start = np.clip(world_to_cell_index(np.asarray(pose, np.float64)[:2], mapg), 0, m - 1)
     goal = np.clip(np.asarray(goal, np.int64), 0, m - 1)
-    res = plan(obstacle, start, goal, robot_radius / mapg.res)
+    res = plan(obstacle, start, goal, inflation_cells(robot_radius, mapg.res))
     start_t = (int(start[0]), int(start[1]))
     if not res.found:
         return MapPlan(False, [], math.inf, start_t, res.goal, start_t,

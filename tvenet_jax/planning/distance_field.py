@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.maps.frames import MapGeometry, world_to_cell_index
-from tvenet_jax.planning.grid import MOVES, disk_offsets
+from tvenet_jax.planning.grid import MOVES, clear_around, disk_offsets, inflation_cells
 
 
 @flax.struct.dataclass
@@ -40,12 +40,6 @@ class PlanStep:
     found: jnp.ndarray
     converged: jnp.ndarray
     field: jnp.ndarray
-
-
-def inflation_cells(radius_m: float, cell_m: float) -> int:
-    """Obstacle inflation in whole planning cells, rounded up: an obstacle anywhere in a coarse cell may lie at
-    its edge, so rounding down (to 0 cells at 0.2 m cells for a 0.12 m robot) would plan paths through walls."""
-    return int(math.ceil(radius_m / cell_m - 1e-6))
 
 
 def distance_at(field, xy, origin, cell_m: float):
@@ -189,10 +183,10 @@ def plan_step(
     """One planning step on global_map float[M, M, 2] (obstacle = explored > 0.5 & occupied > 0.5).
 
     The obstacle grid is max-pooled by the integer `downsample` factor k and inflated by robot_radius (rounded up
-    to whole planning cells, `inflation_cells`); the
-    robot's cell is always free and a blocked goal moves to the nearest free cell. The geodesic field to the
-    goal cell (i, j) of the full map (at most `num_iters` relaxation sweeps, default enough for exactness)
-    then gives the short-term goal at most `step_m` of path away.
+    to whole planning cells, `inflation_cells`); the cells within that radius of the robot are always free
+    (`clear_around`) and a blocked goal moves to the nearest free cell. The geodesic field to the goal cell (i, j)
+    of the full map (at most `num_iters` relaxation sweeps, default enough for exactness) then gives the
+    short-term goal at most `step_m` of path away.
     """
     k = int(downsample)
     if k < 1 or k != downsample:
@@ -205,11 +199,12 @@ def plan_step(
     obstacle = (global_map[..., 1] > 0.5) & (global_map[..., 0] > 0.5)
     obstacle = jnp.pad(obstacle, ((0, md * k - m), (0, md * k - m)))
     obstacle = obstacle.reshape(md, k, md, k).any(axis=(1, 3))
-    free = ~inflate(obstacle, inflation_cells(robot_radius, cell_m))
+    infl = inflation_cells(robot_radius, cell_m)
+    free = ~inflate(obstacle, infl)
 
     pose = jnp.asarray(pose, jnp.float32)
     start = jnp.clip(world_to_cell_index(pose[:2], mapg), 0, m - 1) // k
-    free = free.at[start[0], start[1]].set(True)
+    free = clear_around(free, start, infl)
     goal = nearest_free(free, jnp.clip(jnp.asarray(goal_cell, jnp.int32), 0, m - 1) // k)
     iters = md * md if num_iters is None else int(num_iters)
     src = jnp.zeros((md, md), bool).at[goal[0], goal[1]].set(True)

@@ -29,6 +29,22 @@ def disk_offsets(radius: float) -> np.ndarray:
     return np.stack([di[keep], dj[keep]], axis=-1).astype(np.int32)
 
 
+def inflation_cells(radius_m: float, cell_m: float) -> int:
+    """Obstacle inflation in whole planning cells, rounded up: an obstacle anywhere in a coarse cell may lie at
+    its edge, so rounding down (to 0 cells at 0.2 m cells for a 0.12 m robot) would plan paths through walls."""
+    return int(math.ceil(radius_m / cell_m - 1e-6))
+
+
+def clear_around(free, start, radius: int):
+    """free bool[H, W] with every cell within `radius` cells of `start` (i, j) set free. The robot stands there, so
+    obstacles inflated over it are map errors or walls it touches; without this, a robot next to a wall (or under
+    a phantom obstacle) is boxed in by the inflation and no goal is reachable. Works on numpy and jax arrays."""
+    h, w = free.shape
+    ii = np.arange(h)[:, None] - start[0]
+    jj = np.arange(w)[None, :] - start[1]
+    return free | (ii * ii + jj * jj <= radius * radius)
+
+
 def inflate_np(obstacle: np.ndarray, radius: float) -> np.ndarray:
     """bool[H, W] obstacles dilated by a disk of `radius` cells."""
     obstacle = np.asarray(obstacle).astype(bool)

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tvenet_jax.render.raycast import Lights, RenderOut
+from tvenet_jax.render.raycast import Lights, RenderOut, exact_float32
 from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms, type_ranges
 
 OUTPUTS = ("rgb_depth_seg", "depth_seg", "rgb_depth")
@@ -232,6 +232,7 @@ def _shade(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, d, rgb_scale):
 
 
 @functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs"))
+@exact_float32
 def render_fast(
     geoms: SceneGeoms,
     lights: Lights,

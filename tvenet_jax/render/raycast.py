@@ -193,7 +193,20 @@ def shade(geoms: SceneGeoms, lights: Lights, safe, hit, p_w, n_w, dirs, rgb_scal
     return jnp.where(hit[:, None], color, 0.0)
 
 
+def exact_float32(fn):
+    """Trace `fn` with float32 matrix products: on GPUs the default is TF32 (10-bit mantissa), which moves ray
+    hits by centimetres at a few metres and makes the two renderers disagree."""
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("float32"):
+            return fn(*args, **kwargs)
+
+    return wrapped
+
+
 @functools.partial(jax.jit, static_argnames=("size", "chunk"))
+@exact_float32
 def render(
     geoms: SceneGeoms,
     lights: Lights,

@@ -16,7 +16,7 @@ import typing
 from pathlib import Path
 
 from tvenet_jax.agents.base import MapConfig
-from tvenet_jax.agents.tvenet import GOAL_MASKS
+from tvenet_jax.core.modes import GOAL_MASKS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.sim.env import EnvConfig
@@ -48,6 +48,7 @@ class RewardConfig:
     collision: float = -1.0  # C1
     success_radius: float = 0.25
     coverage: float = 0.02  # C2 per m² newly covered (ANS); OccAnt's 1e-4 per cell is 0.04 per m²
+    max_progress: float = 0.35  # |geodesic progress| per step is clipped to this (m): a step moves ~0.25 m
 
 
 @dataclasses.dataclass(frozen=True)

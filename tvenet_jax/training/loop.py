@@ -82,7 +82,7 @@ class StepOut:
 
     act: ActRecord of the action taken; percept: Percept of the observation it led to, whose rgb uint8[S, S, 3]
     is `rgb`; pose_target float32[3] the true correction of that observation's odometry pose; reward float32
-    (eq. 13); collided bool."""
+    (eq. 13); collided bool; plan_found bool (the long-term goal was reachable on the agent's map)."""
 
     act: ActRecord
     percept: Percept
@@ -90,6 +90,7 @@ class StepOut:
     pose_target: jnp.ndarray
     reward: jnp.ndarray
     collided: jnp.ndarray
+    plan_found: jnp.ndarray
 
 
 @flax.struct.dataclass
@@ -113,6 +114,7 @@ class SegmentMetrics:
     collisions: jnp.ndarray
     coverage: jnp.ndarray
     successes: jnp.ndarray
+    plan_found: jnp.ndarray
     lp: ppo.PPOStats
     mapper: MapperStats
     do_map: jnp.ndarray
@@ -124,7 +126,8 @@ class SegmentMetrics:
 class EpochMetrics:
     """Means over the epoch (float32 scalars unless noted). pose_err_odom / pose_err_est: mean xy error (m) of
     the odometry pose increment and of the estimator-corrected one, on fresh frames; pose_gate: whether the agent
-    registers with the estimator; successes: short-term goals reached per env step."""
+    registers with the estimator; successes: short-term goals reached per env step; plan_found: fraction of steps
+    whose long-term goal was reachable on the agent's map (no progress reward otherwise)."""
 
     local_reward: jnp.ndarray
     global_reward: jnp.ndarray
@@ -132,6 +135,7 @@ class EpochMetrics:
     coverage_m2: jnp.ndarray
     collisions: jnp.ndarray
     successes: jnp.ndarray
+    plan_found: jnp.ndarray
     mapper: MapperStats
     local_ppo: ppo.PPOStats
     global_ppo: ppo.PPOStats
@@ -250,7 +254,7 @@ class Trainer:
             self.cfg.rewards, dist_before, dist_after, plan.found, percept.reached, percept.spl, env_next.collided
         )
         out = StepOut(act=act, percept=percept, rgb=env_next.obs.rgb, pose_target=pose_target, reward=reward,
-                      collided=env_next.collided)
+                      collided=env_next.collided, plan_found=plan.found)
         return (env_next, agent, true_next, variables), out
 
     # -- local segment: rollout + LP PPO ------------------------------------------------------------------
@@ -343,6 +347,7 @@ class Trainer:
             collisions=out.collided.mean(),
             coverage=cov_end.mean(),
             successes=pc.reached.mean(),
+            plan_found=out.plan_found.mean(),
             lp=lp_stats,
             mapper=mstats,
             do_map=do_map,
@@ -432,6 +437,7 @@ class Trainer:
             coverage_m2=segm.coverage[-1],
             collisions=segm.collisions.mean(),
             successes=segm.successes.mean(),
+            plan_found=segm.plan_found.mean(),
             mapper=mstats,
             local_ppo=jax.tree_util.tree_map(jnp.mean, segm.lp),
             global_ppo=gp_stats,

@@ -13,7 +13,9 @@ def local_reward(cfg: RewardConfig, dist_before, dist_after, found, reached, spl
     field, metres, before and after the move; nothing when no plan was found), slack C0, success x SPL paid once
     when the held short-term goal is reached, and C1 for a blocked forward move."""
     ok = found & jnp.isfinite(dist_before) & jnp.isfinite(dist_after)
-    progress = jnp.where(ok, dist_before - dist_after, 0.0)
+    # One step moves at most ~0.25 m, so the true geodesic distance changes by at most that; larger changes are
+    # jumps of the coarse distance field (a cell crossing into a detour) and would dominate the returns.
+    progress = jnp.clip(jnp.where(ok, dist_before - dist_after, 0.0), -cfg.max_progress, cfg.max_progress)
     return progress + cfg.slack + jnp.where(reached, spl, 0.0) + cfg.collision * collided.astype(jnp.float32)
 
 

@@ -1,0 +1,3 @@
+"""Names of the agent's behaviour switches, shared by the JAX agent, the training config and the robot runtime."""
+
+GOAL_MASKS = ("frontier", "none")  # long-term goals: frontier cells of the agent's map, or any cell
