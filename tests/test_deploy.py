@@ -193,7 +193,7 @@ def test_astar_matches_the_jax_distance_field(downsample):
         assert got.length_m == pytest.approx(float(ref.goal_dist_m), abs=1e-4)
         assert 0.0 < got.stg_dist_m <= 0.5 + 1e-6 or got.length_m < 1e-9
         free = planner.planning_grid(gm, downsample, 0.12, 0.05)
-        free[got.start_cell] = True
+        free = planner.clear_around(free, got.start_cell, planner.inflation_cells(0.12, 0.05 * downsample))
         path = np.asarray(got.path)
         assert free[path[:, 0], path[:, 1]].all()
         steps = np.diff(path, axis=0)

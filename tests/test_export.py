@@ -34,7 +34,9 @@ def _randomised(variables: dict, seed: int) -> dict:
     out = []
     for path, leaf in leaves:
         a, name = np.asarray(leaf), getattr(path[-1], "key", "")
-        if name in ("kernel", "embedding", "scale", "var"):
+        if name == "kernel" and not a.any():  # zero-initialised output layers (the pose heads): give them weights
+            out.append(0.1 * rng.standard_normal(a.shape).astype(np.float32))
+        elif name in ("kernel", "embedding", "scale", "var"):
             out.append(a * rng.uniform(0.7, 1.3, a.shape).astype(np.float32))
         else:  # biases, BN running means
             out.append(a + 0.1 * rng.standard_normal(a.shape).astype(np.float32))

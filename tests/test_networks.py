@@ -216,6 +216,11 @@ def test_bucket_indices():
 # -------------------------------------------------------------------------- train vs eval behaviour
 def test_dropout_train_vs_eval(tiny_vars, jitted):
     net, variables = tiny_vars["pose"]
+    # The heads start at zero (no correction); give them weights so dropout shows in the output.
+    variables = jax.tree_util.tree_map_with_path(
+        lambda p, v: v + 0.1 if "fc2" in jax.tree_util.keystr(p) and "kernel" in jax.tree_util.keystr(p) else v,
+        variables,
+    )
     x = net.example_inputs(jax.random.key(4), 3)
     f = jitted["pose"]
     e1, e2 = f(variables, *x), f(variables, *x)

@@ -36,12 +36,12 @@ def get_config() -> TrainConfig:
         scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
         planner=PlannerConfig(downsample=2),  # 0.1 m planning cells: 0.8 m doorways stay open after inflation
         # Occupied cells are a few percent of an ego map: with this little data plain BCE predicts none of them, so
-        # their positives weigh 6x; TMF starts at 40 mapper updates per phase (docs/RESULTS.md).
+        # their positives weigh 8x; TMF starts at 48 mapper updates per phase (docs/RESULTS.md).
         mapper=MapperTrainConfig(
-            replay_size=2000, batch_size=32, occupied_pos_weight=6.0, tmf=TMFConfig(start_updates=40, min_updates=8)
+            replay_size=2000, batch_size=32, occupied_pos_weight=8.0, tmf=TMFConfig(start_updates=48, min_updates=8)
         ),
-        aux=AuxTrainConfig(frames=512, steps=150, batch_size=16),
-        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=2),
+        aux=AuxTrainConfig(frames=512, steps=100, batch_size=16),
+        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=1),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
-        eval=EvalConfig(episodes=10, steps=150, scenes=5),
+        eval=EvalConfig(episodes=8, steps=100, scenes=4),
     )

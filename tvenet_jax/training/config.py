@@ -22,6 +22,8 @@ from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
 
+EVAL_EVERY = 25  # steps between map measurements in evaluation rollouts
+
 
 class ConfigError(ValueError):
     pass
@@ -182,6 +184,12 @@ class TrainConfig:
         )
         need(self.register_pose in REGISTER_POSE_MODES, "register_pose", f"use one of {REGISTER_POSE_MODES}")
         need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
+        need(
+            self.eval.steps % EVAL_EVERY == 0,
+            "eval.steps",
+            f"{self.eval.steps} must be a multiple of {EVAL_EVERY} (the evaluation measures the maps every "
+            f"{EVAL_EVERY} steps), e.g. --set eval.steps={max(EVAL_EVERY, self.eval.steps // EVAL_EVERY * EVAL_EVERY)}",
+        )
         need(
             self.num_envs % self.ppo_local.minibatches == 0,
             "ppo_local.minibatches",

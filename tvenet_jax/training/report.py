@@ -20,8 +20,9 @@ from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95
 from tvenet_jax.maps.metrics import classify, iou
 from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
+from tvenet_jax.training.config import EVAL_EVERY
 
-EVERY = 25
+EVERY = EVAL_EVERY
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
 
 
