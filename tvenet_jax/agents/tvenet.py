@@ -30,6 +30,7 @@ from tvenet_jax.constants import NUM_ACTIONS, STOP
 from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported for the config)
 from tvenet_jax.core.pose_rule import bounded_correction, correction_weight
 from tvenet_jax.maps.frames import compose, world_to_cell_index, wrap_angle
+from tvenet_jax.maps.ground_truth import smooth_ego_map
 from tvenet_jax.maps.registration import warp_ego_by_delta
 from tvenet_jax.networks.factory import NetworksConfig, make_mapper
 from tvenet_jax.networks.global_policy import make_global_policy
@@ -251,7 +252,8 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     """Mapper step (eq. 7), ground-truth bookkeeping and the held short-term goal's arrival. Returns
     (ast, Percept)."""
     rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
-    ego_gt = base.gt_ego_map(cfg.maps, state, cfg.cam_forward, cfg.far, smooth=True)
+    raw_gt = base.gt_ego_map(cfg.maps, state, cfg.cam_forward, cfg.far)  # one projection: coverage and targets
+    ego_gt = smooth_ego_map(raw_gt)
     ego_pred = nets.mapper.apply(variables["mapper"], rgb).probs[0]
     ego = jnp.where(_switch(variables, "gt_map"), ego_gt, ego_pred)
     delta = state.obs.odom_delta
@@ -263,8 +265,7 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     pose_est = jnp.where(first, ast.maps.pose, pose_est)
     gmap = cfg.maps.register(ast.maps.global_map, ego, pose_est)
     maps = base.mark_visited(cfg.maps, ast.maps.replace(global_map=gmap, pose=pose_est))
-    maps = base.update_ground_truth(cfg.maps, maps, params, state, base.gt_ego_map(cfg.maps, state, cfg.cam_forward,
-                                                                                     cfg.far))
+    maps = base.update_ground_truth(cfg.maps, maps, params, state, raw_gt)
     ast, reached, spl = track_short_term_goal(cfg, ast, pose_est[:2], first)
     ast = ast.replace(maps=maps, prev_ego=ego)
     return ast, Percept(ego_gt=ego_gt, ego_pred=ego_pred, prev_warped=prev_warped, pose_pred=correction,

@@ -76,11 +76,16 @@ def ego_map_from_depth(
     flat = jnp.where(inside, i * v + j, v * v)  # out-of-window points land in a dump slot
     occ_map = jnp.zeros(v * v + 1, jnp.float32).at[flat].max(occ.astype(jnp.float32))[: v * v]
     exp_map = jnp.zeros(v * v + 1, jnp.float32).at[flat].max((occ | free).astype(jnp.float32))[: v * v]
-    occ_map, exp_map = occ_map.reshape(v, v), exp_map.reshape(v, v)
-    if smooth:
-        occ_map = _dilate3(occ_map)
-        occ_map = _erode3(_dilate3(occ_map))
-        exp_map = jnp.maximum(_erode3(_dilate3(exp_map)), occ_map)
+    ego_map = jnp.stack([occ_map.reshape(v, v), exp_map.reshape(v, v)], axis=-1)
+    return smooth_ego_map(ego_map) if smooth else ego_map
+
+
+def smooth_ego_map(ego_map):
+    """OccAnt's post-processing of a ground-truth ego map float32[V, V, 2]: 3x3 dilation of obstacles, 3x3 closing
+    of both channels, explored |= occupied."""
+    occ_map = _dilate3(ego_map[..., 0])
+    occ_map = _erode3(_dilate3(occ_map))
+    exp_map = jnp.maximum(_erode3(_dilate3(ego_map[..., 1])), occ_map)
     return jnp.stack([occ_map, exp_map], axis=-1)
 
 

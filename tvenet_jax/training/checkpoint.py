@@ -20,29 +20,21 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from tvenet_jax.training import config as C
-
-
-def _flatten(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
+from tvenet_jax.training.weights import flatten, is_weights_dir, load_weights
 
 
 def architecture_diff(saved: C.TrainConfig, current: C.TrainConfig) -> list[str]:
     """Config keys that change array shapes (networks, maps, image size, envs, replay) and differ."""
     keys = ("nets", "maps", "num_envs")
-    a = _flatten(
+    a = flatten(
         {k: C.to_dict(saved)[k] for k in keys}
-        | {"env.image_size": saved.env.image_size, "mapper.replay_size": saved.mapper.replay_size}
+        | {"env.image_size": saved.env.image_size, "mapper.replay_size": saved.mapper.replay_size},
+        sep=".",
     )
-    b = _flatten(
+    b = flatten(
         {k: C.to_dict(current)[k] for k in keys}
-        | {"env.image_size": current.env.image_size, "mapper.replay_size": current.mapper.replay_size}
+        | {"env.image_size": current.env.image_size, "mapper.replay_size": current.mapper.replay_size},
+        sep=".",
     )
     return [
         f"{k}: checkpoint {a.get(k)!r} vs config {b.get(k)!r}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)
@@ -231,8 +223,6 @@ def load_variables(checkpoint: str | Path, step: int | None = None):
 
     Raises CheckpointError (a ConfigError) for a missing, corrupted or mismatching checkpoint, naming the file."""
     from tvenet_jax.agents.tvenet import Nets
-    from tvenet_jax.training.weights import is_weights_dir, load_weights
-
     path = Path(checkpoint).absolute()
     if is_weights_dir(path):  # shipped weights (training.weights)
         cfg = C.load_json(path / "config.json")

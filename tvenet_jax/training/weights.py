@@ -1,7 +1,6 @@
 """Compact shipped weights: a checkpoint's network variables as one float16 `.npz` next to its config.
 
-    python -m tvenet_jax.training.weights --checkpoint runs/gpu --out weights/small-gpu
-
+`python -m tvenet_jax.training.pack_weights --checkpoint runs/gpu --out weights/small-gpu` (training/pack_weights.py)
 writes `weights.npz` (every variable, '/'-joined names), `config.json` (the training config) and `meta.json`
 (step, dtype, parameter count, code revision). `training.checkpoint.load_variables` reads such a folder like a
 checkpoint, so `train.evaluate --checkpoint weights/<name>` and `tvenet_jax.export --checkpoint weights/<name>`
@@ -10,10 +9,7 @@ work on it.
 
 from __future__ import annotations
 
-import argparse
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
@@ -24,14 +20,15 @@ from tvenet_jax.training import config as C
 WEIGHTS_FILE = "weights.npz"
 
 
-def _flat(tree, prefix=""):
+def flatten(tree, sep: str = "/", prefix: str = "") -> dict:
+    """A nested dict as one level, keys joined by `sep` (leaves unchanged)."""
     out = {}
     for k, v in tree.items():
         name = f"{prefix}{k}"
         if isinstance(v, dict):
-            out.update(_flat(v, name + "/"))
+            out.update(flatten(v, sep, name + sep))
         else:
-            out[name] = np.asarray(v)
+            out[name] = v
     return out
 
 
@@ -45,7 +42,7 @@ def save_weights(variables, cfg: C.TrainConfig, out: str | Path, meta: dict | No
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     flat = {k: v.astype(dtype) if np.issubdtype(v.dtype, np.floating) else v
-            for k, v in _flat(jax.device_get(variables)).items()}
+            for k, v in flatten(jax.tree_util.tree_map(np.asarray, jax.device_get(variables))).items()}
     tmp = out / (WEIGHTS_FILE + ".tmp.npz")
     np.savez_compressed(tmp, **flat)
     tmp.replace(out / WEIGHTS_FILE)
@@ -65,7 +62,7 @@ def load_weights(path: str | Path, template) -> dict:
         flat = {k: data[k] for k in data.files}
     except Exception as e:
         raise ValueError(f"{path / WEIGHTS_FILE}: unreadable ({type(e).__name__}); re-export the weights") from None
-    want = _flat(jax.tree_util.tree_map(lambda x: np.zeros(x.shape, x.dtype), template))
+    want = flatten(jax.tree_util.tree_map(lambda x: np.zeros(x.shape, x.dtype), template))
     missing, extra = sorted(set(want) - set(flat)), sorted(set(flat) - set(want))
     bad = [f"{k} {flat[k].shape} != {want[k].shape}" for k in want if k in flat and flat[k].shape != want[k].shape]
     if missing or extra or bad:
@@ -79,40 +76,3 @@ def load_weights(path: str | Path, template) -> dict:
                 np.asarray(flat[f"{prefix}{k}"]).astype(want[f"{prefix}{k}"].dtype) for k, v in tree.items()}
 
     return build(jax.tree_util.tree_map(lambda x: x, template))
-
-
-def _revision() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tvenet_jax.training.weights", description=__doc__.splitlines()[0])
-    p.add_argument("--checkpoint", required=True, type=Path, help="train.run workdir or its checkpoints folder")
-    p.add_argument("--out", required=True, type=Path, help="output folder, e.g. weights/<name>")
-    p.add_argument("--step", type=int, help="checkpoint step (default: the latest)")
-    args = p.parse_args(argv)
-    from tvenet_jax.training.checkpoint import load_variables
-
-    try:
-        cfg, variables = load_variables(args.checkpoint, args.step)
-    except C.ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    metrics = args.checkpoint / "metrics.jsonl"
-    frames = None
-    if metrics.is_file():
-        rows = [json.loads(r) for r in metrics.read_text().splitlines() if r.strip().startswith("{")]
-        frames = max((r.get("step", 0) for r in rows), default=None)
-    out = save_weights(variables, cfg, args.out, {"source": str(args.checkpoint), "revision": _revision(),
-                                                  "env_frames": frames})
-    size = (out / WEIGHTS_FILE).stat().st_size
-    print(f"wrote {out / WEIGHTS_FILE} ({size / 1e6:.1f} MB), config.json, meta.json")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
