@@ -142,8 +142,8 @@ def _lights(rng: np.random.Generator, rooms: list[Room], cfg: GenConfig) -> list
 
 
 def _type_budget(arch, max_geoms: int) -> dict[type, int]:
-    """Per-primitive-type room left in the loader's padded layout (tvenet_jax.sim.geoms.type_ranges)."""
-    from tvenet_jax.sim.geoms import BOX, CYLINDER, SPHERE, type_ranges
+    """Per-primitive-type room left in the loader's padded layout (tvenet_jax.core.geoms.type_ranges)."""
+    from tvenet_jax.core.geoms import BOX, CYLINDER, SPHERE, type_ranges
 
     ranges = type_ranges(max_geoms)
     cap = {Box: ranges[BOX][1] - ranges[BOX][0], Cylinder: ranges[CYLINDER][1] - ranges[CYLINDER][0],

@@ -1,41 +1,33 @@
-"""Check a scene MJCF against docs/CONVENTIONS.md and summarise it.
+"""Check a scene MJCF and print what was inferred from its geometry, and why.
 
     python -m scenes.validate FILE.xml [FILE.xml ...]
 
-Prints name, bounding box, floor area, rooms (floor geoms), free floor area and geom counts, or a clear error
-naming the file, the geom / field and the fix (exit code 1).
+Any MJCF apartment: names are optional. Prints the scene's bounding box, the floors, walls, ceiling, obstacles and
+low/overhead geoms found from the geometry (with the reason for each), the semantic classes (from names where a
+name's prefix is a class, else the structural fallback), the navigable and free floor area, the geom-table capacity
+the scene needs, and the lights MuJoCo's OpenGL renderer uses - or a clear error naming the file, the geom / field
+and the fix (exit code 1). Conventions: docs/CONVENTIONS.md.
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import mujoco
 import numpy as np
 
-from tvenet_jax.constants import (
-    MAP_RES_M,
-    OBSTACLE_HIGH_M,
-    OBSTACLE_LOW_M,
-    SEMANTIC_CLASSES,
-    semantic_class_of,
-)
+from tvenet_jax.constants import MAP_RES_M, OBSTACLE_HIGH_M, OBSTACLE_LOW_M, SEMANTIC_CLASSES
+from tvenet_jax.sim import geoms as G
+from tvenet_jax.sim import scene_loader as L
+from tvenet_jax.sim import structure as S
+from tvenet_jax.sim.scene_loader import SceneError, non_finite_field
 
-SUPPORTED = {
-    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
-    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
-    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
-    int(mujoco.mjtGeom.mjGEOM_PLANE): "plane",
-}
 MIN_FREE_M2 = 1.0
-FLOOR_TOP_TOL_M = 0.01
-
-
-class SceneError(ValueError):
-    """A scene file breaking the scene conventions; the message names the file, the geom/field and the fix."""
+FLOOR_TOP_TOL_M = S.FLOOR_TOL_M
+__all__ = ["SceneError", "SceneSummary", "FreeMap", "validate_scene", "free_space_map", "largest_free_component"]
 
 
 @dataclass(frozen=True)
@@ -52,12 +44,18 @@ class SceneSummary:
     num_lights: int
     class_counts: dict[str, int]
     type_counts: dict[str, int]
+    role_counts: dict[str, int] = field(default_factory=dict)
+    capacity: int = 16  # smallest geom-table capacity (a multiple of 16) that holds the scene
+    slots: dict[str, int] = field(default_factory=dict)  # table slots used per slot type
+    inferred: tuple[str, ...] = ()  # what was inferred, and why
+    notes: tuple[str, ...] = ()  # what MuJoCo's renderer (and so the JAX one) leaves out
 
     def format(self) -> str:
         lo = ", ".join(f"{v:.2f}" for v in self.bbox_min)
         hi = ", ".join(f"{v:.2f}" for v in self.bbox_max)
         classes = ", ".join(f"{k} {v}" for k, v in self.class_counts.items())
         types = ", ".join(f"{k} {v}" for k, v in self.type_counts.items())
+        slots = ", ".join(f"{k} {v}" for k, v in self.slots.items())
         return "\n".join(
             [
                 f"scene {self.name!r} ({self.path})",
@@ -68,6 +66,11 @@ class SceneSummary:
                 f"  geoms          {self.num_geoms}; lights {self.num_lights}",
                 f"  by class       {classes}",
                 f"  by type        {types}",
+                f"  capacity       fits a geom table of {self.capacity} or more (env.max_geoms / --max-geoms); "
+                f"slots {slots}",
+                "  inferred from the geometry (names are optional):",
+                *self.inferred,
+                *(f"  note: {n}" for n in self.notes),
             ]
         )
 
@@ -76,7 +79,7 @@ class SceneSummary:
 class FreeMap:
     """Rasterised floor at `res` m: cell (i, j) centre is (ox + (j + 0.5) res, oy + (i + 0.5) res).
 
-    floor:    bool[H, W] navigable floor footprint
+    floor:    bool[H, W] navigable floor (floor boxes, or what obstacles enclose on a plane floor)
     occupied: bool[H, W] covered by geometry in the obstacle band
     free:     bool[H, W] floor and not occupied
     """
@@ -89,10 +92,6 @@ class FreeMap:
 
     def cell(self, x: float, y: float) -> tuple[int, int]:
         return int((y - self.origin[1]) / self.res), int((x - self.origin[0]) / self.res)
-
-
-def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
-    return mujoco.mj_id2name(model, obj, i) or f"#{i} (unnamed)"
 
 
 def load_model(path: str | Path) -> mujoco.MjModel:
@@ -108,114 +107,25 @@ def load_model(path: str | Path) -> mujoco.MjModel:
         ) from e
 
 
-def non_finite_field(model: mujoco.MjModel) -> str | None:
-    """'geom 'name' pos' (etc.) of the first geom or light with a NaN/inf coordinate, size or orientation."""
-    for kind, obj, n, fields in (
-        ("geom", mujoco.mjtObj.mjOBJ_GEOM, model.ngeom, ("geom_pos", "geom_size", "geom_quat", "geom_rgba")),
-        ("light", mujoco.mjtObj.mjOBJ_LIGHT, model.nlight, ("light_pos", "light_dir", "light_diffuse")),
-    ):
-        for field in fields:
-            values = np.asarray(getattr(model, field, np.zeros((n, 0))))
-            bad = np.flatnonzero(~np.isfinite(values.reshape(n, -1)).all(axis=1)) if n else []
-            if len(bad):
-                return f"{kind} {_name(model, obj, int(bad[0]))!r} {field.split('_', 1)[1]}"
-    return None
+def _convert(model: mujoco.MjModel, source: str):
+    """The loader's table (at the smallest capacity that holds the scene), used slots, the inferred structure and
+    that capacity."""
+    table, n, _, structure, _ = L.convert(model, None, source)
+    return table, n, structure, table.capacity
 
 
 def check_model(model: mujoco.MjModel, source: str) -> None:
-    """Structural checks: finite numbers, geom types, no bodies/joints, materials, floors (raises SceneError)."""
+    """Structural checks: finite numbers, static (no joints), supported geom types/poses, a floor (SceneError)."""
     bad = non_finite_field(model)
     if bad:
         raise SceneError(f"{source}: {bad} is NaN or infinite; give finite numbers in the XML")
-    if model.nbody > 1 or model.njnt > 0:
-        bodies = ", ".join(repr(_name(model, mujoco.mjtObj.mjOBJ_BODY, i)) for i in range(1, model.nbody))
+    L.check_static(model, source)
+    table, _, structure, _ = _convert(model, source)
+    if not any(inf.role == "floor" for _, inf in structure):
         raise SceneError(
-            f"{source}: found {model.nbody - 1} body(ies) ({bodies}) and {model.njnt} joint(s); a scene "
-            "holds only static geoms and lights directly in <worldbody> - the robot is inserted by the "
-            "loader, so move static geoms into <worldbody> and delete the bodies and joints"
+            f"{source}: no floor geoms: add a plane at z = 0 inside walls, or thin boxes with their top at z = 0 "
+            "(one per room, e.g. pos z = -half height); any names"
         )
-    floors = 0
-    for i in range(model.ngeom):
-        name = _name(model, mujoco.mjtObj.mjOBJ_GEOM, i)
-        gtype = int(model.geom_type[i])
-        if gtype not in SUPPORTED:
-            kind = mujoco.mjtGeom(gtype).name.removeprefix("mjGEOM_").lower()
-            raise SceneError(
-                f"{source}: geom {name!r} has type '{kind}', which scenes do not support; "
-                "use box, cylinder or sphere (or a plane for the floor)"
-            )
-        cls = SEMANTIC_CLASSES[semantic_class_of(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i))]
-        if gtype == mujoco.mjtGeom.mjGEOM_PLANE and cls != "floor":
-            raise SceneError(
-                f"{source}: plane geom {name!r} is not a floor; planes are only allowed as the floor, "
-                "so name it 'floor' (or 'floor_0') or replace it with a box"
-            )
-        if model.geom_matid[i] < 0:
-            raise SceneError(
-                f'{source}: geom {name!r} has no material; give every geom material="..." '
-                '(define one in <asset>, e.g. <material name="grey" rgba="0.5 0.5 0.5 1"/>)'
-            )
-        if cls == "floor":
-            floors += 1
-            if gtype == mujoco.mjtGeom.mjGEOM_BOX:
-                top = float(model.geom_pos[i, 2] + _half_extents(model, i)[2])
-                if abs(top) > FLOOR_TOP_TOL_M:
-                    raise SceneError(
-                        f"{source}: floor geom {name!r} has its top at z = {top:.3f} m; floor tops "
-                        "must be at z = 0 (set pos z = -half height)"
-                    )
-            elif gtype == mujoco.mjtGeom.mjGEOM_PLANE:
-                if abs(float(model.geom_pos[i, 2])) > FLOOR_TOP_TOL_M or abs(_rot(model, i)[2, 2] - 1) > 1e-6:
-                    raise SceneError(
-                        f"{source}: floor plane {name!r} must be horizontal at z = 0; set pos "
-                        '"x y 0" and no rotation'
-                    )
-            else:
-                raise SceneError(f"{source}: floor geom {name!r} must be a box (one per room) or a plane")
-    if floors == 0:
-        raise SceneError(
-            f"{source}: no floor geoms; add one thin box per room named 'floor_<k>' with its top at "
-            "z = 0 (or a plane named 'floor')"
-        )
-
-
-def _rot(model: mujoco.MjModel, i: int) -> np.ndarray:
-    m = np.zeros(9)
-    mujoco.mju_quat2Mat(m, model.geom_quat[i])
-    return m.reshape(3, 3)
-
-
-def _half_extents(model: mujoco.MjModel, i: int) -> np.ndarray:
-    return np.abs(_rot(model, i)) @ _local_half(model, i)
-
-
-def _local_half(model: mujoco.MjModel, i: int) -> np.ndarray:
-    s = model.geom_size[i]
-    gtype = int(model.geom_type[i])
-    if gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        return np.array([s[0], s[0], s[1]])
-    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
-        return np.array([s[0]] * 3)
-    return np.array(s, float)
-
-
-def _hull_points(model: mujoco.MjModel, i: int) -> np.ndarray:
-    """World points float[N, 3] whose hull contains geom i (boxes exactly, round shapes conservatively)."""
-    pos, rot, s = model.geom_pos[i], _rot(model, i), model.geom_size[i]
-    gtype = int(model.geom_type[i])
-    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
-        signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
-        local = signs * s
-    else:
-        n = 16
-        ang = 2 * np.pi * np.arange(n) / n
-        r = s[0] / np.cos(np.pi / n)
-        ring = np.stack([r * np.cos(ang), r * np.sin(ang), np.zeros(n)], 1)
-        if gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            local = np.concatenate([ring + (0, 0, s[1]), ring - (0, 0, s[1])])
-        else:  # sphere: its horizontal footprint is the equator disc; its z-extent is +-r
-            local = np.concatenate([ring, [[0, 0, s[0]], [0, 0, -s[0]]]])
-    return pos + local @ rot.T
 
 
 def fill_convex(grid: np.ndarray, xy: np.ndarray, origin, res: float) -> None:
@@ -241,46 +151,23 @@ def fill_convex(grid: np.ndarray, xy: np.ndarray, origin, res: float) -> None:
     grid[i0:i1, j0:j1] |= inside.astype(grid.dtype)
 
 
+def _free_map(table: G.SceneGeoms, res: float) -> FreeMap:
+    floor, occ, mapg = L.floor_region(table, res)
+    return FreeMap(floor, occ, floor & ~occ, mapg.origin, res)
+
+
 def free_space_map(
     model: mujoco.MjModel,
     res: float = MAP_RES_M,
     band: tuple[float, float] = (OBSTACLE_LOW_M, OBSTACLE_HIGH_M),
     source: str = "scene",
 ) -> FreeMap:
-    """Floor footprint minus footprints of geometry inside the height band, rasterised at `res`."""
-    classes = [
-        SEMANTIC_CLASSES[semantic_class_of(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i))]
-        for i in range(model.ngeom)
-    ]
-    is_plane = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
-    pts = {i: _hull_points(model, i) for i in range(model.ngeom) if not is_plane[i]}
-    floor_ids = [i for i in pts if classes[i] == "floor"]
-    if is_plane.any():
-        walls = [pts[i] for i in pts if classes[i] == "wall"]
-        if not walls and not floor_ids:
-            raise SceneError(
-                f"{source}: a plane floor needs walls to bound the navigable area; add wall_<k> "
-                "boxes around it or use floor boxes"
-            )
-        extra = np.concatenate(walls) if walls else np.zeros((0, 3))
-    else:
-        extra = np.zeros((0, 3))
-    floor_pts = np.concatenate([pts[i] for i in floor_ids] + [extra])
-    lo = np.floor(floor_pts[:, :2].min(0) / res) * res - res
-    hi = np.ceil(floor_pts[:, :2].max(0) / res) * res + res
-    shape = (int(round((hi[1] - lo[1]) / res)), int(round((hi[0] - lo[0]) / res)))
-    floor = np.zeros(shape, np.uint8)
-    for i in floor_ids:
-        fill_convex(floor, pts[i][:, :2], lo, res)
-    if is_plane.any() and len(extra):
-        wlo, whi = extra[:, :2].min(0), extra[:, :2].max(0)
-        fill_convex(floor, np.array([wlo, (whi[0], wlo[1]), whi, (wlo[0], whi[1])]), lo, res)
-    occ = np.zeros(shape, np.uint8)
-    for i, p in pts.items():
-        if classes[i] != "floor" and p[:, 2].max() > band[0] and p[:, 2].min() < band[1]:
-            fill_convex(occ, p[:, :2], lo, res)
-    floor_b, occ_b = floor.astype(bool), occ.astype(bool)
-    return FreeMap(floor_b, occ_b, floor_b & ~occ_b, (float(lo[0]), float(lo[1])), res)
+    """Navigable floor minus footprints of geometry inside the height band, rasterised at `res` - the ground-truth
+    map's rule (`maps.ground_truth.floor_and_occupancy`, on the loader's geom table)."""
+    if tuple(band) != (OBSTACLE_LOW_M, OBSTACLE_HIGH_M):
+        raise ValueError(f"band {band}: the ground truth uses ({OBSTACLE_LOW_M}, {OBSTACLE_HIGH_M})")
+    table, _, _, _ = _convert(model, source)
+    return _free_map(table, res)
 
 
 def largest_free_component(free: np.ndarray) -> np.ndarray:
@@ -294,8 +181,20 @@ def largest_free_component(free: np.ndarray) -> np.ndarray:
 def summarise(model: mujoco.MjModel, source: str) -> SceneSummary:
     """Run every check on a compiled model and return its summary (raises SceneError)."""
     check_model(model, source)
-    fm = free_space_map(model, source=source)
+    table, _, structure, cap = _convert(model, source)
+    fm = _free_map(table, MAP_RES_M)
     cell = fm.res**2
+    if not fm.floor.any():
+        has_plane = any(it.kind == "plane" for it, _ in structure)
+        raise SceneError(
+            f"{source}: no enclosed free floor: "
+            + (
+                "the plane floor is not enclosed by walls or furniture (the outside leaks in through a gap in the "
+                f"{OBSTACLE_LOW_M}-{OBSTACLE_HIGH_M} m band); close the walls around the rooms, or add floor boxes"
+                if has_plane
+                else "the floor boxes are all covered"
+            )
+        )
     largest = float(largest_free_component(fm.free).sum()) * cell
     if largest < MIN_FREE_M2:
         raise SceneError(
@@ -303,33 +202,57 @@ def summarise(model: mujoco.MjModel, source: str) -> SceneSummary:
             f"floor is covered by geometry between {OBSTACLE_LOW_M} and {OBSTACLE_HIGH_M} m; move or shrink "
             "furniture, or enlarge the floor"
         )
-    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(model.ngeom)]
-    classes = [SEMANTIC_CLASSES[semantic_class_of(n)] for n in names]
+    items = [it for it, _ in structure]
+    inferred = [inf for _, inf in structure]
+    classes = [SEMANTIC_CLASSES[inf.cls] for inf in inferred]
     class_counts = {c: classes.count(c) for c in SEMANTIC_CLASSES if c in classes}
-    types = [SUPPORTED[int(t)] for t in model.geom_type]
-    type_counts = {t: types.count(t) for t in SUPPORTED.values() if t in types}
-    pts = np.concatenate(
-        [
-            _hull_points(model, i)
-            for i in range(model.ngeom)
-            if model.geom_type[i] != mujoco.mjtGeom.mjGEOM_PLANE
-        ]
-        or [np.zeros((1, 3))]
-    )
+    kinds = [it.kind for it in items]
+    type_counts = {k: kinds.count(k) for k in ("box", "cylinder", "capsule", "sphere", "ellipsoid", "plane")
+                   if k in kinds}
+    roles = [inf.role for inf in inferred]
+    role_counts = {r: roles.count(r) for r in S.ROLES if r in roles}
+    finite = [it for it in items if it.kind != "plane"]
+    lo = np.min([it.lo for it in finite], axis=0) if finite else np.zeros(3)
+    hi = np.max([it.hi for it in finite], axis=0) if finite else np.zeros(3)
+    typ = np.asarray(table.type)[np.asarray(table.valid)]
+    slots = {G.GEOM_TYPE_NAMES[t]: int(np.sum(np.vectorize(L.slot_type)(typ) == t))
+             for t in (G.BOX, G.CYLINDER, G.SPHERE) if typ.size}
+    lights = L.extract_lights(model)
+    notes = list(L.unsupported_lights(model))
+    n_spot = int(np.sum(np.asarray(lights.valid) & ~np.asarray(lights.directional)))
+    n_dir = int(np.sum(np.asarray(lights.valid) & np.asarray(lights.directional)))
+    light_line = (f"  lights        {n_spot} spot, {n_dir} directional"
+                  + (", headlight on" if model.vis.headlight.active else ", headlight off")
+                  + " (a <light> without a type is a spotlight: cutoff 45 deg, exponent 10)")
+    shadows = int(np.sum(np.asarray(lights.castshadow) & np.asarray(lights.valid)))
+    if shadows:
+        notes.append(f"{shadows} light(s) cast shadows in MuJoCo's OpenGL renderer; the JAX renderer draws no shadows "
+                     "(set castshadow=\"false\" for an exact match)")
+    if np.any(model.mat_reflectance > 0):
+        notes.append("reflective materials (reflectance > 0) are drawn without reflections by the JAX renderer")
+    hidden = sum(1 for g in range(model.ngeom) if model.geom_rgba[g, 3] <= 0 or model.geom_group[g] >= 3)
+    if hidden:
+        notes.append(f"{hidden} geom(s) are invisible (alpha 0 or group >= 3): not drawn, mapped or collided with")
+    floors = [it for it, inf in structure if inf.role == "floor"]
     model_name = bytes(model.names).split(b"\0", 1)[0].decode()  # the model name comes first in names
     return SceneSummary(
         path=source,
         name=model_name or Path(source).stem,
-        bbox_min=tuple(float(v) for v in pts.min(0)),
-        bbox_max=tuple(float(v) for v in pts.max(0)),
+        bbox_min=tuple(float(v) for v in lo),
+        bbox_max=tuple(float(v) for v in hi),
         floor_area_m2=float(fm.floor.sum()) * cell,
-        num_rooms=class_counts.get("floor", 0),
+        num_rooms=len(floors),
         free_area_m2=float(fm.free.sum()) * cell,
         largest_free_m2=largest,
-        num_geoms=int(model.ngeom),
+        num_geoms=len(items),
         num_lights=int(model.nlight),
         class_counts=class_counts,
         type_counts=type_counts,
+        role_counts=role_counts,
+        capacity=cap,
+        slots=slots,
+        inferred=tuple(S.describe(items, inferred) + [light_line]),
+        notes=tuple(notes),
     )
 
 

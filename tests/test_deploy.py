@@ -1,7 +1,9 @@
-"""The on-robot runtime: jax-free imports, NumPy maps and A* equal the JAX agent's, the safety path stops the
-motors, and the virtual Jetbot loop moves the robot and grows the map."""
+"""The on-robot runtime: jax-free imports, NumPy maps and the host A* equal the JAX agent's, the settings are the
+trainer's agent config, the safety path stops the motors, and the virtual Jetbot loop moves the robot and grows the
+map."""
 
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -11,7 +13,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from tvenet_jax.deploy import mapping, planner  # noqa: E402
+from tvenet_jax.core import frames  # noqa: E402
+from tvenet_jax.core.astar import plan_on_map  # noqa: E402
+from tvenet_jax.core.config import AgentConfig, MapConfig, NetworksConfig  # noqa: E402
+from tvenet_jax.core.grid import clear_around, inflation_cells, planning_grid  # noqa: E402
+from tvenet_jax.deploy import mapping  # noqa: E402
 from tvenet_jax.deploy.hardware import CameraLost, JetbotMotors, MotionCalibration, SafetyStop  # noqa: E402
 from tvenet_jax.deploy.loop import run_loop  # noqa: E402
 from tvenet_jax.deploy.settings import AgentSettings  # noqa: E402
@@ -56,17 +62,17 @@ def tiny_export(tmp_path_factory):
     with torch.no_grad():
         head.weight.mul_(1e-3)
         head.bias.copy_(torch.tensor([-4.0, 4.0]))  # occupied ~0.02, explored ~0.98
-    settings = dataclasses.replace(AgentSettings.from_train_config(cfg), register_pose="odometry")
+    settings = AgentSettings.from_train_config(cfg).replace(register_pose="odometry")
     out = write_export(modules, settings, tmp_path_factory.mktemp("export"), sim=dataclasses.asdict(cfg.env))
     return cfg, out
 
 
 @pytest.fixture(scope="module")
 def agent(tiny_export):
-    from tvenet_jax.deploy.runtime import Agent
+    from tvenet_jax.deploy.runtime import RobotAgent
 
     # One thread: on a CPU shared with other jobs, torch's 2-thread barriers made a step 100x slower.
-    return Agent(tiny_export[1], num_threads=1)
+    return RobotAgent(tiny_export[1], num_threads=1)
 
 
 def test_runtime_modules_import_without_jax():
@@ -87,34 +93,24 @@ def test_numpy_registration_matches_jax(mode, beta, explored):
     import jax
     import jax.numpy as jnp
 
-    from tvenet_jax.agents.base import MapConfig
-    from tvenet_jax.maps.frames import EgoGeometry
+    from tvenet_jax.agents import base
     from tvenet_jax.maps.registration import warp_ego_by_delta
 
     rng = np.random.default_rng(0)
     m, v = 96, 16
-    layout = mapping.MapLayout(m, v, 0.05)
-    # the agent's own registration path (MapConfig.register), with its settings
-    mc = MapConfig(map_size=m, ego_size=v, register_mode=mode, register_beta=beta, register_explored=explored)
-    ego = EgoGeometry(v, 0.05)
+    # one MapConfig for both: the agent's registration path (`agents.base.register`) and the runtime's
+    maps = MapConfig(map_size=m, ego_size=v, register_mode=mode, register_beta=beta, register_explored=explored)
     g0 = (rng.uniform(0, 1, (m, m, 2)) * (rng.uniform(size=(m, m, 1)) > 0.5)).astype(np.float32)
     e = rng.uniform(0, 1, (v, v, 2)).astype(np.float32)
-    ref_register = jax.jit(mc.register)
+    ref_register = jax.jit(lambda g, e, p: base.register(maps, g, e, p))
     for pose in ([0.37, -0.81, 2.2], [0.0, 0.0, 0.0], [-2.3, 2.2, -1.0]):  # the last one at the map's edge
         pose = np.array(pose)
         ref = np.asarray(ref_register(g0, e, jnp.asarray(pose, jnp.float32)))
-        got = mapping.register(g0.copy(), e, pose, layout, mode, beta, explored)
+        got = mapping.register(g0.copy(), e, pose, maps)
         np.testing.assert_allclose(got, ref, atol=1e-5)
-    if (beta, explored) == (0.9, 0.6):  # the defaults are MapConfig's
-        d = MapConfig()
-        assert (d.register_mode, d.register_beta, d.register_explored) == ("avg", 0.9, 0.6)
-        np.testing.assert_array_equal(
-            mapping.register(g0.copy(), e, pose, layout), mapping.register(g0.copy(), e, pose, layout, **{
-                "mode": d.register_mode, "beta": d.register_beta, "explored_threshold": d.register_explored})
-        )
     delta = np.array([0.25, 0.02, 0.17])
-    ref = np.asarray(jax.jit(lambda e, d: warp_ego_by_delta(e, d, ego))(e, jnp.asarray(delta, jnp.float32)))
-    np.testing.assert_allclose(mapping.warp_ego_by_delta(e, delta, layout), ref, atol=1e-5)
+    ref = np.asarray(jax.jit(lambda e, d: warp_ego_by_delta(e, d, maps.ego))(e, jnp.asarray(delta, jnp.float32)))
+    np.testing.assert_allclose(mapping.warp_ego_by_delta(e, delta, maps), ref, atol=1e-5)
 
 
 def test_numpy_poses_and_global_view_match_jax():
@@ -122,23 +118,20 @@ def test_numpy_poses_and_global_view_match_jax():
     import jax.numpy as jnp
 
     from tvenet_jax.agents import base, tvenet
-    from tvenet_jax.maps import frames
-    from tvenet_jax.networks.factory import NetworksConfig
 
     rng = np.random.default_rng(1)
     p, d = np.array([0.3, -1.2, 2.9]), np.array([0.25, 0.01, 0.3])
-    np.testing.assert_allclose(mapping.compose(p, d), np.asarray(jax.jit(frames.compose)(p, d)), atol=1e-6)
-    q = mapping.compose(p, d)
-    np.testing.assert_allclose(mapping.relative(p, q), d, atol=1e-12)
+    # one frames module: numpy in, numpy out; jax in (also traced), jax out
+    np.testing.assert_allclose(frames.compose(p, d), np.asarray(jax.jit(frames.compose)(p, d)), atol=1e-6)
+    assert isinstance(frames.compose(p, d), np.ndarray) and isinstance(frames.compose(jnp.asarray(p), d), jax.Array)
+    q = frames.compose(p, d)
+    np.testing.assert_allclose(frames.relative(p, q), d, atol=1e-12)
     m = 96
-    acfg = tvenet.AgentConfig(
-        maps=base.MapConfig(map_size=m, ego_size=16), nets=NetworksConfig.tiny()
-    )  # G=32, k=3
+    acfg = AgentConfig(maps=MapConfig(map_size=m, ego_size=16), nets=NetworksConfig.tiny())  # G=32, k=3
     gm = (rng.uniform(size=(m, m, 2)) > 0.4).astype(np.float32) * rng.uniform(size=(m, m, 2)).astype(
         np.float32
     )
     visited = (rng.uniform(size=(m, m)) > 0.98).astype(np.float32)
-    layout = mapping.MapLayout(m, 16)
     for radius in (acfg.marker_radius, 1.0, 3.5):
         cfg_r = dataclasses.replace(acfg, marker_radius=radius)
         ref_view = jax.jit(lambda x, c=cfg_r: tvenet.global_input(c, x))
@@ -153,9 +146,9 @@ def test_numpy_poses_and_global_view_match_jax():
                 pose=jnp.asarray(pose, jnp.float32),
                 seen_gt=jnp.zeros((m, m), bool),
             )
-            got = mapping.global_input(gm, visited, pose.astype(np.float32), layout, 32, radius)
+            got = mapping.global_input(gm, visited, pose.astype(np.float32), acfg.maps, 32, radius)
             np.testing.assert_allclose(got, np.asarray(ref_view(ms)), atol=1e-6)
-    got = mapping.global_input(gm, visited, np.zeros(3), layout, 32, acfg.marker_radius)
+    got = mapping.global_input(gm, visited, np.zeros(3), acfg.maps, 32, acfg.marker_radius)
     assert got[..., 2].sum() == 13.0  # a disk of radius 2 G cells around the robot, not one pixel
     grid = acfg.nets.global_policy.grid
     ref = np.asarray(jax.jit(jax.vmap(lambda k: tvenet.goal_cell_of(acfg, k)))(jnp.arange(grid * grid)))
@@ -167,7 +160,6 @@ def test_astar_matches_the_jax_distance_field(downsample):
     import jax
     import jax.numpy as jnp
 
-    from tvenet_jax.maps.frames import MapGeometry
     from tvenet_jax.planning.distance_field import plan_step
 
     rng = np.random.default_rng(2)
@@ -177,12 +169,12 @@ def test_astar_matches_the_jax_distance_field(downsample):
     gm[..., 0] = rng.uniform(size=(m, m)) > 0.985
     gm[30:33, 8:88, :] = 1.0  # a wall with gaps at both ends
     gm[60:64, :, :] = 1.0  # a wall that closes off the top rows
-    mapg = MapGeometry.centered(m, 0.05, (0.0, 0.0))
+    mapg = frames.MapGeometry.centered(m, 0.05, (0.0, 0.0))
     pose = np.array([0.12, -0.55, 0.3])
     ref_plan = jax.jit(lambda g, p, c: plan_step(g, p, c, mapg, 0.12, 0.5, downsample))
     found = []
     for goal in [(10, 10), (50, 70), (80, 40), (31, 50)]:
-        got = planner.plan_short_term_goal(gm, pose, goal, 0.05, 0.12, 0.5, downsample)
+        got = plan_on_map(gm, pose, goal, mapg, 0.12, 0.5, downsample)
         ref = ref_plan(gm, jnp.asarray(pose, jnp.float32), jnp.asarray(goal, jnp.int32))
         assert got.found == bool(ref.found)
         assert got.goal_cell == tuple(int(c) for c in np.asarray(ref.goal_cell))
@@ -192,8 +184,8 @@ def test_astar_matches_the_jax_distance_field(downsample):
             continue
         assert got.length_m == pytest.approx(float(ref.goal_dist_m), abs=1e-4)
         assert 0.0 < got.stg_dist_m <= 0.5 + 1e-6 or got.length_m < 1e-9
-        free = planner.planning_grid(gm, downsample, 0.12, 0.05)
-        free = planner.clear_around(free, got.start_cell, planner.inflation_cells(0.12, 0.05 * downsample))
+        free = planning_grid(gm, downsample, 0.12, 0.05)
+        free = clear_around(free, got.start_cell, inflation_cells(0.12, 0.05 * downsample))
         path = np.asarray(got.path)
         assert free[path[:, 0], path[:, 1]].all()
         steps = np.diff(path, axis=0)
@@ -223,13 +215,12 @@ def test_goal_mask_matches_jax(goal_grid):
 
     from tvenet_jax.agents import base, tvenet
     from tvenet_jax.agents.frontier import frontier_cells
-    from tvenet_jax.networks.factory import NetworksConfig
 
     assert mapping.GOAL_MASKS == tvenet.GOAL_MASKS
     m = 96
     nets = NetworksConfig.tiny()
     nets = dataclasses.replace(nets, global_policy=dataclasses.replace(nets.global_policy, goal_grid=goal_grid))
-    acfg = tvenet.AgentConfig(maps=base.MapConfig(map_size=m, ego_size=16), nets=nets)
+    acfg = AgentConfig(maps=MapConfig(map_size=m, ego_size=16), nets=nets)
     grid = acfg.nets.global_policy.grid
 
     def state(gm):
@@ -262,74 +253,53 @@ def test_goal_mask_matches_jax(goal_grid):
 
 
 def test_planner_inflation_rounds_up():
-    from tvenet_jax.planning.grid import inflation_cells
-
-    assert planner.inflation_cells is inflation_cells  # one rule, shared with the JAX planner
     assert inflation_cells(0.12, 0.2) == 1 and inflation_cells(0.1, 0.1) == 1 and inflation_cells(0.12, 0.1) == 2
 
 
-def _settings(**kw):
-    base = dict(
-        mapper="tfpm",
-        image_size=32,
-        lp_image_size=32,
-        map_size=64,
-        ego_size=16,
-        res=0.05,
-        register_mode="max",
-        global_map_size=32,
-        goal_grid=4,
-        local_steps=5,
-        planner_downsample=2,
-        step_m=0.5,
-        robot_radius=0.12,
-        register_pose="odometry",
-        allow_stop=False,
-        lp_hidden=8,
-        cam_height=0.21,
-        cam_forward=0.05,
-        hfov_deg=90.0,
-        register_beta=0.9,
-        register_explored=0.6,
-        stg_timeout=12,
-        success_radius=0.25,
-        goal_mask="frontier",
-        frontier_min_unknown=8,
-        marker_radius=2.0,
-    )
-    return AgentSettings(**{**base, **kw})
+def _settings(pose_gate=0.0, maps=None, **kw):
+    agent = dict(local_steps=5, planner_downsample=2, register_pose="odometry")
+    maps = MapConfig(**{"map_size": 64, "ego_size": 32, "register_mode": "max", **(maps or {})})
+    return AgentSettings(AgentConfig(maps=maps, nets=NetworksConfig.tiny(), **{**agent, **kw}), pose_gate=pose_gate)
 
 
 def test_settings_round_trip_and_clear_errors():
     from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 
     s = _settings()
-    assert AgentSettings.from_dict(s.to_dict()) == s
+    assert AgentSettings.from_dict(json.loads(json.dumps(s.to_dict()))) == s  # through JSON, as in manifest.json
     d = s.to_dict()
-    del d["map_size"]
-    with pytest.raises(ValueError, match="missing agent settings.*map_size"):
+    del d["agent"]["stg_timeout"], d["agent"]["nets"]["aux"]
+    assert AgentSettings.from_dict(d).agent.stg_timeout == AgentConfig.stg_timeout  # defaults fill optional keys
+    del d["agent"]["maps"]
+    with pytest.raises(ValueError, match=r"missing keys \['maps'\].*re-export"):
         AgentSettings.from_dict(d)
+    with pytest.raises(ValueError, match=r"unknown keys \['map_size'\]"):  # a manifest of the old flat layout
+        AgentSettings.from_dict({"map_size": 64, "agent": s.to_dict()["agent"]})
     with pytest.raises(ValueError, match="register_mode"):
-        _settings(register_mode="mean")
+        _settings(maps={"register_mode": "mean"})
     for mode in REGISTER_POSE_MODES:
-        assert _settings(register_pose=mode).register_pose == mode
+        assert _settings(register_pose=mode).agent.register_pose == mode
     with pytest.raises(ValueError, match="register_pose"):
         _settings(register_pose="gate")
     with pytest.raises(ValueError, match="pose_gate"):
         _settings(register_pose="gated", pose_gate=0.5)
     with pytest.raises(ValueError, match="goal_mask"):
         _settings(goal_mask="frontiers")
+    with pytest.raises(ValueError, match="must divide map_size"):
+        _settings(maps={"map_size": 48})
     assert [_settings(register_pose="gated", pose_gate=g).correction_weight for g in (0.0, 1.0)] == [0.0, 1.0]
     assert _settings(register_pose="estimated").correction_weight == 1.0
     assert _settings(register_pose="odometry", pose_gate=1.0).correction_weight == 0.0
     assert s.nominal_deltas[1] == (0.0, 0.0, pytest.approx(math.radians(10)))
+    assert s.replace(stg_timeout=3).agent == dataclasses.replace(s.agent, stg_timeout=3)
 
 
 def test_settings_come_from_the_training_config():
+    """The runtime's settings hold the trainer's own AgentConfig (one definition), derived sizes included."""
     from train_tiny import tiny_config
 
+    from tvenet_jax.core.config import agent_config
     from tvenet_jax.training.config import PlannerConfig, RewardConfig
-    from tvenet_jax.training.loop import agent_config
 
     cfg = tiny_config(
         register_pose="gated",
@@ -339,15 +309,13 @@ def test_settings_come_from_the_training_config():
     )
     cfg = dataclasses.replace(cfg, maps=dataclasses.replace(cfg.maps, register_beta=0.8, register_explored=0.55))
     a = agent_config(cfg)
+    assert (a.image_size, a.lp_image_size) == (cfg.env.image_size, cfg.env.image_size)
+    assert a.goal_grid == cfg.nets.global_policy.grid and a.global_map_size == cfg.nets.global_policy.map_size
     for gate in (None, 0.0, 1.0):
         s = AgentSettings.from_train_config(cfg, pose_gate=gate)
-        assert s.pose_gate == (gate or 0.0) and s.register_pose == "gated"
-        got = {k: getattr(s, k) for k in ("stg_timeout", "success_radius", "goal_mask", "frontier_min_unknown",
-                                           "marker_radius", "local_steps", "step_m", "robot_radius", "allow_stop")}
-        assert got == {k: getattr(a, k) for k in got}
-        assert (s.register_mode, s.register_beta, s.register_explored) == ("avg", 0.8, 0.55)
-        assert s.planner_downsample == a.planner_downsample and s.goal_grid == a.nets.global_policy.grid
-        assert AgentSettings.from_dict(s.to_dict()) == s
+        assert s.pose_gate == (gate or 0.0) and s.agent == a
+        assert (a.maps.register_mode, a.maps.register_beta, a.maps.register_explored) == ("avg", 0.8, 0.55)
+        assert AgentSettings.from_dict(json.loads(json.dumps(s.to_dict()))) == s
 
 
 class FakeCamera:
@@ -425,7 +393,6 @@ def test_runtime_pose_follows_the_shared_rule(agent, monkeypatch):
     import jax.numpy as jnp
 
     from tvenet_jax.core.pose_rule import CORRECTION_LIMIT, bounded_correction, correction_weight
-    from tvenet_jax.maps import frames
 
     raw = np.array([[0.5, -0.02, -0.4]], np.float32)  # far beyond odometry noise in x and yaw
     monkeypatch.setattr(agent, "pose_net", lambda ego, warped: [raw])
@@ -434,7 +401,8 @@ def test_runtime_pose_follows_the_shared_rule(agent, monkeypatch):
     delta = np.array([0.25, 0.0, 0.05])
     compose = jax.jit(frames.compose)
     for mode, gate in (("gated", 0.0), ("gated", 1.0), ("estimated", 0.0), ("odometry", 1.0)):
-        monkeypatch.setattr(agent, "settings", dataclasses.replace(settings, register_pose=mode, pose_gate=gate))
+        variant = dataclasses.replace(settings.replace(register_pose=mode), pose_gate=gate)
+        monkeypatch.setattr(agent, "settings", variant)
         agent.reset()
         first = agent.step(rgb, delta)
         assert not first.correction.any() and not agent.pose.any()  # the first frame is the origin
@@ -455,30 +423,30 @@ def test_runtime_steps_like_the_jax_agent(tiny_export, agent, monkeypatch):
     import jax.numpy as jnp
 
     from tvenet_jax.agents import base, tvenet
+    from tvenet_jax.core.config import agent_config
     from tvenet_jax.planning.distance_field import PlanStep
-    from tvenet_jax.training.loop import agent_config
 
     cfg, _ = tiny_export
     timeout = 4
-    acfg = dataclasses.replace(agent_config(cfg), stg_timeout=timeout, local_steps=15)
-    s = dataclasses.replace(agent.settings, stg_timeout=timeout, local_steps=15)
-    monkeypatch.setattr(agent, "settings", s)
-    assert (s.success_radius, s.robot_radius, s.step_m) == (acfg.success_radius, acfg.robot_radius, acfg.step_m)
+    acfg = dataclasses.replace(agent_config(cfg), stg_timeout=timeout, local_steps=15, register_pose="odometry")
+    monkeypatch.setattr(agent, "settings", agent.settings.replace(stg_timeout=timeout, local_steps=15))
+    s = agent.config
+    assert s == acfg  # the runtime runs the trainer's own agent config
 
     def host_plan_step(gm, pose, goal, mapg, robot_radius, step_m, downsample, num_iters=None):
-        r = planner.plan_short_term_goal(np.asarray(gm), np.asarray(pose, np.float64), tuple(np.asarray(goal)),
-                                         mapg.res, robot_radius, step_m, downsample)
+        r = plan_on_map(np.asarray(gm), np.asarray(pose, np.float64), tuple(np.asarray(goal)), mapg, robot_radius,
+                        step_m, downsample)
         f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         return PlanStep(stg_xy=f32(r.stg_xy), stg_cell=jnp.asarray(r.stg_cell), goal_cell=jnp.asarray(r.goal_cell),
                         goal_dist_m=f32(r.length_m), stg_dist_m=f32(r.stg_dist_m), found=jnp.bool_(r.found),
                         converged=jnp.bool_(True), field=jnp.zeros((1, 1)))
 
     monkeypatch.setattr(tvenet, "plan_step", host_plan_step)
-    m = s.map_size
+    m = s.maps.map_size
     zeros = jnp.zeros((m, m), jnp.float32)
     ast = tvenet.TVENetState(
         maps=base.MapState(global_map=jnp.zeros((m, m, 2)), visited=zeros, pose=jnp.zeros(3), seen_gt=zeros > 0),
-        prev_ego=jnp.zeros((s.ego_size, s.ego_size, 2)), goal_cell=jnp.full((2,), m // 2, jnp.int32),
+        prev_ego=jnp.zeros((s.maps.ego_size, s.maps.ego_size, 2)), goal_cell=jnp.full((2,), m // 2, jnp.int32),
         goal_index=jnp.int32(0), new_goal=jnp.bool_(True), stg_xy=jnp.zeros(2), stg_valid=jnp.bool_(False),
         stg_len=jnp.float32(0.0), stg_travelled=jnp.float32(0.0), stg_age=jnp.int32(0),
         h=jnp.zeros(s.lp_hidden), t=jnp.int32(0),
@@ -578,7 +546,7 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
     assert result.reason == "done" and result.steps == 6 and bot.motors.stops >= 1
     assert explored[0] == 0 and explored[-1] > explored[1] > 0  # the map grows as the robot moves
     for out, before, after in zip(result.outputs, poses[:-1], poses[1:], strict=True):
-        moved = mapping.relative(before, after)
+        moved = frames.relative(before, after)
         if out.action == 0:  # FORWARD: 0.25 m ahead unless it hit something
             assert moved[0] == pytest.approx(0.25, abs=0.02) or bot.collisions > 0
         else:  # turns rotate 10 degrees in place

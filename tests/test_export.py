@@ -19,7 +19,7 @@ from tvenet_jax.export import (  # noqa: E402
     load_torch,
 )
 from tvenet_jax.export.onnx_export import to_export_layout  # noqa: E402
-from tvenet_jax.networks import NetworksConfig  # noqa: E402
+from tvenet_jax.networks import NetworksConfig, make_networks  # noqa: E402
 
 TINY = NetworksConfig.tiny()
 NAMES = ["tfpm", "resnet18", "pose", "global_policy", "local_policy"]
@@ -46,7 +46,7 @@ def _randomised(variables: dict, seed: int) -> dict:
 @pytest.fixture(scope="module")
 def tiny():
     torch.set_num_threads(2)
-    nets = TINY.networks()
+    nets = make_networks(TINY)
     out = {}
     for i, name in enumerate(NAMES):
         net = nets[name]
@@ -89,6 +89,35 @@ def test_export_all_writes_bundle(tiny, tmp_path):
     module.load_state_dict(sd, strict=True)
     for n in names:
         assert (tmp_path / f"{n}.onnx").stat().st_size > 1000
+
+
+def test_state_dicts_in_the_runtime_mirrors_match_flax(tiny, tmp_path):
+    """Export -> runtime from the `.pt` files: each state dict, loaded into the runtime's torch mirror built from the
+    manifest's JSON config (plain `core.config` dataclasses, no Flax), gives the Flax outputs."""
+    from tvenet_jax.core import config as core_config
+    from tvenet_jax.deploy.engines import TorchEngine
+    from tvenet_jax.deploy.torch_modules import load_state_dict_file
+
+    classes = {"tfpm": core_config.TFPMConfig, "resnet18": core_config.ResNetMapperConfig,
+               "pose": core_config.PoseConfig, "global_policy": core_config.GlobalPolicyConfig,
+               "local_policy": core_config.LocalPolicyConfig}
+    export_all({n: tiny[n][1] for n in NAMES}, TINY, tmp_path)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    for i, name in enumerate(NAMES):
+        net, variables = tiny[name]
+        entry = manifest["networks"][name]
+        cfg = core_config.from_dict(classes[name], entry["config"])
+        assert cfg == core_config.config_for(name, TINY)
+        module = load_state_dict_file(name, cfg, tmp_path / entry["files"]["state_dict"])
+        inputs = net.example_inputs(jax.random.key(10 + i), 2)
+        report = check_parity(net, variables, inputs, module)
+        assert report["ok"] and report["max_abs_err"] <= 1e-4, (name, report)
+        engine = TorchEngine(module)  # what `Agent(engine="torch")` calls
+        ex = to_export_layout(net.inputs, inputs)
+        with torch.no_grad():
+            ref = module(*map(torch.from_numpy, ex))
+        for got, r in zip(engine(*ex), ref if isinstance(ref, tuple) else (ref,), strict=True):
+            np.testing.assert_array_equal(got, r.numpy())
 
 
 def test_export_all_raises_on_parity_failure(tiny, tmp_path):

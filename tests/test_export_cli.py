@@ -1,5 +1,6 @@
 """`python -m tvenet_jax.export`: a checkpoint becomes .pt / .onnx / .ts files with Flax parity, and the
-runtime loads them; bad folders and architecture mismatches are clear errors."""
+runtime runs each of them (the `.pt` state dicts in its torch mirrors, also with jax, flax and mujoco unavailable);
+bad folders and architecture mismatches are clear errors."""
 
 import json
 import shutil
@@ -74,23 +75,23 @@ def test_export_writes_files_settings_and_parity(checkpoint, exported):
     gate = float(np.asarray(checkpoint[1]["pose_gate"]))
     assert AgentSettings.from_dict(manifest["agent"]) == AgentSettings.from_train_config(cfg, pose_gate=gate)
     # 'gated' travels with the checkpoint's trained gate, so the runtime weighs the correction as the JAX agent
-    assert (manifest["agent"]["register_pose"], manifest["agent"]["pose_gate"]) == (cfg.register_pose, gate)
+    assert (manifest["agent"]["agent"]["register_pose"], manifest["agent"]["pose_gate"]) == (cfg.register_pose, gate)
     assert manifest["checkpoint"]["step"] == 7
     assert manifest["sim"]["image_size"] == cfg.env.image_size
     assert manifest["parity_frames"]["count"] == 2
 
 
 def test_runtime_agent_runs_the_export_like_the_mirrors(checkpoint, exported):
-    """The runtime Agent's step (input preparation, TorchScript calls, argument order) gives the outputs of
+    """The runtime RobotAgent's step (input preparation, TorchScript calls, argument order) gives the outputs of
     the checkpoint's torch mirrors, which `export_all` checked against Flax (on these frames and others)."""
     import torch
 
-    from tvenet_jax.deploy.runtime import Agent
+    from tvenet_jax.deploy.runtime import RobotAgent
     from tvenet_jax.export.convert import load_torch
 
     cfg, variables, _ = checkpoint
     _, _, out = exported
-    agent = Agent(out, num_threads=1)
+    agent = RobotAgent(out, num_threads=1)
     frames = np.load(out / "parity_frames.npz")["rgb"]
     assert frames.shape == (2, cfg.env.image_size, cfg.env.image_size, 3) and frames.dtype == np.uint8
     assert frames.std() > 5  # a rendered scene, not a blank image
@@ -112,12 +113,66 @@ def test_runtime_agent_runs_the_export_like_the_mirrors(checkpoint, exported):
     np.testing.assert_allclose(step.probs[:3], probs, atol=1e-5)
     assert step.probs[3] == 0.0 and step.action != 3
     assert (agent.global_map[..., 1] > 0).any()  # the ego map was registered
-    onnx_step = Agent(out, engine="onnx", num_threads=1).step(
-        rgb
-    )  # the same agent on the ONNX files (onnxruntime)
-    np.testing.assert_allclose(onnx_step.ego, step.ego, atol=1e-4)
-    np.testing.assert_allclose(onnx_step.probs, step.probs, atol=1e-4)
-    assert onnx_step.goal_cell == step.goal_cell and onnx_step.plan.stg_cell == step.plan.stg_cell
+    # the same agent on the ONNX files (onnxruntime) and on the `.pt` state dicts in the runtime's torch mirrors
+    for engine, tol in (("onnx", 1e-4), ("torch", 1e-5)):
+        other = RobotAgent(out, engine=engine, num_threads=1).step(rgb)
+        np.testing.assert_allclose(other.ego, step.ego, atol=tol, err_msg=engine)
+        np.testing.assert_allclose(other.probs, step.probs, atol=tol, err_msg=engine)
+        assert other.goal_cell == step.goal_cell and other.plan.stg_cell == step.plan.stg_cell, engine
+
+
+def test_state_dicts_run_without_jax_flax_mujoco(checkpoint, exported, tmp_path):
+    """A fresh interpreter that cannot import jax, flax or mujoco loads the `.pt` state dicts into the runtime's
+    torch mirrors (built from the manifest's agent config) and steps the agent through the parity frames; its
+    outputs equal the Flax-converted mirrors' (checked against Flax by the export) and the TorchScript agent's."""
+    import subprocess
+    import sys
+
+    import torch
+    from test_layers import BLOCKER
+
+    from tvenet_jax.deploy.runtime import RobotAgent
+    from tvenet_jax.export.convert import load_torch
+
+    cfg, variables, _ = checkpoint
+    _, _, out = exported
+    result = tmp_path / "steps.npz"
+    code = BLOCKER + f"""
+import sys
+import numpy as np
+from tvenet_jax.deploy.runtime import RobotAgent
+agent = RobotAgent({str(out)!r}, engine="torch", num_threads=1)
+frames = np.load({str(out / "parity_frames.npz")!r})["rgb"]
+steps = [agent.step(f) for f in frames]
+np.savez({str(result)!r}, ego=np.stack([s.ego for s in steps]), probs=np.stack([s.probs for s in steps]),
+         pose=np.stack([s.pose for s in steps]), stg=np.stack([s.plan.stg_xy for s in steps]))
+bad = sorted(m for m in sys.modules if m.split(".")[0] in ("jax", "flax", "mujoco"))
+assert not bad, bad
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    got = np.load(result)
+    frames = np.load(out / "parity_frames.npz")["rgb"]
+    x = torch.from_numpy(frames.astype(np.float32).transpose(0, 3, 1, 2) / 255.0)
+    with torch.no_grad():
+        ego = load_torch("tfpm", variables["mapper"], cfg.nets)(x)[0].numpy().transpose(0, 2, 3, 1)
+    np.testing.assert_allclose(got["ego"], ego, atol=1e-5)
+    ref_agent = RobotAgent(out, num_threads=1)  # TorchScript
+    ref = [ref_agent.step(f) for f in frames]
+    np.testing.assert_allclose(got["probs"], np.stack([r.probs for r in ref]), atol=1e-5)
+    np.testing.assert_allclose(got["pose"], np.stack([r.pose for r in ref]), atol=1e-6)
+    np.testing.assert_allclose(got["stg"], np.stack([r.plan.stg_xy for r in ref]), atol=1e-9)
+
+
+def test_state_dict_of_another_architecture_is_a_clear_error(exported, tmp_path):
+    from tvenet_jax.deploy.runtime import RobotAgent
+
+    _, _, out = exported
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    shutil.copy(bad / "tfpm.pt", bad / "pose.pt")  # the mapper's weights where the pose estimator's belong
+    with pytest.raises(ValueError, match=r"pose\.pt: cannot load the state dict of 'pose'.*re-export"):
+        RobotAgent(bad, engine="torch", num_threads=1)
 
 
 def test_runtime_settings_carry_the_pose_gate():

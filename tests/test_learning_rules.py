@@ -131,11 +131,12 @@ def test_moving_average_forgets_a_false_obstacle():
     ego_fp = jnp.zeros((V, V, 2)).at[V // 2, :, :].set(1.0)  # a false wall seen once
     ego_free = jnp.zeros((V, V, 2)).at[..., 1].set(1.0)
     pose = jnp.zeros(3)
-    avg = cfg.register(jnp.zeros((M, M, 2)), ego_fp, pose)
-    mx = dataclasses.replace(cfg, register_mode="max").register(jnp.zeros((M, M, 2)), ego_fp, pose)
+    cfg_max = dataclasses.replace(cfg, register_mode="max")
+    avg = base.register(cfg, jnp.zeros((M, M, 2)), ego_fp, pose)
+    mx = base.register(cfg_max, jnp.zeros((M, M, 2)), ego_fp, pose)
     for _ in range(8):
-        avg = cfg.register(avg, ego_free, pose)
-        mx = dataclasses.replace(cfg, register_mode="max").register(mx, ego_free, pose)
+        avg = base.register(cfg, avg, ego_free, pose)
+        mx = base.register(cfg_max, mx, ego_free, pose)
     assert float(jnp.max(avg[..., 0])) < 0.5 < float(jnp.max(mx[..., 0]))
 
 

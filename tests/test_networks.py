@@ -18,6 +18,7 @@ from tvenet_jax.networks import (
     ResTConfig,
     make_aux_model,
     make_mapper,
+    make_networks,
     param_count,
     rest_lite,
     rest_reference_param_count,
@@ -65,7 +66,7 @@ def _expected_shapes(cfg: NetworksConfig, b: int) -> dict:
 def test_paper_output_shapes():
     cfg, b = NetworksConfig(), 2
     want = _expected_shapes(cfg, b)
-    for name, net in cfg.networks().items():
+    for name, net in make_networks(cfg).items():
         x = net.example_inputs(KEY, b)
         variables = jax.eval_shape(lambda net=net, x=x: net.module.init(KEY, *x))
         out = jax.eval_shape(lambda v, net=net, x=x: net.apply(v, *x), variables)
@@ -118,7 +119,7 @@ def test_transfer_encoder_rejects_other_architecture():
 # ------------------------------------------------------------------------------------- jit and values
 @pytest.fixture(scope="module")
 def tiny_vars():
-    nets = TINY.networks()
+    nets = make_networks(TINY)
     return {name: (net, net.init(jax.random.key(i), *net.example_inputs(KEY, 2)))
             for i, (name, net) in enumerate(nets.items())}
 
@@ -315,7 +316,7 @@ def test_init_variables_distributions():
     v2 = lp.init(jax.random.key(4))["params"]
     assert not np.array_equal(v2["actor"]["kernel"], v["actor"]["kernel"])
     # traced keys (jit / vmap over seeds) take the JAX path with the same tree
-    net_p = TINY.networks()["pose"]
+    net_p = make_networks(TINY)["pose"]
     x = net_p.example_inputs(KEY, 1)
     vj = jax.jit(net_p.init)(jax.random.key(1), *x)
     vn = net_p.init(jax.random.key(1), *x)

@@ -7,10 +7,10 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from tvenet_jax.core.astar import path_lengths, plan, plan_on_map, short_term_goal
+from tvenet_jax.core.grid import disk_offsets, inflate_np
 from tvenet_jax.maps.frames import MapGeometry, cell_to_world
 from tvenet_jax.planning import distance_field as df
-from tvenet_jax.planning.astar import path_lengths, plan, plan_on_map, short_term_goal
-from tvenet_jax.planning.grid import disk_offsets, inflate_np
 
 SQ2 = math.sqrt(2.0)
 

@@ -1,5 +1,7 @@
 """PPO maths against plain references."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -84,3 +86,76 @@ def test_ppo_update_improves_a_bandit():
     new, _, stats = ppo.ppo_update(params, opt.init(params), batch, jax.random.PRNGKey(0), evaluate, opt, cfg)
     probs = jax.nn.softmax(new["w"])
     assert probs[2] > 0.4 and float(stats.approx_kl) >= 0.0
+
+
+def test_value_norm_is_the_weighted_mixture_of_batch_moments():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(-30.0, 2.0, 500), rng.normal(-20.0, 5.0, 300)
+    d = 0.9
+    vn = ppo.value_norm_update(ppo.value_norm_init(), jnp.asarray(a), d)
+    np.testing.assert_allclose([vn.mean, vn.var], [a.mean(), a.var()], rtol=1e-5)
+    vn = ppo.value_norm_update(vn, jnp.asarray(b), d)
+    # Reference: moments of the two samples weighted d and 1 - d.
+    x = np.concatenate([a, b])
+    w = np.concatenate([np.full(a.size, d / a.size), np.full(b.size, (1 - d) / b.size)])
+    mean = (w * x).sum()
+    np.testing.assert_allclose([vn.mean, vn.var], [mean, (w * (x - mean) ** 2).sum()], rtol=1e-5)
+
+
+def test_value_targets_match_plain_gae_in_reward_units():
+    rng = np.random.default_rng(1)
+    r = rng.normal(-0.3, 0.2, (25, 4)).astype(np.float32)
+    v_head = rng.normal(0.0, 1.0, (25, 4)).astype(np.float32)
+    last = rng.normal(0.0, 1.0, 4).astype(np.float32)
+    dones = np.zeros((25, 4), np.float32)
+    vn = ppo.ValueNorm(mean=jnp.float32(-28.0), var=jnp.float32(9.0), count=jnp.int32(3))
+    cfg = ppo.PPOConfig()
+    adv, ret_head, vn2 = ppo.value_targets(cfg, vn, r, v_head, dones, last)
+    v_raw, last_raw = v_head * 3.0 - 28.0, last * 3.0 - 28.0
+    adv_ref, ret_ref = ppo.gae(r, v_raw, dones, last_raw, cfg.gamma, cfg.lam)
+    np.testing.assert_allclose(adv, adv_ref, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(ppo.denormalize(vn2, ret_head), ret_ref, rtol=1e-4, atol=1e-3)
+    off = dataclasses.replace(cfg, normalize_value=False)
+    adv_off, ret_off, _ = ppo.value_targets(off, vn, r, v_raw, dones, last_raw)
+    np.testing.assert_allclose(ret_off, ret_ref, rtol=1e-5)
+
+
+def test_normalised_value_lets_a_shared_trunk_learn_under_slack_dominated_returns():
+    """Returns near -30 (the paper's slack over ~100 steps) with a 25-point difference between actions: with the
+    value head on normalised targets the shared trunk's clipped gradient goes to the policy and it picks the right
+    action; the value loss stays O(1)."""
+    cfg = ppo.PPOConfig(epochs=4, minibatches=2, lr=1e-3, entropy_coef=0.0)
+    n, d = 256, 8
+    x = jax.random.normal(jax.random.PRNGKey(0), (n, d))
+    good = (x[:, 0] > 0).astype(jnp.int32)
+    params = {
+        "w": jax.random.normal(jax.random.PRNGKey(1), (d, 32)) * 0.3,
+        "pi": jnp.zeros((32, 3)),
+        "v": jnp.zeros((32,)),
+    }
+
+    def evaluate(p, inp):
+        h = jnp.tanh(inp @ p["w"])
+        return h @ p["pi"], h @ p["v"]
+
+    opt = ppo.make_optimizer(cfg)
+
+    @jax.jit
+    def iteration(carry, key):
+        params, st, vn = carry
+        ka, kr, ku = jax.random.split(key, 3)
+        logits, v = evaluate(params, x)
+        a = jax.random.categorical(ka, logits)
+        logp = jax.nn.log_softmax(logits)[jnp.arange(n), a]
+        ret = (-0.3 + 0.25 * (a == good) + 0.1 * jax.random.normal(kr, (n,))) / (1 - cfg.gamma)
+        adv, target, vn = ppo.value_targets(cfg, vn, ret[None], v[None], jnp.ones((1, n)), jnp.zeros(n))
+        batch = ppo.PPOBatch(inputs=x, actions=a, old_logp=logp, advantages=adv[0], returns=target[0], mask=jnp.ones(n))
+        params, st, stats = ppo.ppo_update(params, st, batch, ku, evaluate, opt, cfg)
+        return (params, st, vn), stats.value_loss
+
+    carry = (params, opt.init(params), ppo.value_norm_init())
+    carry, value_loss = jax.lax.scan(iteration, carry, jax.random.split(jax.random.PRNGKey(2), 60))
+    logits, _ = evaluate(carry[0], x)
+    p_good = float(jnp.mean(jax.nn.softmax(logits)[jnp.arange(n), good]))
+    assert p_good > 0.85, p_good  # unnormalised (normalize_value=False): ~0.80, value loss ~300
+    assert float(value_loss[-1]) < 2.0

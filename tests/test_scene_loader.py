@@ -38,9 +38,14 @@ def test_missing_file():
 
 
 def test_unsupported_geom_type(tmp_path):
-    p = _write(tmp_path, ROOM.format(extra='<geom name="lamp_0" type="capsule" size="0.1 0.3" material="m"/>'))
-    with pytest.raises(SceneError, match="lamp_0.*capsule.*box, cylinder, sphere"):
+    hf = '<asset><hfield name="hf" nrow="2" ncol="2" size="1 1 0.1 0.1"/></asset><worldbody>'
+    hfield = ROOM.replace("<worldbody>", hf)
+    p = _write(tmp_path, hfield.format(extra='<geom name="terrain" type="hfield" hfield="hf" material="m"/>'))
+    with pytest.raises(SceneError, match="'terrain'.*'hfield'.*plane at z = 0.*scenes support"):
         load_scene(p)
+    tilted = '<geom name="pipe" type="cylinder" size="0.05 0.5" pos="0 0 0.3" euler="0 60 0" material="m"/>'
+    with pytest.raises(SceneError, match="'pipe' \\(cylinder\\) is tilted 60.0 deg.*only turn about the vertical"):
+        load_scene(_write(tmp_path, ROOM.format(extra=tilted)))
 
 
 def test_robot_or_bodies_in_scene(tmp_path):
@@ -52,7 +57,9 @@ def test_robot_or_bodies_in_scene(tmp_path):
 
 
 def test_no_floor(tmp_path):
-    text = ROOM.format(extra="").replace('name="floor_0"', 'name="slab_0"')
+    # names are optional, so a slab named anything is a floor when its top is at z = 0; raised, it is not
+    raised = 'name="slab" type="box" pos="0 0 0.3"'
+    text = ROOM.format(extra="").replace('name="floor_0" type="box" pos="0 0 -0.05"', raised)
     with pytest.raises(SceneError, match="floor"):
         load_scene(_write(tmp_path, text))
 

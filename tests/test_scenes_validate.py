@@ -16,7 +16,8 @@ from scenes.validate import SceneError, free_space_map, largest_free_component, 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "scenes" / "examples"
 
-HEAD = """<mujoco model="t"><asset><material name="m" rgba="0.5 0.5 0.5 1"/></asset><worldbody>"""
+HEAD = """<mujoco model="t"><asset><material name="m" rgba="0.5 0.5 0.5 1"/>
+<hfield name="hf" nrow="2" ncol="2" size="1 1 0.1 0.1"/></asset><worldbody>"""
 FLOOR = '<geom name="floor_0" type="box" pos="0 0 -0.025" size="2 2 0.025" material="m"/>'
 TAIL = "</worldbody></mujoco>"
 
@@ -93,38 +94,43 @@ def test_plane_floor_bounded_by_walls(tmp_path):
 
 BAD = {
     "malformed": ("<geom name='floor_0' type=box>", ["scene.xml", "MuJoCo could not load"]),
-    "capsule": (
-        FLOOR + '<geom name="lamp_0_pole" type="capsule" size="0.05 0.5" material="m"/>',
-        ["scene.xml", "'lamp_0_pole'", "capsule", "box, cylinder or sphere"],
+    "tilted_capsule": (
+        FLOOR + '<geom name="lamp_0_pole" type="capsule" pos="0 0 0.5" size="0.05 0.5" euler="90 0 0" material="m"/>',
+        ["scene.xml", "'lamp_0_pole'", "capsule", "tilted 90.0 deg", "Supported: box", "upright cylinder or capsule"],
     ),
-    "ellipsoid": (
-        FLOOR + '<geom name="chair_1" type="ellipsoid" size="0.1 0.2 0.3" material="m"/>',
-        ["'chair_1'", "ellipsoid", "box, cylinder or sphere"],
+    "hfield": (
+        FLOOR + '<geom name="terrain" type="hfield" hfield="hf" material="m"/>',
+        ["'terrain'", "'hfield'", "plane at z = 0 or floor boxes"],
     ),
-    "body": (
+    "body_with_joint": (
         FLOOR + '<body name="jetbot" pos="0 0 0.1"><freejoint/>'
         '<geom type="box" size="0.1 0.1 0.05" material="m"/></body>',
-        ["'jetbot'", "joint", "inserted by the loader"],
+        ["'jetbot'", "joint", "bodies may group furniture", "inserts the Jetbot"],
     ),
     "no_floor": (
         '<geom name="wall_0" type="box" pos="0 0 1" size="1 0.05 1" material="m"/>',
-        ["no floor geoms", "floor_<k>"],
+        ["no floor geoms", "plane at z = 0", "top at z = 0", "any names"],
     ),
     "no_free_floor": (
         FLOOR + '<geom name="table_0_top" type="box" pos="0 0 0.7" size="2 2 0.02" material="m"/>',
         ["no connected free floor", "0.2", "1.5", "move or shrink"],
     ),
-    "no_material": (
-        FLOOR + '<geom name="bed_0_frame" type="box" pos="0 0 0.2" size="0.5 1 0.2"/>',
-        ["'bed_0_frame'", "no material", 'material="..."'],
-    ),
     "floor_not_at_zero": (
         '<geom name="floor_0" type="box" pos="0 0 0.3" size="2 2 0.025" material="m"/>',
         ["'floor_0'", "z = 0"],
     ),
-    "plane_not_floor": (
-        '<geom name="ground" type="plane" size="5 5 1" material="m"/>',
-        ["'ground'", "plane", "name it 'floor'"],
+    "plane_not_enclosed": (
+        '<geom name="ground" type="plane" size="5 5 1" material="m"/>'
+        '<geom name="b0" type="box" pos="0 -2 1.25" size="2.05 0.05 1.25" material="m"/>',
+        ["no enclosed free floor", "not enclosed", "close the walls"],
+    ),
+    "vertical_plane": (
+        FLOOR + '<geom name="ground" type="plane" size="5 5 1" euler="90 0 0" material="m"/>',
+        ["'ground'", "not a horizontal floor at z = 0", "use boxes for walls"],
+    ),
+    "two_planes": (
+        '<geom name="p1" type="plane" size="0 0 1" material="m"/><geom name="p2" type="plane" size="0 0 1"/>',
+        ["2 planes", "'p1'", "'p2'", "at most one"],
     ),
 }
 
@@ -170,7 +176,7 @@ def test_validate_cli(tmp_path):
         "by type",
     ):
         assert field in ok.stdout
-    bad = _write(tmp_path, FLOOR + '<geom name="x_0" type="capsule" size="0.1 0.2" material="m"/>', "bad.xml")
+    bad = _write(tmp_path, FLOOR + '<geom name="x_0" type="capsule" size="0.1 0.2" euler="0 90 0"/>', "bad.xml")
     res = subprocess.run(
         [sys.executable, "-m", "scenes.validate", str(bad)],
         cwd=REPO,

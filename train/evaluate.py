@@ -43,11 +43,11 @@ from tvenet_jax.sim import geoms as G  # noqa: E402
 from tvenet_jax.sim.batch import make_params, stack_params  # noqa: E402
 from tvenet_jax.sim.env import EnvConfig, JetbotEnv  # noqa: E402
 from tvenet_jax.sim.physics import PhysicsConfig  # noqa: E402
-from tvenet_jax.sim.scene_loader import LoadedScene, SceneError, load_scene  # noqa: E402
+from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, LoadedScene, SceneError, load_scene  # noqa: E402
 
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
 DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": MapConfig().register_mode}
-MAP_MARGIN_M = 0.5  # free space kept around the apartment inside the map (odometry drift)
+DEFAULT_MAX_GEOMS = 96
 
 
 # ------------------------------------------------------------------------------------------- arguments
@@ -64,12 +64,14 @@ def _parse(argv):
     p.add_argument("--every", type=int, default=25, help="metrics curve period (divides --steps)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--scene", type=Path, help="evaluate on this MJCF scene instead of generated ones")
-    p.add_argument("--scene-dir", type=Path, help="evaluate on every .xml in this folder")
-    p.add_argument("--scenes", type=int, help="number of generated scenes (default: one per episode)")
+    p.add_argument("--scene-dir", type=Path, help="evaluate on every .xml in this folder (also: --scenes DIR)")
+    p.add_argument("--scenes", help="a folder of .xml scenes to evaluate on, or the number of generated scenes "
+                                    "(default: one per episode)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (start poses, noise, random agent)")
     p.add_argument("--batch", type=int, help="episodes run together (default: min(episodes, 4))")
     p.add_argument("--image-size", type=int, help=f"camera image side (default {DEFAULTS['image_size']})")
-    p.add_argument("--map-size", type=int, help=f"global map side M, cells (default {DEFAULTS['map_size']})")
+    p.add_argument("--map-size", type=int, help=f"global map side M, cells (default {DEFAULTS['map_size']}; for "
+                                                 "--scene/--scenes DIR: sized to hold the largest apartment)")
     p.add_argument("--ego-size", type=int, help=f"ego map side V, cells (default {DEFAULTS['ego_size']})")
     p.add_argument("--register-mode", choices=("max", "avg"), help="map aggregation (default avg)")
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation/odometry noise (0 = none)")
@@ -77,9 +79,18 @@ def _parse(argv):
     p.add_argument("--max-rooms", type=int, default=2)
     p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")
     p.add_argument("--max-area", type=float, default=35.0)
-    p.add_argument("--max-geoms", type=int, default=96, help="geom capacity of generated/loaded scenes")
+    p.add_argument("--max-geoms", type=int, help="geom capacity of generated/loaded scenes (default: 96 for "
+                                                 "generated ones, the smallest that holds them for --scene/--scenes)")
     p.add_argument("--no-png", action="store_true", help="skip the per-episode figures")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.scenes is not None:  # --scenes N (generated) or --scenes DIR (a folder of user scenes)
+        try:
+            args.scenes = int(args.scenes)
+        except ValueError:
+            if args.scene_dir is not None:
+                p.error("give the scene folder once: --scenes DIR or --scene-dir DIR")
+            args.scene_dir, args.scenes = Path(args.scenes), None
+    return args
 
 
 def _fail(msg: str) -> int:
@@ -150,7 +161,9 @@ def scene_paths(args) -> list[Path]:
     if args.scene is not None:
         return [args.scene]
     if args.scene_dir is not None:
-        paths = sorted(Path(args.scene_dir).glob("*.xml"))
+        from tvenet_jax.training.scene_set import scene_files
+
+        paths = scene_files(args.scene_dir)  # not the <mujocoinclude> files next to them
         if not paths:
             raise SceneError(f"{args.scene_dir}: no .xml scenes in this folder (write some: scenes.generate)")
         return paths
@@ -160,7 +173,7 @@ def scene_paths(args) -> list[Path]:
     cfg = SceneSetConfig(min_rooms=args.min_rooms, max_rooms=args.max_rooms, min_area=args.min_area,
                          max_area=args.max_area)
     count = args.scenes or args.episodes
-    return ensure_scenes(cfg, args.split, count, args.out / "scenes", args.max_geoms)
+    return ensure_scenes(cfg, args.split, count, args.out / "scenes", args.max_geoms or DEFAULT_MAX_GEOMS)
 
 
 def _load(path: Path, capacity: int) -> LoadedScene:
@@ -182,7 +195,10 @@ def _type_counts(scene: LoadedScene, collidable: bool) -> dict[int, int]:
     if collidable:
         mask &= np.asarray(g.collide).astype(bool)
     types = np.asarray(g.type)[mask]
-    return {t: int(np.sum(types == t)) for t in (G.BOX, G.CYLINDER, G.SPHERE)}
+    counts = {t: int(np.sum(types == t)) for t in (G.BOX, G.CYLINDER, G.SPHERE, G.ELLIPSOID)}
+    if not collidable:  # ellipsoids share the sphere slots of the table
+        counts[G.SPHERE] += counts.pop(G.ELLIPSOID)
+    return counts
 
 
 def _capacity(scenes: list[LoadedScene], upper: int) -> int:
@@ -199,11 +215,18 @@ def env_config(scenes: list[LoadedScene], image_size: int, max_geoms: int) -> En
     """The smallest env that holds every scene (loaded with capacity `max_geoms`): geom capacity and physics
     slots rounded up, so similar scene sets share compiled programs."""
     counts = [_type_counts(s, collidable=True) for s in scenes]
-    slots = {t: max(c[t] for c in counts) for t in (G.BOX, G.CYLINDER, G.SPHERE)}
+    slots = {t: max(c[t] for c in counts) for t in (G.BOX, G.CYLINDER, G.SPHERE, G.ELLIPSOID)}
     physics = PhysicsConfig(box_slots=_round_up(slots[G.BOX], 8),
                             cylinder_slots=_round_up(slots[G.CYLINDER], 8),
-                            sphere_slots=_round_up(slots[G.SPHERE], 4))
+                            sphere_slots=_round_up(slots[G.SPHERE], 4),
+                            ellipsoid_slots=-(-slots[G.ELLIPSOID] // 4) * 4)
     return EnvConfig(image_size=image_size, max_geoms=_capacity(scenes, max_geoms), physics=physics)
+
+
+def derived_map_size(scenes: list[LoadedScene], res: float, at_least: int) -> int:
+    """Map side for user scenes: the smallest multiple of 16 cells that holds every apartment with MAP_MARGIN_M of
+    room (`LoadedScene.map_cells`), and not below `at_least`."""
+    return max([at_least] + [s.map_cells(res, MAP_MARGIN_M) for s in scenes])
 
 
 def check_map_fits(scenes: list[LoadedScene], map_cfg: MapConfig) -> None:
@@ -212,7 +235,7 @@ def check_map_fits(scenes: list[LoadedScene], map_cfg: MapConfig) -> None:
         x0, y0, x1, y1 = s.bounds
         need = max(x1 - x0, y1 - y0) + 2 * MAP_MARGIN_M
         if need > extent:
-            cells = math.ceil(need / map_cfg.res / 16) * 16
+            cells = s.map_cells(map_cfg.res, MAP_MARGIN_M)
             raise ValueError(
                 f"{s.path}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m but the map covers only "
                 f"{extent:.1f} m; pass --map-size {cells} or more"
@@ -408,9 +431,18 @@ def main(argv: list[str] | None = None) -> int:
         _check_args(args)
         settings = _settings(args)
         paths = scene_paths(args)
-        probe = [_load(p, args.max_geoms) for p in paths]
-        env_cfg = env_config(probe, settings["image_size"], args.max_geoms)
+        user_scenes = args.scene is not None or args.scene_dir is not None
+        if args.max_geoms is None and user_scenes:  # sized from the scenes
+            probe = [_load(p, None) for p in paths]
+            upper = max(s.geoms.capacity for s in probe)
+        else:
+            upper = args.max_geoms or DEFAULT_MAX_GEOMS
+            probe = [_load(p, upper) for p in paths]
+        env_cfg = env_config(probe, settings["image_size"], upper)
         scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot) for p in paths]
+        if user_scenes and args.map_size is None and "map_size" not in _checkpoint_defaults(
+                args.checkpoint if args.agent in NEEDS_CHECKPOINT else None):  # sized from the scenes
+            settings["map_size"] = derived_map_size(scenes, MapConfig().res, DEFAULTS["map_size"])
         map_cfg = MapConfig(map_size=settings["map_size"], ego_size=settings["ego_size"],
                             register_mode=settings["register_mode"])
         check_map_fits(scenes, map_cfg)

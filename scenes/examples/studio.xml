@@ -2,10 +2,11 @@
   studio.xml: a hand-written example scene (one 5 m x 4 m room, 20 m2) showing the scene conventions
   (docs/CONVENTIONS.md). Check it with:  python -m scenes.validate scenes/examples/studio.xml
 
-  * Only static geoms and lights sit in <worldbody>: no <body>, no joints. The loader inserts the robot.
-  * A geom's semantic class is the part of its name before the first '_' or ':'
+  * Static geoms and lights (static <body> elements are fine too; no joints). The loader inserts the robot.
+  * Names are optional (floors, walls, ceilings are found from the geometry, see flat_a.xml / flat_b.xml); a
+    name's part before the first '_' or ':' sets the semantic class when it is one of
     (floor, wall, ceiling, door, bed, table, chair, sofa, shelf, cabinet, plant, rug, lamp, clutter);
-    unknown or missing names count as clutter. Parts of one object share a prefix: bed_0_frame, bed_0_mattress.
+    otherwise the structural class or clutter. Parts of one object share a prefix: bed_0_frame, bed_0_mattress.
   * Floors: one thin box per room, class floor, with its TOP at z = 0 (pos z = -half height).
     The navigable area is the union of the floor boxes' footprints.
   * Geom types: box, cylinder, sphere (a plane only as the floor). Sizes are MuJoCo half-sizes:

@@ -41,7 +41,9 @@ def get_config() -> TrainConfig:
             replay_size=2000, batch_size=32, occupied_pos_weight=8.0, tmf=TMFConfig(start_updates=48, min_updates=8)
         ),
         aux=AuxTrainConfig(frames=512, steps=100, batch_size=16),
-        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=1),
+        # Value heads learn normalised returns (ppo.PPOConfig.normalize_value), so the policy gets its share of
+        # the clipped gradient; at 2,400 frames a slower local policy keeps exploring (docs/RESULTS.md).
+        ppo_local=PPOConfig(entropy_coef=1e-2, minibatches=2, epochs=1, lr=1e-4),
         ppo_global=PPOConfig(entropy_coef=1e-3, minibatches=2),
         eval=EvalConfig(episodes=8, steps=100, scenes=4),
     )

@@ -1,4 +1,5 @@
-"""What every exploration agent shares: the map frame, the map state, ground truth and metrics.
+"""What every exploration agent shares: the map state, registration, ground truth and metrics (the map layout,
+`MapConfig`, is `tvenet_jax.core.config`'s).
 
 The allocentric map of an env is centred on its apartment (`EnvParams.center`), so one static `MapGeometry`
 centred at the origin serves a whole batch of different scenes: poses enter the map frame by subtracting the
@@ -7,46 +8,25 @@ centre (`to_map_frame`). Functions here are for one env; vmap them for a batch.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Protocol
 
 import flax.struct
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.constants import MAP_RES_M, OBSTACLE_HIGH_M, OBSTACLE_LOW_M
-from tvenet_jax.maps.frames import EgoGeometry, MapGeometry, world_to_cell_index
+from tvenet_jax.constants import OBSTACLE_HIGH_M, OBSTACLE_LOW_M
+from tvenet_jax.core.config import MapConfig  # noqa: F401  (re-exported)
+from tvenet_jax.maps import registration
+from tvenet_jax.maps.frames import world_to_cell_index
 from tvenet_jax.maps.ground_truth import allocentric_gt, ego_map_from_depth, update_seen
 from tvenet_jax.maps.metrics import coverage, map_metrics
-from tvenet_jax.maps.registration import register
 from tvenet_jax.sim.env import EnvParams, EnvState
 
 
-@dataclasses.dataclass(frozen=True)
-class MapConfig:
-    """Static map layout: global M x M, ego V x V, cell size; registration: 'avg' (OccAnt's moving average with
-    weight `register_beta` on the old value where the new view's explored probability exceeds
-    `register_explored`) or 'max' (ANS: one false positive is permanent)."""
-
-    map_size: int = 480
-    ego_size: int = 64
-    res: float = MAP_RES_M
-    register_mode: str = "avg"
-    register_beta: float = 0.9
-    register_explored: float = 0.6
-
-    def register(self, global_map, ego_map, pose):
-        """`maps.registration.register` with this layout's settings."""
-        return register(global_map, ego_map, pose, self.mapg, self.ego, mode=self.register_mode,
-                        beta=self.register_beta, explored_threshold=self.register_explored)
-
-    @property
-    def mapg(self) -> MapGeometry:
-        return MapGeometry.centered(self.map_size, self.res, (0.0, 0.0))
-
-    @property
-    def ego(self) -> EgoGeometry:
-        return EgoGeometry(self.ego_size, self.res)
+def register(cfg: MapConfig, global_map, ego_map, pose):
+    """`maps.registration.register` with the layout and registration settings of `cfg`."""
+    return registration.register(global_map, ego_map, pose, cfg.mapg, cfg.ego, mode=cfg.register_mode,
+                                 beta=cfg.register_beta, explored_threshold=cfg.register_explored)
 
 
 @flax.struct.dataclass
@@ -88,7 +68,7 @@ def gt_ego_map(cfg: MapConfig, state: EnvState, cam_forward: float, far: float, 
     app = state.appearance
     return ego_map_from_depth(
         state.obs.depth, app.hfov, app.cam_height, cam_forward, cfg.ego, OBSTACLE_LOW_M, OBSTACLE_HIGH_M,
-        far=far - 1e-3, smooth=smooth,
+        far=far - 1e-3, smooth=smooth, rays=app.ray_table,  # a calibrated camera's rays (EnvConfig.camera)
     )
 
 

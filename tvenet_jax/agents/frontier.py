@@ -27,9 +27,9 @@ import jax.numpy as jnp
 
 from tvenet_jax.agents import base
 from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, TURN_LEFT, TURN_RIGHT, TURN_STEP_RAD
+from tvenet_jax.core.grid import clear_around, inflation_cells
 from tvenet_jax.maps.frames import body_to_world, world_to_cell_index, wrap_angle
 from tvenet_jax.planning.distance_field import geodesic_distance, inflate, plan_step
-from tvenet_jax.planning.grid import clear_around, inflation_cells
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 
 _SPIN_STEPS = 36  # a full turn in 10 degree steps
@@ -43,7 +43,7 @@ def observe_gt_depth(cfg: base.MapConfig, cam_forward: float, far: float, params
     agent's map), and the depth projection with the true pose into the ground-truth seen map (metrics)."""
     ego_gt = base.gt_ego_map(cfg, state, cam_forward, far)
     pose = base.to_map_frame(state.odom_pose, params)
-    gmap = cfg.register(maps.global_map, ego_gt if ego is None else ego, pose)
+    gmap = base.register(cfg, maps.global_map, ego_gt if ego is None else ego, pose)
     maps = base.mark_visited(cfg, maps.replace(global_map=gmap, pose=pose))
     return base.update_ground_truth(cfg, maps, params, state, ego_gt)
 
@@ -179,7 +179,7 @@ class FrontierAgent:
         ij = jnp.clip(ij, 0, mapg.size - 1)
         return bumps.at[ij[:, 0], ij[:, 1]].max(ok)
 
-    def act(self, params: EnvParams, state: EnvState, ast: FrontierState, key):
+    def act(self, params: EnvParams, state: EnvState, agent_state: FrontierState, key):
         c, mc = self.cfg, self.map_cfg
         k = c.downsample
         cell_m = mc.res * k
@@ -187,11 +187,11 @@ class FrontierAgent:
         ego = None
         if self.mapper is not None:
             ego = self.mapper.apply(self.variables, state.obs.rgb.astype(jnp.float32)[None] / 255.0).probs[0]
-        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, ast.maps, ego)
+        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, agent_state.maps, ego)
         pose = maps.pose
-        hit = state.collided & (ast.last_action == FORWARD)
-        bumps = self._mark_bumps(ast.bumps, pose, hit)
-        collisions = jnp.where(state.collided, ast.collisions + 1, 0)
+        hit = state.collided & (agent_state.last_action == FORWARD)
+        bumps = self._mark_bumps(agent_state.bumps, pose, hit)
+        collisions = jnp.where(state.collided, agent_state.collisions + 1, 0)
 
         pmap = planning_map(maps.global_map, bumps)
         start = jnp.clip(world_to_cell_index(pose[:2], mc.mapg), 0, mc.map_size - 1) // k  # as plan_step
@@ -201,20 +201,20 @@ class FrontierAgent:
         frontier = frontier_cells(maps.global_map, k, c.min_unknown, c.min_cluster)
 
         # Is the current goal still worth pursuing?
-        gi = jnp.clip(ast.goal, 0, p - 1)
+        gi = jnp.clip(agent_state.goal, 0, p - 1)
         near_goal = jax.lax.dynamic_slice(jnp.pad(frontier, 1), (gi[0], gi[1]), (3, 3))
         still_frontier = jnp.any(near_goal)
         origin = jnp.asarray(mc.mapg.origin, jnp.float32)
         goal_xy = (gi[::-1].astype(jnp.float32) + 0.5) * cell_m + origin
         arrived = jnp.linalg.norm(goal_xy - pose[:2]) < c.arrive_m
         unreachable = ~jnp.isfinite(dist[gi[0], gi[1]])
-        stuck = (ast.steps_on_goal >= c.goal_timeout) | (collisions >= c.max_collisions)
+        stuck = (agent_state.steps_on_goal >= c.goal_timeout) | (collisions >= c.max_collisions)
         give_up = arrived | unreachable | stuck
-        keep = ast.has_goal & still_frontier & ~give_up
-        drop = ast.has_goal & still_frontier & give_up
+        keep = agent_state.has_goal & still_frontier & ~give_up
+        drop = agent_state.has_goal & still_frontier & give_up
         ii, jj = jnp.meshgrid(jnp.arange(p), jnp.arange(p), indexing="ij")
         r2 = (c.exclude_m / cell_m) ** 2
-        excluded = ast.excluded | (drop & ((ii - gi[0]) ** 2 + (jj - gi[1]) ** 2 <= r2))
+        excluded = agent_state.excluded | (drop & ((ii - gi[0]) ** 2 + (jj - gi[1]) ** 2 <= r2))
 
         # Cheapest reachable frontier in steps (path length plus the turn towards it), preferring those at
         # least min_goal_m away: turning 180 degrees costs as many steps as 4.5 m of driving.
@@ -238,13 +238,13 @@ class FrontierAgent:
         # Without a goal: spin in place to look around; after a full turn without one, a few random moves
         # (they free a robot boxed in by inflated obstacles).
         moving = has_goal & plan.found & (plan.stg_dist_m > 0)
-        idle = jnp.where(moving, 0, ast.idle + 1)
+        idle = jnp.where(moving, 0, agent_state.idle + 1)
         spin = (idle - 1) % (_SPIN_STEPS + _WANDER_STEPS) < _SPIN_STEPS
         wander = jax.random.randint(key, (), 0, 3).astype(jnp.int32)
         action = jnp.where(moving, steer, jnp.where(spin, TURN_LEFT, wander))
         return action, FrontierState(
             maps=maps, bumps=bumps, excluded=excluded, goal=goal, has_goal=has_goal,
-            steps_on_goal=jnp.where(keep, ast.steps_on_goal + 1, 0),
+            steps_on_goal=jnp.where(keep, agent_state.steps_on_goal + 1, 0),
             collisions=jnp.where(keep, collisions, 0), idle=idle, stg_xy=plan.stg_xy, last_action=action,
         )
 

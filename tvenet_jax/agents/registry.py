@@ -1,14 +1,25 @@
 """Agents by name: the classical baselines, the learned agents restored from a training checkpoint, and the
-diagnostic variants of a learned agent that isolate one of its parts."""
+diagnostic variants of a learned agent that isolate one of its parts.
+
+It restores checkpoints (`training.checkpoint`), so in the layer order of docs/CONVENTIONS.md it belongs with
+`training`, above the agents themselves.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+
+import jax
 
 from tvenet_jax.agents.base import Agent, MapConfig
 from tvenet_jax.agents.frontier import FrontierAgent, FrontierConfig, make_frontier_agent
 from tvenet_jax.agents.random_agent import make_random_agent
+from tvenet_jax.agents.tvenet import Nets, TVENetAgent, with_diagnostics
+from tvenet_jax.core.config import agent_config
 from tvenet_jax.sim.env import JetbotEnv
+from tvenet_jax.training.checkpoint import load_variables
+from tvenet_jax.training.config import ConfigError
 
 BASELINES = ("frontier", "random")
 LEARNED = {"tvenet": "tfpm", "occant": "resnet18"}  # agent name -> mapper kind
@@ -38,10 +49,6 @@ def describe() -> str:
 
 def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: float, far: float) -> dict:
     """The learned agent and its diagnostics, by name: `agent` a TVENetAgent with trained variables."""
-    import dataclasses
-
-    from tvenet_jax.agents.tvenet import with_diagnostics
-
     v = agent.variables
     return {
         agent.name: agent,
@@ -51,6 +58,23 @@ def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: 
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
                                           mapper=agent.nets.mapper, variables=v["mapper"]),
     }
+
+
+def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str | None) -> TVENetAgent:
+    """The trained agent of a `train.run` workdir (or its checkpoints folder) for evaluation (`mapper_kind`
+    None: any mapper)."""
+    cfg, variables = load_variables(checkpoint)
+    if mapper_kind is not None and cfg.nets.mapper.kind != mapper_kind:
+        raise ConfigError(
+            f"{checkpoint}: checkpoint's mapper is {cfg.nets.mapper.kind!r}, not {mapper_kind!r}; use "
+            f"--agent {'occant' if cfg.nets.mapper.kind == 'resnet18' else 'tvenet'} for it"
+        )
+    if cfg.maps != map_cfg or cfg.env.image_size != env.cfg.image_size:
+        raise ConfigError(
+            f"{checkpoint}: trained with maps={cfg.maps} and image_size={cfg.env.image_size}; evaluate with the same "
+            "sizes (--map-size/--ego-size/--image-size)"
+        )
+    return TVENetAgent(agent_config(cfg), Nets(cfg.nets), variables, name=f"tvenet[{cfg.nets.mapper.kind}]")
 
 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
@@ -71,10 +95,6 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     path = Path(checkpoint)
     if not path.exists():
         raise AgentUnavailableError(f"checkpoint {str(path)!r} of agent {name!r} is missing: {_TRAIN_HINT}")
-    import jax
-
-    from tvenet_jax.agents.tvenet import load_agent
-
     agent = load_agent(path, env, map_cfg, LEARNED.get(name))
     if name in LEARNED:
         return agent

@@ -27,61 +27,15 @@ import jax.numpy as jnp
 from tvenet_jax.agents import base
 from tvenet_jax.agents.frontier import frontier_cells
 from tvenet_jax.constants import NUM_ACTIONS, STOP
-from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported for the config)
+from tvenet_jax.core.config import AgentConfig  # noqa: F401  (re-exported)
+from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported)
 from tvenet_jax.core.pose_rule import bounded_correction, correction_weight
 from tvenet_jax.maps.frames import compose, world_to_cell_index, wrap_angle
 from tvenet_jax.maps.ground_truth import smooth_ego_map
 from tvenet_jax.maps.registration import warp_ego_by_delta
-from tvenet_jax.networks.factory import NetworksConfig, make_mapper
-from tvenet_jax.networks.global_policy import make_global_policy
-from tvenet_jax.networks.local_policy import make_local_policy
-from tvenet_jax.networks.pose import make_pose
+from tvenet_jax.networks.factory import Nets  # noqa: F401  (re-exported)
 from tvenet_jax.planning.distance_field import PlanStep, plan_step
 from tvenet_jax.sim.env import EnvParams, EnvState
-
-
-@dataclasses.dataclass(frozen=True)
-class AgentConfig:
-    """Static agent settings (a view of TrainConfig). `goal_mask`: 'frontier' restricts long-term goals to goal
-    cells holding frontier of the agent's map (all cells while it has none), 'none' allows every cell."""
-
-    maps: base.MapConfig
-    nets: NetworksConfig
-    local_steps: int = 25
-    planner_downsample: int = 4
-    planner_iters: int = 0
-    step_m: float = 0.5
-    robot_radius: float = 0.12
-    allow_stop: bool = False
-    register_pose: str = "gated"
-    cam_forward: float = 0.05
-    far: float = 10.0
-    success_radius: float = 0.25
-    stg_timeout: int = 12
-    goal_mask: str = "frontier"
-    frontier_min_unknown: int = 8
-    marker_radius: float = 2.0  # agent position marker radius in G cells
-
-
-class Nets:
-    """The four networks of the agent, built from a NetworksConfig."""
-
-    def __init__(self, cfg: NetworksConfig):
-        self.mapper = make_mapper(cfg.mapper)
-        self.pose = make_pose(cfg.pose)
-        self.global_policy = make_global_policy(cfg.global_policy)
-        self.local_policy = make_local_policy(cfg.local_policy)
-
-    def init(self, key) -> dict:
-        """Variables of the agent; `pose_gate` float32 (1 once the pose estimator beats odometry on fresh frames)."""
-        k = jax.random.split(key, 4)
-        return {
-            "mapper": self.mapper.init(k[0]),
-            "pose": self.pose.init(k[1]),
-            "global_policy": self.global_policy.init(k[2]),
-            "local_policy": self.local_policy.init(k[3]),
-            "pose_gate": jnp.float32(0.0),
-        }
 
 
 @flax.struct.dataclass
@@ -215,10 +169,12 @@ class GoalDecision:
     value: jnp.ndarray
 
 
-def decide_goals(cfg: AgentConfig, nets: Nets, variables, ast: TVENetState, key) -> tuple[TVENetState, GoalDecision]:
+def decide_goals(
+    cfg: AgentConfig, nets: Nets, variables, agent_state: TVENetState, key
+) -> tuple[TVENetState, GoalDecision]:
     """Sample long-term goals for a batch of agents (leading axis B) from the (masked) Global Policy."""
-    gp_in = jax.vmap(lambda m: global_input(cfg, m))(ast.maps)
-    mask = jax.vmap(lambda m: goal_mask(cfg, m))(ast.maps)
+    gp_in = jax.vmap(lambda m: global_input(cfg, m))(agent_state.maps)
+    mask = jax.vmap(lambda m: goal_mask(cfg, m))(agent_state.maps)
     logits, value = nets.global_policy.apply(variables["global_policy"], gp_in)
     random = _switch(variables, "random_goal")
     logits = masked_logits(jnp.where(random, 0.0, logits), mask)
@@ -226,8 +182,8 @@ def decide_goals(cfg: AgentConfig, nets: Nets, variables, ast: TVENetState, key)
     index = jax.random.categorical(jnp.where(random, jax.random.fold_in(key, 1), key), logits).astype(jnp.int32)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), index[:, None], axis=-1)[:, 0]
     cells = jax.vmap(lambda i: goal_cell_of(cfg, i))(index)
-    ast = ast.replace(goal_index=index, goal_cell=cells, new_goal=jnp.ones_like(ast.new_goal))
-    return ast, GoalDecision(input=gp_in, mask=mask, action=index, logp=logp, value=value)
+    agent_state = agent_state.replace(goal_index=index, goal_cell=cells, new_goal=jnp.ones_like(agent_state.new_goal))
+    return agent_state, GoalDecision(input=gp_in, mask=mask, action=index, logp=logp, value=value)
 
 
 # ---------------------------------------------------------------------------------------------- mapper
@@ -248,38 +204,40 @@ def _switch(variables, name: str):
 
 
 
-def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: EnvState, ast: TVENetState):
+def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: EnvState, agent_state: TVENetState):
     """Mapper step (eq. 7), ground-truth bookkeeping and the held short-term goal's arrival. Returns
-    (ast, Percept)."""
+    (agent_state, Percept)."""
     rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
     raw_gt = base.gt_ego_map(cfg.maps, state, cfg.cam_forward, cfg.far)  # one projection: coverage and targets
     ego_gt = smooth_ego_map(raw_gt)
     ego_pred = nets.mapper.apply(variables["mapper"], rgb).probs[0]
     ego = jnp.where(_switch(variables, "gt_map"), ego_gt, ego_pred)
     delta = state.obs.odom_delta
-    prev_warped = warp_ego_by_delta(ast.prev_ego, delta, cfg.maps.ego)
+    prev_warped = warp_ego_by_delta(agent_state.prev_ego, delta, cfg.maps.ego)
     correction = bounded_correction(nets.pose.apply(variables["pose"], ego[None], prev_warped[None])[0])
     weight = correction_weight(cfg.register_pose, variables.get("pose_gate", jnp.float32(0.0)))
-    first = ast.t == 0
-    pose_est = compose(compose(ast.maps.pose, delta), weight * correction)
-    pose_est = jnp.where(first, ast.maps.pose, pose_est)
-    gmap = cfg.maps.register(ast.maps.global_map, ego, pose_est)
-    maps = base.mark_visited(cfg.maps, ast.maps.replace(global_map=gmap, pose=pose_est))
+    first = agent_state.t == 0
+    pose_est = compose(compose(agent_state.maps.pose, delta), weight * correction)
+    pose_est = jnp.where(first, agent_state.maps.pose, pose_est)
+    gmap = base.register(cfg.maps, agent_state.maps.global_map, ego, pose_est)
+    maps = base.mark_visited(cfg.maps, agent_state.maps.replace(global_map=gmap, pose=pose_est))
     maps = base.update_ground_truth(cfg.maps, maps, params, state, raw_gt)
-    ast, reached, spl = track_short_term_goal(cfg, ast, pose_est[:2], first)
-    ast = ast.replace(maps=maps, prev_ego=ego)
-    return ast, Percept(ego_gt=ego_gt, ego_pred=ego_pred, prev_warped=prev_warped, pose_pred=correction,
+    agent_state, reached, spl = track_short_term_goal(cfg, agent_state, pose_est[:2], first)
+    agent_state = agent_state.replace(maps=maps, prev_ego=ego)
+    return agent_state, Percept(ego_gt=ego_gt, ego_pred=ego_pred, prev_warped=prev_warped, pose_pred=correction,
                         reached=reached, spl=spl)
 
 
-def track_short_term_goal(cfg: AgentConfig, ast: TVENetState, new_xy, first=False):
-    """Book a move of the agent from `ast.maps.pose` to new_xy float[2] against its held short-term goal: the
-    path driven since the goal was set grows, and the goal counts as reached (once: it is then dropped) when the
-    agent ends within `success_radius` of it. Returns (ast, reached bool, spl float32 = l / max(l, p), eq. 13)."""
-    travelled = ast.stg_travelled + jnp.linalg.norm(new_xy - ast.maps.pose[:2])
-    reached = ast.stg_valid & ~jnp.asarray(first, bool) & (jnp.linalg.norm(ast.stg_xy - new_xy) < cfg.success_radius)
-    spl = ast.stg_len / jnp.maximum(jnp.maximum(ast.stg_len, travelled), 1e-6)
-    return ast.replace(stg_travelled=travelled, stg_valid=ast.stg_valid & ~reached), reached, spl
+def track_short_term_goal(cfg: AgentConfig, agent_state: TVENetState, new_xy, first=False):
+    """Book a move of the agent from `agent_state.maps.pose` to new_xy float[2] against its held short-term goal:
+    the path driven since the goal was set grows, and the goal counts as reached (once: it is then dropped) when
+    the agent ends within `success_radius` of it. Returns (agent_state, reached bool, spl float32 = l / max(l, p),
+    eq. 13)."""
+    travelled = agent_state.stg_travelled + jnp.linalg.norm(new_xy - agent_state.maps.pose[:2])
+    near = jnp.linalg.norm(agent_state.stg_xy - new_xy) < cfg.success_radius
+    reached = agent_state.stg_valid & ~jnp.asarray(first, bool) & near
+    spl = agent_state.stg_len / jnp.maximum(jnp.maximum(agent_state.stg_len, travelled), 1e-6)
+    return agent_state.replace(stg_travelled=travelled, stg_valid=agent_state.stg_valid & ~reached), reached, spl
 
 
 # -------------------------------------------------------------------------------------- planner + local
@@ -291,45 +249,47 @@ def goal_polar(pose, goal_xy):
     return jnp.linalg.norm(d), wrap_angle(jnp.arctan2(d[1], d[0]) - pose[2])
 
 
-def plan(cfg: AgentConfig, ast: TVENetState) -> tuple[TVENetState, PlanStep]:
+def plan(cfg: AgentConfig, agent_state: TVENetState) -> tuple[TVENetState, PlanStep]:
     """Plan on the agent's map to its long-term goal and update the held short-term goal: a new one when none
     is held, the last was reached, a new long-term goal was chosen, or it has been held `stg_timeout` steps."""
     p = plan_step(
-        ast.maps.global_map, ast.maps.pose, ast.goal_cell, cfg.maps.mapg, cfg.robot_radius, cfg.step_m,
-        cfg.planner_downsample, cfg.planner_iters or None,
+        agent_state.maps.global_map, agent_state.maps.pose, agent_state.goal_cell, cfg.maps.mapg, cfg.robot_radius,
+        cfg.step_m, cfg.planner_downsample, cfg.planner_iters or None,
     )
-    replan = ~ast.stg_valid | ast.new_goal | (ast.stg_age >= cfg.stg_timeout)
+    replan = ~agent_state.stg_valid | agent_state.new_goal | (agent_state.stg_age >= cfg.stg_timeout)
     pick = lambda new, old: jnp.where(replan, new, old)  # noqa: E731
-    ast = ast.replace(
-        stg_xy=pick(p.stg_xy, ast.stg_xy),
-        stg_valid=pick(p.found & (p.stg_dist_m > 0), ast.stg_valid),
-        stg_len=pick(p.stg_dist_m, ast.stg_len),
-        stg_travelled=pick(jnp.float32(0.0), ast.stg_travelled),
-        stg_age=jnp.where(replan, 0, ast.stg_age + 1),
+    agent_state = agent_state.replace(
+        stg_xy=pick(p.stg_xy, agent_state.stg_xy),
+        stg_valid=pick(p.found & (p.stg_dist_m > 0), agent_state.stg_valid),
+        stg_len=pick(p.stg_dist_m, agent_state.stg_len),
+        stg_travelled=pick(jnp.float32(0.0), agent_state.stg_travelled),
+        stg_age=jnp.where(replan, 0, agent_state.stg_age + 1),
         new_goal=jnp.bool_(False),
     )
-    return ast, p
+    return agent_state, p
 
 
-def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, ast: TVENetState, key):
-    """Local Policy on the held short-term goal. Returns (action, ast, ActRecord)."""
-    rho, phi = goal_polar(ast.maps.pose, ast.stg_xy)
+def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state: TVENetState, key):
+    """Local Policy on the held short-term goal. Returns (action, agent_state, ActRecord)."""
+    rho, phi = goal_polar(agent_state.maps.pose, agent_state.stg_xy)
     logits, value, h = nets.local_policy.apply(
-        variables["local_policy"], rgb.astype(jnp.float32)[None] / 255.0, rho[None], phi[None], ast.t[None], ast.h[None]
+        variables["local_policy"], rgb.astype(jnp.float32)[None] / 255.0, rho[None], phi[None], agent_state.t[None],
+        agent_state.h[None],
     )
     logits = mask_actions(logits[0], cfg.allow_stop)
     action = jax.random.categorical(key, logits).astype(jnp.int32)
     logp = jax.nn.log_softmax(logits)[action]
-    record = ActRecord(rgb=rgb, rho=rho, phi=phi, t=ast.t, h=ast.h, action=action, logp=logp, value=value[0])
-    return action, ast.replace(h=h[0], t=ast.t + 1), record
+    record = ActRecord(rgb=rgb, rho=rho, phi=phi, t=agent_state.t, h=agent_state.h, action=action, logp=logp,
+                       value=value[0])
+    return action, agent_state.replace(h=h[0], t=agent_state.t + 1), record
 
 
-def plan_and_act(cfg: AgentConfig, nets: Nets, variables, state: EnvState, ast: TVENetState, key):
+def plan_and_act(cfg: AgentConfig, nets: Nets, variables, state: EnvState, agent_state: TVENetState, key):
     """Planner and Local Policy for one env whose current observation `perceive` has folded in. Returns
-    (action, ast, ActRecord, PlanStep)."""
-    ast, p = plan(cfg, ast)
-    action, ast, record = local_policy_step(cfg, nets, variables, state.obs.rgb, ast, key)
-    return action, ast, record, p
+    (action, agent_state, ActRecord, PlanStep)."""
+    agent_state, p = plan(cfg, agent_state)
+    action, agent_state, record = local_policy_step(cfg, nets, variables, state.obs.rgb, agent_state, key)
+    return action, agent_state, record, p
 
 
 def mask_actions(logits, allow_stop: bool):
@@ -346,7 +306,7 @@ class TVENetAgent:
     """The TVENet agent behind the `Agent` protocol (agents/base.py), for `train.evaluate` and rollouts."""
 
     cfg: AgentConfig
-    nets: Any
+    nets: Nets
     variables: Any
     name: str = "tvenet"
 
@@ -354,33 +314,12 @@ class TVENetAgent:
         del key
         return init_state(self.cfg, params, state)
 
-    def act(self, params: EnvParams, state: EnvState, ast: TVENetState, key):
+    def act(self, params: EnvParams, state: EnvState, agent_state: TVENetState, key):
         k_goal, k_act = jax.random.split(key)
-        ast, _ = perceive(self.cfg, self.nets, self.variables, params, state, ast)
-        batched = jax.tree_util.tree_map(lambda x: x[None], ast)
+        agent_state, _ = perceive(self.cfg, self.nets, self.variables, params, state, agent_state)
+        batched = jax.tree_util.tree_map(lambda x: x[None], agent_state)
         decided, _ = decide_goals(self.cfg, self.nets, self.variables, batched, k_goal)
-        now = (ast.t % self.cfg.local_steps) == 0
-        ast = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, ast)
-        action, ast, _, _ = plan_and_act(self.cfg, self.nets, self.variables, state, ast, k_act)
-        return action, ast
-
-
-def load_agent(checkpoint, env, map_cfg: base.MapConfig, mapper_kind: str | None) -> TVENetAgent:
-    """The trained agent of a `train.run` workdir (or its checkpoints folder) for evaluation (`mapper_kind`
-    None: any mapper)."""
-    from tvenet_jax.training.checkpoint import load_variables
-    from tvenet_jax.training.config import ConfigError
-    from tvenet_jax.training.loop import agent_config
-
-    cfg, variables = load_variables(checkpoint)
-    if mapper_kind is not None and cfg.nets.mapper.kind != mapper_kind:
-        raise ConfigError(
-            f"{checkpoint}: checkpoint's mapper is {cfg.nets.mapper.kind!r}, not {mapper_kind!r}; use "
-            f"--agent {'occant' if cfg.nets.mapper.kind == 'resnet18' else 'tvenet'} for it"
-        )
-    if cfg.maps != map_cfg or cfg.env.image_size != env.cfg.image_size:
-        raise ConfigError(
-            f"{checkpoint}: trained with maps={cfg.maps} and image_size={cfg.env.image_size}; evaluate with the same "
-            "sizes (--map-size/--ego-size/--image-size)"
-        )
-    return TVENetAgent(agent_config(cfg), Nets(cfg.nets), variables, name=f"tvenet[{cfg.nets.mapper.kind}]")
+        now = (agent_state.t % self.cfg.local_steps) == 0
+        agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, agent_state)
+        action, agent_state, _, _ = plan_and_act(self.cfg, self.nets, self.variables, state, agent_state, k_act)
+        return action, agent_state

@@ -15,7 +15,7 @@ import time
 
 import jax
 
-from tvenet_jax.networks import NetworksConfig, make_aux_model, param_count
+from tvenet_jax.networks import NetworksConfig, make_aux_model, make_networks, param_count
 
 
 def _time_forward(net, variables, batch: int, runs: int) -> float:
@@ -31,7 +31,7 @@ def _time_forward(net, variables, batch: int, runs: int) -> float:
 
 
 def run(cfg: NetworksConfig, batches: list[int], runs: int, budget_s: float, only: list[str] | None) -> list:
-    nets = dict(cfg.networks())
+    nets = make_networks(cfg)
     nets["aux"] = make_aux_model(cfg.mapper.tfpm, cfg.aux)
     rows = []
     for name, net in nets.items():

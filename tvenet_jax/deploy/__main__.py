@@ -1,7 +1,7 @@
 """Run an exported agent on the Jetbot or on the virtual one.
 
     python -m tvenet_jax.deploy --backend virtual --scene scenes/examples/studio.xml --export DIR --steps 50 \
-        --out RUN
+        --out RUN [--camera tvenet_jax/deploy/calibrations/jetbot_imx219_160.yaml [--frame-size csi]]
     python -m tvenet_jax.deploy --backend jetbot --export DIR --steps 500 --out RUN [--camera csi]
 
 Prints one line per step (action, its distribution, the pose estimate, and the prepare / inference / record
@@ -20,7 +20,7 @@ from pathlib import Path
 from tvenet_jax.deploy.hardware import CameraLost, CameraSource, JetbotMotors, MotionCalibration, csi_pipeline
 from tvenet_jax.deploy.loop import format_table, run_loop
 from tvenet_jax.deploy.record import Recorder
-from tvenet_jax.deploy.runtime import Agent
+from tvenet_jax.deploy.runtime import RobotAgent
 
 
 def _parse(argv):
@@ -30,7 +30,7 @@ def _parse(argv):
     p.add_argument("--steps", type=int, required=True)
     p.add_argument("--scene", help="MJCF scene (virtual backend)")
     p.add_argument("--out", help="write trajectory, maps and pictures here")
-    p.add_argument("--engine", choices=("torchscript", "onnx"), default="torchscript")
+    p.add_argument("--engine", choices=("torchscript", "torch", "onnx"), default="torchscript")
     p.add_argument(
         "--threads",
         type=int,
@@ -39,7 +39,22 @@ def _parse(argv):
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--noise-scale", type=float, default=1.0, help="virtual: actuation/odometry noise scale")
-    p.add_argument("--camera", default="csi", help="jetbot: 'csi', a device index, or a GStreamer pipeline")
+    p.add_argument(
+        "--camera",
+        default=None,
+        help="jetbot: 'csi' (default), a device index, or a GStreamer pipeline; virtual: a calibration file "
+        "(OpenCV / ROS camera_info YAML or JSON, e.g. tvenet_jax/deploy/calibrations/jetbot_imx219_160.yaml) "
+        "to render through, or 'sim' (default: the camera in the export's sim config)",
+    )
+    p.add_argument(
+        "--frame-size",
+        default="csi",
+        help="virtual --camera: size of the frames the runtime receives from that camera: 'csi' (the CSI "
+        "pipeline's output, 224x224, aspect not kept), 'native' (the calibration's size) or WxH",
+    )
+    p.add_argument(
+        "--latency-frames", type=int, default=0, help="virtual: the camera delivers the frame of N actions ago"
+    )
     p.add_argument("--frame-timeout", type=float, default=2.0, help="seconds without a frame = camera lost")
     p.add_argument("--motion-timeout", type=float, default=3.0, help="seconds one motion may take (watchdog)")
     cal = MotionCalibration()
@@ -53,27 +68,37 @@ def _parse(argv):
     args = p.parse_args(argv)
     if args.backend == "virtual" and not args.scene:
         p.error("--backend virtual needs --scene FILE.xml")
+    if args.camera is None:
+        args.camera = "csi" if args.backend == "jetbot" else "sim"
+    if args.backend == "jetbot" and args.camera.lower().endswith((".yaml", ".yml", ".json")):
+        p.error(f"--camera {args.camera}: a calibration file is for --backend virtual; on the robot --camera is "
+                "the frame source ('csi', a device index or a GStreamer pipeline)")
     if args.steps < 1:
         p.error(f"--steps {args.steps}: need at least 1 step")
     for name in ("noise_scale", "frame_timeout", "motion_timeout"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value >= 0):
             p.error(f"--{name.replace('_', '-')} {value}: must be a finite number >= 0")
+    if args.latency_frames < 0:
+        p.error(f"--latency-frames {args.latency_frames}: must be >= 0")
     if args.threads is not None and args.threads < 1:
         p.error(f"--threads {args.threads}: must be >= 1")
     return args
 
 
-def _devices(args, agent: Agent):
+def _devices(args, agent: RobotAgent):
     if args.backend == "virtual":
-        from tvenet_jax.deploy.virtual import VirtualJetbot
+        from tvenet_jax.deploy.virtual import VirtualJetbot, frames_camera
 
+        camera = None if args.camera == "sim" else frames_camera(args.camera, args.frame_size)
         bot = VirtualJetbot(
             args.scene,
             agent.manifest.get("sim"),
             seed=args.seed,
             noise_scale=args.noise_scale,
-            image_size=agent.settings.image_size,
+            image_size=agent.config.image_size,
+            camera=camera,
+            latency_frames=args.latency_frames,
         )
         return bot.camera, bot.motors, bot
     source = (
@@ -127,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             from scenes.validate import check_model, load_model
 
             check_model(load_model(args.scene), f"--scene {args.scene}")
-        agent = Agent(args.export, engine=args.engine, seed=args.seed, num_threads=args.threads)
+        agent = RobotAgent(args.export, engine=args.engine, seed=args.seed, num_threads=args.threads)
     except (FileNotFoundError, ValueError, ImportError) as e:
         print(f"deploy: error: {e}", file=sys.stderr)
         return 1

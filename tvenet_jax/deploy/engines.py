@@ -1,10 +1,8 @@
-"""Inference engines over the exported networks: TorchScript (torch only, the default) or ONNX (onnxruntime).
-
-The runtime cannot load the `.pt` state dicts into `tvenet_jax.export.torch_modules`, because those mirrors
-import the networks' configs, which import jax and flax. The export command therefore also writes each mirror
-traced to TorchScript (`<name>.ts`), which needs nothing but torch to run; the `.onnx` files serve runtimes
-without torch (e.g. onnxruntime with TensorRT on a Jetson).
-Engines take and return NumPy arrays in the export layout (NCHW images, see manifest.json).
+"""Inference engines over the exported networks: TorchScript (`<name>.ts`, the default), the state dicts
+(`<name>.pt` loaded into the torch mirrors of `deploy.torch_modules`, built from the agent's config in the
+manifest) or ONNX (`<name>.onnx`, onnxruntime, e.g. with TensorRT on a Jetson). The first two need nothing but
+torch; none needs jax or flax. Engines take and return NumPy arrays in the export layout (NCHW images, see
+manifest.json).
 """
 
 from __future__ import annotations
@@ -17,8 +15,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ENGINES = ("torchscript", "onnx")
+from tvenet_jax.deploy.torch_modules import load_state_dict_file
+
+ENGINES = ("torchscript", "torch", "onnx")
 TORCHSCRIPT_SUFFIX = ".ts"
+_FILE_KEY = {"torchscript": "torchscript", "torch": "state_dict", "onnx": "onnx"}
 
 
 class TorchScriptEngine:
@@ -43,6 +44,24 @@ class TorchScriptEngine:
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
         with torch.inference_mode(), torch.jit.optimized_execution(False):
+            out = self.module(*[torch.from_numpy(np.ascontiguousarray(a)) for a in inputs])
+        out = out if isinstance(out, (tuple, list)) else (out,)
+        return [o.numpy() for o in out]
+
+
+class TorchEngine:
+    """A torch mirror (`deploy.torch_modules`) holding an exported state dict; `__call__(*arrays) -> arrays`."""
+
+    def __init__(self, module: torch.nn.Module):
+        self.module = module.eval()
+
+    @classmethod
+    def from_state_dict(cls, name: str, nets, path: str | Path) -> TorchEngine:
+        """Network `name` of the networks config `nets` (`core.config.NetworksConfig`) with the state dict at `path`."""
+        return cls(load_state_dict_file(name, nets, path))
+
+    def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        with torch.inference_mode():
             out = self.module(*[torch.from_numpy(np.ascontiguousarray(a)) for a in inputs])
         out = out if isinstance(out, (tuple, list)) else (out,)
         return [o.numpy() for o in out]
@@ -122,8 +141,9 @@ def load_engine(
     kind: str = "torchscript",
     num_threads: int | None = None,
     onnx_providers: list[str] | None = None,
+    nets=None,
 ):
-    """The engine of network `name` of an export folder."""
+    """The engine of network `name` of an export folder; kind 'torch' needs `nets`, the agent's networks config."""
     if kind not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {kind!r}")
     entry = manifest.get("networks", {}).get(name)
@@ -133,7 +153,7 @@ def load_engine(
             f"{sorted(manifest.get('networks', {}))}); re-export the checkpoint"
         )
     files = entry.get("files", {})
-    key = "torchscript" if kind == "torchscript" else "onnx"
+    key = _FILE_KEY[kind]
     if key not in files:
         raise ValueError(
             f"{Path(export_dir) / 'manifest.json'}: network {name!r} has no {key} file; re-export "
@@ -142,7 +162,13 @@ def load_engine(
     path = Path(export_dir) / files[key]
     if not path.is_file():
         raise FileNotFoundError(f"{path}: listed in manifest.json but missing; copy the whole export folder")
-    return TorchScriptEngine(path) if kind == "torchscript" else OnnxEngine(path, num_threads, onnx_providers)
+    if kind == "torchscript":
+        return TorchScriptEngine(path)
+    if kind == "torch":
+        if nets is None:
+            raise ValueError("engine 'torch' needs the agent's networks config (nets) to build the torch mirrors")
+        return TorchEngine.from_state_dict(name, nets, path)
+    return OnnxEngine(path, num_threads, onnx_providers)
 
 
 def save_torchscript(module: torch.nn.Module, example_inputs, path: str | Path) -> Path:

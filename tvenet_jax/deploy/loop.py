@@ -116,7 +116,7 @@ def run_loop(
                     recorder.record(out, agent.global_map)
                 t3 = time.perf_counter()
                 if recorder is not None:
-                    recorder.write_image(rgb, out, agent.global_map, agent.settings.res)
+                    recorder.write_image(rgb, out, agent.global_map, agent.config.maps.res)
                 t4 = time.perf_counter()
                 with safety.motion():
                     motors.execute(out.action)

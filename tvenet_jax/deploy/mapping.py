@@ -1,91 +1,31 @@
-"""NumPy port of the agent's map bookkeeping (poses, registration, global-policy view) for the robot.
+"""The agent's map bookkeeping on the robot, in NumPy: registration, the Global Policy's view, the goal mask.
 
-Same conventions and formulas as `tvenet_jax.maps.frames`, `tvenet_jax.maps.registration`,
-`tvenet_jax.agents.tvenet.global_input` / `goal_mask` and `tvenet_jax.agents.frontier.frontier_cells`
-(docs/CONVENTIONS.md), without jax: the allocentric map is centred on
-the map frame's origin, the robot starts at (0, 0, yaw 0). Registration is a bilinear spatial transformer over
-a W x W window around the robot (W = 2 ceil(1.15 V) + 2), so its cost does not grow with M.
+The same formulas as `tvenet_jax.maps.registration`, `tvenet_jax.agents.tvenet.global_input` / `goal_mask` and
+`tvenet_jax.agents.frontier.frontier_cells` (docs/CONVENTIONS.md), without jax; poses, frames and the map layout
+are the shared `tvenet_jax.core.frames` and `core.config.MapConfig` (the allocentric map is centred on the map
+frame's origin, the robot starts at (0, 0, yaw 0)). Registration is a bilinear spatial transformer over a W x W
+window around the robot (W = 2 ceil(1.15 V) + 2), so its cost does not grow with M.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import cv2
 import numpy as np
 
+from tvenet_jax.core.config import MapConfig
+from tvenet_jax.core.frames import (
+    body_to_ego_cell,
+    body_to_world,
+    cell_to_world,
+    ego_cell_centers,
+    world_to_body,
+    world_to_cell,
+    world_to_cell_index,
+    wrap_angle,
+)
 from tvenet_jax.core.modes import GOAL_MASKS
 
 EXPLORED = 1  # channel of the explored probability
-
-
-def wrap_angle(a):
-    return np.arctan2(np.sin(a), np.cos(a))
-
-
-def rotate(xy: np.ndarray, yaw) -> np.ndarray:
-    """Rotate points xy[..., 2] counter-clockwise by yaw."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
-
-
-def compose(pose: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Pose reached by moving delta (dx, dy, dyaw), in the body frame of pose, from pose (x, y, yaw)."""
-    pose, delta = np.asarray(pose, np.float64), np.asarray(delta, np.float64)
-    xy = pose[..., :2] + rotate(delta[..., :2], pose[..., 2])
-    return np.concatenate([xy, wrap_angle(pose[..., 2] + delta[..., 2])[..., None]], axis=-1)
-
-
-def relative(p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
-    """Body-frame delta with compose(p_from, relative(p_from, p_to)) == p_to."""
-    p_from, p_to = np.asarray(p_from, np.float64), np.asarray(p_to, np.float64)
-    dxy = rotate(p_to[..., :2] - p_from[..., :2], -p_from[..., 2])
-    return np.concatenate([dxy, wrap_angle(p_to[..., 2] - p_from[..., 2])[..., None]], axis=-1)
-
-
-@dataclasses.dataclass(frozen=True)
-class MapLayout:
-    """Allocentric M x M map of `res` m cells centred on the map-frame origin, and the V x V ego map."""
-
-    size: int
-    ego_size: int
-    res: float = 0.05
-
-    @property
-    def origin(self) -> tuple[float, float]:
-        half = self.size * self.res / 2.0
-        return (-half, -half)
-
-    @property
-    def window(self) -> int:
-        return 2 * math.ceil(1.15 * self.ego_size) + 2
-
-    def cell_index(self, xy: np.ndarray) -> np.ndarray:
-        """Integer cell (i, j) int64[..., 2] containing world points xy[..., 2] (may lie outside the map)."""
-        ox, oy = self.origin
-        return np.stack(
-            [np.floor((xy[..., 1] - oy) / self.res), np.floor((xy[..., 0] - ox) / self.res)], axis=-1
-        ).astype(np.int64)
-
-    def cell_center(self, ij: np.ndarray) -> np.ndarray:
-        """World xy of (integer or continuous) cells (i, j)[..., 2]."""
-        ox, oy = self.origin
-        ij = np.asarray(ij, np.float64)
-        return np.stack([ox + (ij[..., 1] + 0.5) * self.res, oy + (ij[..., 0] + 0.5) * self.res], axis=-1)
-
-    def body_to_ego_cell(self, xy_body: np.ndarray) -> np.ndarray:
-        """Continuous ego cells (i, j)[..., 2] of body-frame points (cell centres at integers)."""
-        v = self.ego_size
-        return np.stack(
-            [v - 0.5 - xy_body[..., 0] / self.res, v / 2 - 0.5 - xy_body[..., 1] / self.res], axis=-1
-        )
-
-    def ego_cell_centers(self) -> np.ndarray:
-        """Body-frame xy float64[V, V, 2] of the ego cell centres."""
-        v = self.ego_size
-        ii, jj = np.meshgrid(np.arange(v, dtype=np.float64), np.arange(v, dtype=np.float64), indexing="ij")
-        return np.stack([(v - ii - 0.5) * self.res, (v / 2 - jj - 0.5) * self.res], axis=-1)
 
 
 def sample_bilinear(img: np.ndarray, ij: np.ndarray) -> np.ndarray:
@@ -94,61 +34,61 @@ def sample_bilinear(img: np.ndarray, ij: np.ndarray) -> np.ndarray:
     i0, j0 = np.floor(ij[..., 0]), np.floor(ij[..., 1])
     fi, fj = (ij[..., 0] - i0).astype(np.float32), (ij[..., 1] - j0).astype(np.float32)
     i0, j0 = i0.astype(np.int64), j0.astype(np.int64)
-    out = np.zeros(ij.shape[:-1] + img.shape[2:], np.float32)
-    for di, wi in ((0, 1.0 - fi), (1, fi)):
-        for dj, wj in ((0, 1.0 - fj), (1, fj)):
-            ii, jj = i0 + di, j0 + dj
-            ok = (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w)
-            weight = np.where(ok, wi * wj, 0.0).astype(np.float32)
-            out += weight[..., None] * img[np.clip(ii, 0, h - 1), np.clip(jj, 0, w - 1)]
-    return out
+    # One ring of zero cells around the image: a tap outside it is clipped onto the ring and reads 0, so no masks
+    # are needed, and each tap is one gather from the flat image.
+    pad = np.zeros((h + 2, w + 2) + img.shape[2:], np.float32)
+    pad[1:-1, 1:-1] = img
+    flat = pad.reshape((h + 2) * (w + 2), -1)
+    rows = [np.clip(i0 + 1 + di, 0, h + 1) * (w + 2) for di in (0, 1)]
+    cols = [np.clip(j0 + 1 + dj, 0, w + 1) for dj in (0, 1)]
+    out = np.zeros(ij.shape[:-1] + (flat.shape[1],), np.float32)
+    for r, wi in zip(rows, (1.0 - fi, fi), strict=True):
+        for c, wj in zip(cols, (1.0 - fj, fj), strict=True):
+            out += (wi * wj)[..., None] * np.take(flat, r + c, axis=0)
+    return out.reshape(ij.shape[:-1] + img.shape[2:])
 
 
-def ego_window(
-    ego_map: np.ndarray, pose: np.ndarray, layout: MapLayout
-) -> tuple[np.ndarray, tuple[int, int]]:
+def ego_window(ego_map: np.ndarray, pose: np.ndarray, maps: MapConfig) -> tuple[np.ndarray, tuple[int, int]]:
     """ego_map float[V, V, C] seen from map-frame pose warped into the allocentric W x W window around the
     robot; returns (window float32[W, W, C], (i0, j0)): window cell (a, b) is global cell (i0 + a, j0 + b)."""
-    v, w, m = layout.ego_size, layout.window, layout.size
+    v, w, m = maps.ego_size, maps.ego.window, maps.map_size
     if ego_map.ndim != 3 or ego_map.shape[:2] != (v, v):
         raise ValueError(f"ego_map must be float[V, V, C] with V={v}, got shape {ego_map.shape}")
     if w > m:
         raise ValueError(f"registration window W={w} exceeds map_size M={m}; use a larger map")
     pose = np.asarray(pose, np.float64)
-    corner = np.clip(layout.cell_index(pose[:2]) - w // 2, 0, m - w)
-    a = np.arange(w)
-    ii, jj = np.meshgrid(corner[0] + a, corner[1] + a, indexing="ij")
-    xy = layout.cell_center(np.stack([ii, jj], axis=-1))
-    body = rotate(xy - pose[:2], -pose[2])
-    return sample_bilinear(ego_map.astype(np.float32), layout.body_to_ego_cell(body)), (
-        int(corner[0]),
-        int(corner[1]),
-    )
+    corner = np.clip(world_to_cell_index(pose[:2], maps.mapg) - w // 2, 0, m - w)
+    # Only window cells over the ego map's footprint (the body-frame square where a bilinear tap lands on it) can
+    # get a non-zero sample: sample the block that bounds it, the rest of the window stays 0.
+    half, res = v / 2 + 0.5, maps.res
+    square = np.array([[-0.5, -half], [-0.5, half], [v + 0.5, -half], [v + 0.5, half]]) * res
+    span = world_to_cell(body_to_world(pose, square), maps.mapg) - corner
+    lo = np.clip(np.floor(span.min(axis=0)).astype(np.int64) - 1, 0, w)
+    hi = np.clip(np.ceil(span.max(axis=0)).astype(np.int64) + 2, lo, w)
+    ii, jj = np.meshgrid(corner[0] + np.arange(lo[0], hi[0]), corner[1] + np.arange(lo[1], hi[1]), indexing="ij")
+    body = world_to_body(pose, cell_to_world(np.stack([ii, jj], axis=-1), maps.mapg))
+    window = np.zeros((w, w, ego_map.shape[-1]), np.float32)
+    window[lo[0] : hi[0], lo[1] : hi[1]] = sample_bilinear(ego_map.astype(np.float32), body_to_ego_cell(body, maps.ego))
+    return window, (int(corner[0]), int(corner[1]))
 
 
-def register(
-    global_map: np.ndarray,
-    ego_map: np.ndarray,
-    pose: np.ndarray,
-    layout: MapLayout,
-    mode: str = "avg",
-    beta: float = 0.9,
-    explored_threshold: float = 0.6,
-) -> np.ndarray:
-    """Aggregate ego_map float[V, V, C] into global_map float32[M, M, C] *in place* (and return it).
+def register(global_map: np.ndarray, ego_map: np.ndarray, pose: np.ndarray, maps: MapConfig) -> np.ndarray:
+    """Aggregate ego_map float[V, V, C] into global_map float32[M, M, C] *in place* (and return it), with the
+    registration settings of `maps` (`MapConfig.register_mode`, `register_beta`, `register_explored`).
 
-    'max' (ANS): elementwise max. 'avg' (OccAnt): where the new view observes (explored > explored_threshold),
-    the other channels become beta * old + (1 - beta) * new on cells explored before (> 0.5) and new elsewhere;
-    explored = max. Defaults: `MapConfig`'s ('avg', 0.9, 0.6); the runtime passes its settings.
+    'max' (ANS): elementwise max. 'avg' (OccAnt): where the new view observes (explored > register_explored), the
+    other channels become beta * old + (1 - beta) * new on cells explored before (> 0.5) and new elsewhere;
+    explored = max.
     """
-    m = layout.size
+    mode, beta, explored_threshold = maps.register_mode, maps.register_beta, maps.register_explored
+    m = maps.map_size
     if global_map.shape != (m, m, ego_map.shape[-1]):
         raise ValueError(
             f"global_map must be float[M, M, C] = {(m, m, ego_map.shape[-1])}, got {global_map.shape}"
         )
     if mode not in ("max", "avg"):
         raise ValueError(f"register mode must be 'max' or 'avg', got {mode!r}")
-    win, (i0, j0) = ego_window(ego_map, pose, layout)
+    win, (i0, j0) = ego_window(ego_map, pose, maps)
     w = win.shape[0]
     old = global_map[i0 : i0 + w, j0 : j0 + w]
     if mode == "max":
@@ -163,17 +103,15 @@ def register(
     return global_map
 
 
-def warp_ego_by_delta(prev_ego: np.ndarray, delta: np.ndarray, layout: MapLayout) -> np.ndarray:
+def warp_ego_by_delta(prev_ego: np.ndarray, delta: np.ndarray, maps: MapConfig) -> np.ndarray:
     """The previous ego map float[V, V, C] in the current ego frame; delta = body-frame motion from the
     previous pose to the current one (zero where nothing maps)."""
-    delta = np.asarray(delta, np.float64)
-    pts = layout.ego_cell_centers()
-    prev_xy = delta[:2] + rotate(pts, delta[2])
-    return sample_bilinear(prev_ego.astype(np.float32), layout.body_to_ego_cell(prev_xy))
+    prev_xy = body_to_world(np.asarray(delta, np.float64), ego_cell_centers(maps.ego, np, np.float64))
+    return sample_bilinear(prev_ego.astype(np.float32), body_to_ego_cell(prev_xy, maps.ego))
 
 
-def mark_visited(visited: np.ndarray, pose: np.ndarray, layout: MapLayout) -> None:
-    i, j = np.clip(layout.cell_index(np.asarray(pose, np.float64)[:2]), 0, layout.size - 1)
+def mark_visited(visited: np.ndarray, pose: np.ndarray, maps: MapConfig) -> None:
+    i, j = np.clip(world_to_cell_index(np.asarray(pose, np.float64)[:2], maps.mapg), 0, maps.map_size - 1)
     visited[i, j] = 1.0
 
 
@@ -181,18 +119,18 @@ def global_input(
     global_map: np.ndarray,
     visited: np.ndarray,
     pose: np.ndarray,
-    layout: MapLayout,
+    maps: MapConfig,
     g: int,
     marker_radius: float = 2.0,
 ) -> np.ndarray:
     """The Global Policy's view float32[G, G, 4]: obstacles (max-pooled), explored (mean), current position (a
     disk of `marker_radius` G cells around the robot's map cell / k, as `agents.tvenet.global_input`), visited
     (max), from M x M maps pooled by k = M / G."""
-    m = layout.size
+    m = maps.map_size
     k = m // g
     occ = global_map[..., 0] * (global_map[..., 1] > 0.5)
     # float32 like the JAX agent, so cells on the disk's rim fall on the same side
-    ij = layout.cell_index(np.asarray(pose, np.float64)[:2]).astype(np.float32) / np.float32(k)
+    ij = world_to_cell_index(np.asarray(pose, np.float64)[:2], maps.mapg).astype(np.float32) / np.float32(k)
     c = np.arange(g, dtype=np.float32) + np.float32(0.5)
     half = np.float32(0.5)
     d2 = (c[:, None] - ij[0] - half) ** 2 + (c[None, :] - ij[1] - half) ** 2

@@ -1,5 +1,6 @@
 """The TVENet agent on the robot: exported networks + NumPy maps + host A*, one step per camera frame.
 
+Reads the export's `manifest.json["agent"]`: the trainer's `AgentConfig` (`core.config`) and the trained pose gate.
 Mirrors `tvenet_jax.agents.tvenet` (the JAX agent's `TVENetAgent.act`) step by step:
 1. perceive: the mapper predicts the ego map from RGB; odometry (here: the commanded motion of the last action,
    0.25 m / 10 deg, unless measured odometry is given) composes the pose, and the pose estimator's correction
@@ -9,8 +10,8 @@ Mirrors `tvenet_jax.agents.tvenet` (the JAX agent's `TVENetAgent.act`) step by s
    the new pose is within `success_radius` of it;
 2. every `local_steps` steps the Global Policy samples a long-term goal cell from the G x G view of the
    *updated* maps, masked to goal cells holding frontier of the map (`mapping.goal_mask`);
-3. A* on the global map gives a short-term goal `step_m` along the path, held until reached, a new long-term
-   goal, no path, or `stg_timeout` steps (A* runs only when a new one is needed);
+3. the host A* (`core.astar.plan_on_map`) on the global map gives a short-term goal `step_m` along the path, held
+   until reached, a new long-term goal, no path, or `stg_timeout` steps (A* runs only when a new one is needed);
 4. the Local Policy (RGB, distance and angle to the short-term goal, step, GRU state) gives the action
    distribution, and the action is *sampled* from it, as the paper does on the Jetbot.
 Imports only torch, NumPy and OpenCV (never jax).
@@ -26,10 +27,13 @@ import cv2
 import numpy as np
 import torch
 
+from tvenet_jax.core.astar import MapPlan, plan_on_map
+from tvenet_jax.core.camera import center_square
+from tvenet_jax.core.config import AgentConfig
+from tvenet_jax.core.frames import compose, world_to_cell_index
 from tvenet_jax.core.pose_rule import bounded_correction
 from tvenet_jax.deploy import mapping
 from tvenet_jax.deploy.engines import load_engine, read_manifest
-from tvenet_jax.deploy.planner import PlanResult, plan_short_term_goal
 from tvenet_jax.deploy.settings import AgentSettings
 
 
@@ -69,7 +73,7 @@ class StepOutput:
     goal_mask: np.ndarray | None
     reached: bool
     replanned: bool
-    plan: PlanResult
+    plan: MapPlan
     stg_age: int
     rho: float
     phi: float
@@ -83,10 +87,10 @@ def softmax(logits: np.ndarray) -> np.ndarray:
 
 
 def to_square(rgb: np.ndarray) -> np.ndarray:
-    """Centre crop of an [H, W, 3] image to its shorter side."""
-    h, w = rgb.shape[:2]
-    s = min(h, w)
-    return rgb[(h - s) // 2 : (h - s) // 2 + s, (w - s) // 2 : (w - s) // 2 + s]
+    """Centre crop of an [H, W, 3] image to its shorter side (`core.camera.center_square`, the crop the simulator
+    models for a calibrated camera, `core.camera.network_camera`)."""
+    top, left, s = center_square(*rgb.shape[:2])
+    return rgb[top : top + s, left : left + s]
 
 
 def image_tensor(rgb: np.ndarray, size: int) -> np.ndarray:
@@ -98,10 +102,11 @@ def image_tensor(rgb: np.ndarray, size: int) -> np.ndarray:
     return np.ascontiguousarray(sq.transpose(2, 0, 1)[None], dtype=np.float32) / np.float32(255.0)
 
 
-class Agent:
+class RobotAgent:
     """Loads an export folder (`python -m tvenet_jax.export`) and runs the agent loop on the host.
 
-    engine: 'torchscript' (default, torch only) or 'onnx' (onnxruntime); seed: action/goal sampling;
+    engine: 'torchscript' (default, torch only), 'torch' (the `.pt` state dicts in the torch mirrors of
+    `deploy.torch_modules`, torch only) or 'onnx' (onnxruntime); seed: action/goal sampling;
     num_threads: torch (and onnxruntime) intra-op threads, None leaves torch's default; onnx_providers:
     onnxruntime execution providers (default CPU; e.g. ["TensorrtExecutionProvider",
     "CUDAExecutionProvider"] on a Jetson).
@@ -127,32 +132,41 @@ class Agent:
                 f"{self.export_dir / 'manifest.json'}: no 'agent' section (written by export_all "
                 "alone?); export with `python -m tvenet_jax.export` to get the runtime settings"
             )
-        self.settings = s = AgentSettings.from_dict(self.manifest["agent"])
+        self.settings = AgentSettings.from_dict(self.manifest["agent"])
+        a = self.config
         if num_threads:
             torch.set_num_threads(int(num_threads))
-        load = lambda n: load_engine(self.export_dir, self.manifest, n, engine, num_threads, onnx_providers)  # noqa: E731
-        self.mapper, self.pose_net = load(s.mapper), load("pose")
+
+        def load(name):
+            return load_engine(self.export_dir, self.manifest, name, engine, num_threads, onnx_providers, a.nets)
+
+        self.mapper, self.pose_net = load(a.mapper_kind), load("pose")
         self.global_policy, self.local_policy = load("global_policy"), load("local_policy")
-        self.layout = mapping.MapLayout(s.map_size, s.ego_size, s.res)
         self.engine = engine
         self.seed = seed
         self.reset()
 
+    @property
+    def config(self) -> AgentConfig:
+        """The agent's config (the trainer's `AgentConfig`, from the manifest)."""
+        return self.settings.agent
+
     def reset(self, seed: int | None = None) -> None:
         """Start a new episode: empty maps, the robot at the map centre with yaw 0."""
-        s = self.settings
+        a = self.config
+        m, v = a.maps.map_size, a.maps.ego_size
         self.rng = np.random.default_rng(self.seed if seed is None else seed)
-        self.global_map = np.zeros((s.map_size, s.map_size, 2), np.float32)
-        self.visited = np.zeros((s.map_size, s.map_size), np.float32)
+        self.global_map = np.zeros((m, m, 2), np.float32)
+        self.visited = np.zeros((m, m), np.float32)
         self.pose = np.zeros(3)
-        self.prev_ego = np.zeros((s.ego_size, s.ego_size, 2), np.float32)
-        self.h = np.zeros((1, s.lp_hidden), np.float32)
-        self.goal_cell = (s.map_size // 2, s.map_size // 2)
+        self.prev_ego = np.zeros((v, v, 2), np.float32)
+        self.h = np.zeros((1, a.lp_hidden), np.float32)
+        self.goal_cell = (m // 2, m // 2)
         # the held short-term goal (JAX TVENetState.stg_*): map-frame xy, held?, A* result, steps held
         self.stg_xy = self.pose[:2].copy()
         self.stg_valid = False
         self.stg_age = 0
-        self.plan: PlanResult | None = None
+        self.plan: MapPlan | None = None
         self.t = 0
         self.last_action: int | None = None
 
@@ -160,9 +174,9 @@ class Agent:
         """Camera frame uint8 RGB [H, W, 3] (any size; centre-cropped to square) -> network inputs."""
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"frame must be uint8 RGB [H, W, 3], got {rgb.dtype} {rgb.shape}")
-        s = self.settings
-        mapper_rgb = image_tensor(rgb, s.image_size)
-        lp_rgb = mapper_rgb if s.lp_image_size == s.image_size else image_tensor(rgb, s.lp_image_size)
+        a = self.config
+        mapper_rgb = image_tensor(rgb, a.image_size)
+        lp_rgb = mapper_rgb if a.lp_image_size == a.image_size else image_tensor(rgb, a.lp_image_size)
         return PreparedInput(mapper_rgb, lp_rgb)
 
     def commanded_delta(self) -> np.ndarray:
@@ -173,15 +187,14 @@ class Agent:
 
     def _decide_goal(self) -> np.ndarray:
         """Sample a long-term goal among the allowed goal cells (`tvenet.decide_goals`); returns the mask."""
-        s = self.settings
-        view = mapping.global_input(
-            self.global_map, self.visited, self.pose, self.layout, s.global_map_size, s.marker_radius
-        )
-        mask = mapping.goal_mask(self.global_map, s.goal_grid, s.goal_mask, s.frontier_min_unknown)
+        a = self.config
+        view = mapping.global_input(self.global_map, self.visited, self.pose, a.maps, a.global_map_size,
+                                    a.marker_radius)
+        mask = mapping.goal_mask(self.global_map, a.goal_grid, a.goal_mask, a.frontier_min_unknown)
         logits, _ = self.global_policy(view.transpose(2, 0, 1)[None])
         logits = np.where(mask, logits[0].astype(np.float64), -1e9)  # tvenet.masked_logits
         index = int(self.rng.choice(logits.shape[-1], p=softmax(logits)))
-        self.goal_cell = mapping.goal_cell_of(index, s.map_size, s.goal_grid)
+        self.goal_cell = mapping.goal_cell_of(index, a.maps.map_size, a.goal_grid)
         return mask
 
     def _perceive(self, ego: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -192,29 +205,28 @@ class Agent:
             return self.pose, correction
         weight = self.settings.correction_weight
         if weight:
-            warped = mapping.warp_ego_by_delta(self.prev_ego, delta, self.layout)
+            warped = mapping.warp_ego_by_delta(self.prev_ego, delta, self.config.maps)
             nchw = lambda x: x.transpose(2, 0, 1)[None]  # noqa: E731
             raw = np.asarray(self.pose_net(nchw(ego), nchw(warped))[0][0], np.float32)
             correction = weight * bounded_correction(raw).astype(np.float64)
-        return mapping.compose(mapping.compose(self.pose, delta), correction), correction
+        return compose(compose(self.pose, delta), correction), correction
 
     def _track_short_term_goal(self, new_pose: np.ndarray) -> bool:
         """Whether the move to new_pose reached the held short-term goal (`tvenet.track_short_term_goal`): it
         is then dropped."""
         d = np.asarray(self.stg_xy, np.float64) - new_pose[:2]
-        reached = self.stg_valid and self.t > 0 and float(np.hypot(d[0], d[1])) < self.settings.success_radius
+        reached = self.stg_valid and self.t > 0 and float(np.hypot(d[0], d[1])) < self.config.success_radius
         self.stg_valid = self.stg_valid and not reached
         return reached
 
     def _plan(self, new_goal: bool) -> bool:
         """Keep the held short-term goal, or plan a new one when none is held, a new long-term goal was chosen,
         or it was held `stg_timeout` steps (`tvenet.plan`). Returns whether A* ran."""
-        s = self.settings
-        replan = not self.stg_valid or new_goal or self.stg_age >= s.stg_timeout or self.plan is None
+        a = self.config
+        replan = not self.stg_valid or new_goal or self.stg_age >= a.stg_timeout or self.plan is None
         if replan:
-            self.plan = plan_short_term_goal(
-                self.global_map, self.pose, self.goal_cell, s.res, s.robot_radius, s.step_m, s.planner_downsample
-            )
+            self.plan = plan_on_map(self.global_map, self.pose, self.goal_cell, a.maps.mapg, a.robot_radius, a.step_m,
+                                    a.planner_downsample)
             self.stg_xy = np.asarray(self.plan.stg_xy, np.float64)
             self.stg_valid = bool(self.plan.found and self.plan.stg_dist_m > 0)
             self.stg_age = 0
@@ -224,7 +236,7 @@ class Agent:
 
     def act(self, inp: PreparedInput, odom_delta: np.ndarray | None = None) -> StepOutput:
         """One agent step. odom_delta: body-frame motion since the last frame; None uses `commanded_delta`."""
-        s = self.settings
+        a = self.config
         times: dict[str, float] = {}
         clock = time.perf_counter()
 
@@ -241,13 +253,11 @@ class Agent:
         reached = self._track_short_term_goal(pose)
         self.pose = pose
         lap("pose")
-        mapping.register(
-            self.global_map, ego, self.pose, self.layout, s.register_mode, s.register_beta, s.register_explored
-        )
-        mapping.mark_visited(self.visited, self.pose, self.layout)
+        mapping.register(self.global_map, ego, self.pose, a.maps)
+        mapping.mark_visited(self.visited, self.pose, a.maps)
         self.prev_ego = ego
         lap("register")
-        new_goal = self.t % s.local_steps == 0
+        new_goal = self.t % a.local_steps == 0
         mask = self._decide_goal() if new_goal else None
         lap("global")
         replanned = self._plan(new_goal)
@@ -257,12 +267,12 @@ class Agent:
             inp.lp_rgb, np.float32([rho]), np.float32([phi]), np.int32([self.t]), self.h
         )
         logits = logits[0].astype(np.float64)
-        if not s.allow_stop:
-            logits[s.actions["STOP"]] = -1e9
+        if not a.allow_stop:
+            logits[self.settings.actions["STOP"]] = -1e9
         probs = softmax(logits)
         action = int(self.rng.choice(len(probs), p=probs))
         lap("local")
-        cell = tuple(int(c) for c in np.clip(self.layout.cell_index(self.pose[:2]), 0, s.map_size - 1))
+        cell = tuple(int(c) for c in np.clip(world_to_cell_index(self.pose[:2], a.maps.mapg), 0, a.maps.map_size - 1))
         out = StepOutput(
             action=action,
             probs=probs.astype(np.float32),

@@ -3,15 +3,51 @@
 One `JetbotEnv` episode in a scene file: `motors.execute(action)` runs the jitted single-env `step` (a motor
 command is one discrete action), `camera.read()` returns the rendered RGB of the current pose. The simulator
 (jax, mujoco) is imported when a `VirtualJetbot` is built, never at module import.
+
+With a calibrated camera (`frames_camera`: a calibration file, scaled to the frames the runtime receives) the
+renderer casts one ray per pixel of the model, so the frame is what the robot's own camera would deliver after
+the runtime's centre crop and resize (`core.camera.network_camera`, the crop of `runtime.to_square`).
 """
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 
 import numpy as np
 
-from tvenet_jax.deploy.mapping import relative
+from tvenet_jax.core.camera import CameraModel, load_calibration
+from tvenet_jax.core.frames import relative
+
+
+def csi_frame_size() -> tuple[int, int]:
+    """(width, height) of the frames `hardware.csi_pipeline()` delivers by default."""
+    from tvenet_jax.deploy.hardware import csi_pipeline
+
+    par = inspect.signature(csi_pipeline).parameters
+    return int(par["width"].default), int(par["height"].default)
+
+
+def frames_camera(calibration: str | Path, frame_size: str = "csi") -> CameraModel:
+    """The camera model of the frames the runtime receives from a calibrated camera.
+
+    calibration: a calibration file (`core.camera.load_calibration`); frame_size: 'csi' (the CSI pipeline's
+    output, `csi_frame_size()`: the capture is scaled to it, aspect not kept), 'native' (frames at the
+    calibration's own size, e.g. a USB camera) or 'WxH'.
+    """
+    cam = load_calibration(calibration)
+    if frame_size == "native":
+        return cam
+    if frame_size == "csi":
+        w, h = csi_frame_size()
+    else:
+        try:
+            w, h = (int(v) for v in frame_size.lower().split("x"))
+        except ValueError:
+            raise ValueError(f"frame size {frame_size!r}: use 'csi', 'native' or WxH, e.g. 224x224") from None
+        if w < 1 or h < 1:
+            raise ValueError(f"frame size {frame_size!r}: width and height must be >= 1")
+    return cam.scaled(w, h)
 
 
 class VirtualCamera:
@@ -50,7 +86,10 @@ class VirtualJetbot:
 
     sim: the EnvConfig as a dict (`manifest.json["sim"]`, so images and camera match the exported
     networks); None uses `EnvConfig()` with `image_size`. noise_scale scales the LoCoBot actuation/odometry
-    noise; seed picks the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn.
+    noise; seed picks the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn;
+    camera: the model of the robot camera's frames (`frames_camera`), replacing the sim config's camera;
+    latency_frames: the camera delivers the frame of that many actions ago (`sim.sensor.delay`: a lagging
+    camera pipeline); the sim config's `sensor` settings apply to the frames as in training.
     """
 
     def __init__(
@@ -61,6 +100,8 @@ class VirtualJetbot:
         noise_scale: float = 1.0,
         start_pose=None,
         image_size: int | None = None,
+        camera: CameraModel | None = None,
+        latency_frames: int = 0,
     ):
         import dataclasses
 
@@ -81,6 +122,8 @@ class VirtualJetbot:
         cfg = from_dict(EnvConfig, sim, "manifest.json[sim]") if sim else EnvConfig()
         if image_size:
             cfg = dataclasses.replace(cfg, image_size=int(image_size))
+        if camera is not None:
+            cfg = dataclasses.replace(cfg, camera=camera)
         self.cfg = cfg
         loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)  # a bad scene fails before any compile
         self.env = JetbotEnv(cfg)
@@ -102,15 +145,19 @@ class VirtualJetbot:
         jax.block_until_ready(self._step(self.params, self.state, np.int32(0)))
         self.start_pose = np.asarray(self.state.pose, np.float64)
         self.collisions = 0
+        if latency_frames < 0:
+            raise ValueError(f"latency_frames={latency_frames}: must be >= 0")
+        self._frames = [np.asarray(self.state.obs.rgb)] * (int(latency_frames) + 1)  # oldest first
         self.camera = VirtualCamera(self)
         self.motors = VirtualMotors(self)
 
     def frame(self) -> np.ndarray:
-        return np.asarray(self.state.obs.rgb)
+        return self._frames[0]
 
     def apply(self, action: int) -> None:
         self.state = self._step(self.params, self.state, np.int32(action))
         self.collisions += int(bool(self.state.collided))
+        self._frames = self._frames[1:] + [np.asarray(self.state.obs.rgb)]
 
     def world_pose(self) -> np.ndarray:
         return np.asarray(self.state.pose, np.float64)

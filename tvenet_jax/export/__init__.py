@@ -1,7 +1,8 @@
 """Export of the Flax networks to PyTorch state_dicts and ONNX, with parity checks (imports torch).
 
-- `torch_modules`: NCHW PyTorch mirrors; `convert`: Flax variables -> state_dict (`flax_to_state_dict`,
-  `build_torch`, `load_torch`); `onnx_export`: `export_onnx`, `check_parity`; `bundle`: `export_all`.
+- `convert`: Flax variables -> state_dict of the NCHW PyTorch mirrors of `tvenet_jax.deploy.torch_modules`
+  (`flax_to_state_dict`, `build_torch`, `load_torch`); `onnx_export`: `export_onnx`, `check_parity`; `bundle`:
+  `export_all`; `python -m tvenet_jax.export` (`__main__`): a checkpoint -> an export folder the robot runs.
 """
 
 import importlib

@@ -4,11 +4,13 @@
 
 Loads the checkpoint's networks (`load_variables`), exports the ones the agent uses (the configured mapper,
 pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `<name>.onnx`), traces each
-torch mirror to TorchScript (`<name>.ts`, what `tvenet_jax.deploy` runs without jax), and checks every
+torch mirror to TorchScript (`<name>.ts`), and checks every
 back-end against Flax on random inputs and on inputs built from frames the JAX renderer draws in a scene (env
 resets at random spawn points; the pose/global-policy inputs come from the mapper's predictions on those
-frames, which are kept in `parity_frames.npz`). `manifest.json` gains the runtime's agent settings (`agent`, with
-the checkpoint's trained `pose_gate`, which register_pose 'gated' applies as the JAX agent does),
+frames, which are kept in `parity_frames.npz`). `tvenet_jax.deploy` runs any of the three without jax (`--engine
+torchscript|torch|onnx`; `torch` loads the `.pt` state dicts into its torch mirrors). `manifest.json` gains the
+runtime's agent settings (`agent`: the trainer's `AgentConfig` and the checkpoint's trained `pose_gate`, which
+register_pose 'gated' applies as the JAX agent does),
 the simulator config (`sim`, for the virtual Jetbot), the TorchScript files and their parity. Exit status 1
 (with the reason) if any output differs from Flax by more than `--tol` (1e-4), or if the checkpoint cannot
 be read.
@@ -194,7 +196,8 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
 
     rng = np.random.default_rng(seed)
     s = AgentSettings.from_train_config(cfg)
-    kind = cfg.nets.mapper.kind
+    a, maps = s.agent, s.agent.maps
+    kind = a.mapper_kind
     rgb = frames.astype(np.float32) / 255.0
     # The mapper's ego maps from its torch mirror (no JAX compile; export_all checks it against Flax).
     with torch.no_grad():
@@ -202,23 +205,22 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
             torch.from_numpy(rgb.transpose(0, 3, 1, 2).copy())
         )[0]
     ego = np.ascontiguousarray(probs.numpy().transpose(0, 2, 3, 1))
-    layout = mapping.MapLayout(s.map_size, s.ego_size, s.res)
     step = np.array([s.forward_m, 0.0, 0.0])
-    prev = np.stack([mapping.warp_ego_by_delta(e, step, layout) for e in np.roll(ego, 1, axis=0)])
+    prev = np.stack([mapping.warp_ego_by_delta(e, step, maps) for e in np.roll(ego, 1, axis=0)])
     views = []
     for k, e in enumerate(ego):
-        gmap = np.zeros((s.map_size, s.map_size, 2), np.float32)
-        visited = np.zeros((s.map_size, s.map_size), np.float32)
+        gmap = np.zeros((maps.map_size, maps.map_size, 2), np.float32)
+        visited = np.zeros((maps.map_size, maps.map_size), np.float32)
         pose = np.array([0.0, 0.0, 2 * np.pi * k / len(ego)])
-        mapping.register(gmap, e, pose, layout, s.register_mode, s.register_beta, s.register_explored)
-        mapping.mark_visited(visited, pose, layout)
-        views.append(mapping.global_input(gmap, visited, pose, layout, s.global_map_size, s.marker_radius))
+        mapping.register(gmap, e, pose, maps)
+        mapping.mark_visited(visited, pose, maps)
+        views.append(mapping.global_input(gmap, visited, pose, maps, a.global_map_size, a.marker_radius))
     n = len(frames)
     lp_rgb = (
         rgb
-        if s.lp_image_size == s.image_size
+        if a.lp_image_size == a.image_size
         else np.stack(
-            [cv2.resize(f, (s.lp_image_size, s.lp_image_size), interpolation=cv2.INTER_AREA) for f in rgb]
+            [cv2.resize(f, (a.lp_image_size, a.lp_image_size), interpolation=cv2.INTER_AREA) for f in rgb]
         )
     )
     lp = (
@@ -226,7 +228,7 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
         rng.uniform(0.05, 3.0, n).astype(np.float32),
         rng.uniform(-np.pi, np.pi, n).astype(np.float32),
         rng.integers(0, 1000, n).astype(np.int32),
-        np.clip(rng.normal(0, 0.5, (n, s.lp_hidden)), -1, 1).astype(np.float32),
+        np.clip(rng.normal(0, 0.5, (n, a.lp_hidden)), -1, 1).astype(np.float32),
     )
     return {kind: (rgb,), "pose": (ego, prev), "global_policy": (np.stack(views),), "local_policy": lp}
 

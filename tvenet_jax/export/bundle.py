@@ -12,11 +12,12 @@ import jax
 import numpy as np
 import torch
 
-from tvenet_jax.export.convert import build_torch, state_dict_from_flax
+from tvenet_jax.core.config import IMAGE_MEAN, IMAGE_STD, NetworksConfig, config_for
+from tvenet_jax.deploy.torch_modules import build_torch
+from tvenet_jax.export.convert import state_dict_from_flax
 from tvenet_jax.export.onnx_export import OPSET, PARITY_TOL, check_parity, export_onnx, to_export_layout
 from tvenet_jax.networks.base import Network, param_count
-from tvenet_jax.networks.factory import NetworksConfig, config_for, make_network
-from tvenet_jax.networks.layers import IMAGE_MEAN, IMAGE_STD
+from tvenet_jax.networks.factory import make_network
 
 NOTES = {
     "tfpm": "probs = sigmoid(logits); channel 0 occupied, 1 explored; ego map row 0 farthest ahead, "
@@ -78,7 +79,7 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
                example_inputs: dict | None = None, tol: float = PARITY_TOL, seed: int = 0) -> dict:
     """Write `<name>.pt` (state_dict), `<name>.onnx` and `manifest.json` for each network given.
 
-    variables_by_name: `{name: flax variables}` with names from `NetworksConfig.networks()` (`tfpm`,
+    variables_by_name: `{name: flax variables}` with names from `networks.factory.make_networks` (`tfpm`,
     `resnet18`, `pose`, `global_policy`, `local_policy`). example_inputs: optional `{name: tuple of Flax-layout
     input arrays}` (e.g. rendered frames) checked in addition to random inputs. Raises RuntimeError if any
     torch or ONNX output differs from Flax by more than `tol` (the files are still written). Returns the

@@ -1,4 +1,4 @@
-"""Flax variables -> PyTorch state_dict for the mirrors in `torch_modules`.
+"""Flax variables -> PyTorch state_dict for the torch mirrors (`tvenet_jax.deploy.torch_modules`).
 
 Walks the torch module's leaf layers; each is named like its Flax counterpart, so the Flax path is the torch
 path with '.' -> '/'. Per layer type:
@@ -22,15 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from tvenet_jax.export.torch_modules import TORCH_MODULES
-from tvenet_jax.networks.factory import config_for
-
-
-def build_torch(name: str, cfg) -> nn.Module:
-    """The PyTorch mirror of network `name` (`cfg`: NetworksConfig or that network's config), in eval mode."""
-    if name not in TORCH_MODULES:
-        raise ValueError(f"no torch mirror for network {name!r}; expected one of {sorted(TORCH_MODULES)}")
-    return TORCH_MODULES[name](config_for(name, cfg)).eval()
+from tvenet_jax.deploy.torch_modules import build_torch  # noqa: F401  (re-exported)
 
 
 class _Reader:
@@ -118,7 +110,7 @@ _LEAF_TYPES = (nn.Conv2d, nn.Linear, nn.BatchNorm2d, nn.LayerNorm, nn.GroupNorm,
 
 
 def state_dict_from_flax(module: nn.Module, variables: dict, name: str = "network") -> dict[str, torch.Tensor]:
-    """State dict for `module` (a mirror from `torch_modules`) from Flax `variables`."""
+    """State dict for `module` (a mirror from `deploy.torch_modules`) from Flax `variables`."""
     r = _Reader(name, variables)
     sd: dict[str, torch.Tensor] = {}
     for mname, m in module.named_modules():

@@ -11,7 +11,16 @@ import jax.numpy as jnp
 from tvenet_jax.constants import CLASS_ID, OBSTACLE_HIGH_M, OBSTACLE_LOW_M
 from tvenet_jax.maps.frames import EgoGeometry, MapGeometry, cell_centers
 from tvenet_jax.maps.registration import ego_to_allocentric_window
-from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms, aabb_half_extents
+from tvenet_jax.sim.geoms import (
+    BOX,
+    CYLINDER,
+    ELLIPSOID,
+    PLANE,
+    SPHERE,
+    SceneGeoms,
+    aabb_half_extents,
+    ellipsoid_radii,
+)
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 _UPRIGHT_TOL = 1e-4  # |R[2,2]| above 1 - tol: the geom's z axis is vertical (exact rotated footprint)
@@ -20,16 +29,26 @@ _UPRIGHT_TOL = 1e-4  # |R[2,2]| above 1 - tol: the geom's z axis is vertical (ex
 # ------------------------------------------------------------------------------------- ego from depth
 
 
-def depth_to_body_points(depth, hfov, cam_height, cam_forward: float):
+def depth_to_body_points(depth, hfov, cam_height, cam_forward: float, rays=None):
     """Back-project planar depth float32[S, S] to body-frame points float32[S, S, 3] (camera model of
-    docs/CONVENTIONS.md: ray (1, -(u + 0.5 - S/2)/f, -(v + 0.5 - S/2)/f) scaled by the planar depth)."""
+    docs/CONVENTIONS.md: ray (1, -(u + 0.5 - S/2)/f, -(v + 0.5 - S/2)/f) scaled by the planar depth).
+
+    rays: optional float[S, S, 3] body-frame ray table of a calibrated camera (what the renderer was given,
+    `core.camera.sim_ray_table`; forward > 0): each pixel's ray scaled to unit forward component, times the
+    planar depth; hfov is then unused."""
     s = depth.shape[-1]
     if depth.ndim != 2 or depth.shape[0] != s:
         raise ValueError(f"depth must be a square float[S, S] image, got shape {depth.shape}")
-    f = (s / 2.0) / jnp.tan(hfov / 2.0)  # hfov and cam_height may be traced (domain randomisation)
-    c = (jnp.arange(s, dtype=jnp.float32) + 0.5 - s / 2.0) / f
-    ry = -c[None, :]  # column u -> lateral (left positive)
-    rz = -c[:, None]  # row v -> vertical (up positive)
+    if rays is None:
+        f = (s / 2.0) / jnp.tan(hfov / 2.0)  # hfov and cam_height may be traced (domain randomisation)
+        c = (jnp.arange(s, dtype=jnp.float32) + 0.5 - s / 2.0) / f
+        ry = -c[None, :]  # column u -> lateral (left positive)
+        rz = -c[:, None]  # row v -> vertical (up positive)
+    else:
+        if rays.shape != (s, s, 3):
+            raise ValueError(f"rays must be float[{s}, {s}, 3] like the depth image, got shape {rays.shape}")
+        ry = rays[..., 1] / rays[..., 0]
+        rz = rays[..., 2] / rays[..., 0]
     x = cam_forward + depth
     y = depth * ry
     z = cam_height + depth * rz
@@ -54,6 +73,7 @@ def ego_map_from_depth(
     high: float = OBSTACLE_HIGH_M,
     far: float = 10.0,
     smooth: bool = False,
+    rays=None,
 ):
     """Ground-truth egocentric map float32[V, V, 2] (occupied, explored) from one planar depth image.
 
@@ -62,9 +82,10 @@ def ego_map_from_depth(
     occupied or some point over it has height < low. Points outside the V x V window are dropped.
     smooth: OccAnt-style post-processing (3x3 dilation of obstacles, 3x3 closing of both channels,
             explored |= occupied).
+    rays: the ray table of a calibrated camera (`depth_to_body_points`); None: the hfov pinhole.
     """
     v = ego.size
-    pts = depth_to_body_points(depth, hfov, cam_height, cam_forward).reshape(-1, 3)
+    pts = depth_to_body_points(depth, hfov, cam_height, cam_forward, rays).reshape(-1, 3)
     d = depth.reshape(-1)
     hit = (d > 0) & (d < far)
     i = jnp.floor(v - pts[:, 0] / ego.res).astype(jnp.int32)
@@ -92,36 +113,141 @@ def smooth_ego_map(ego_map):
 # ------------------------------------------------------------------------------ allocentric from geoms
 
 
-def _footprint_params(geoms: SceneGeoms):
-    """Per-geom horizontal footprint: (centre[G,2], axis_u[G,2], axis_v[G,2], half[G,2], is_disk[G], r2[G]).
+def _footprint_params(geoms: SceneGeoms, grow: float = 0.0):
+    """Per-geom horizontal footprint: (centre[G,2], axis_u[G,2], axis_v[G,2], half[G,2], is_ellipse[G], q[G,3]).
 
-    Upright boxes use their rotated rectangle, spheres and upright cylinders a disk, everything else its
-    world axis-aligned bounding box (a rectangle with axes x, y).
+    Upright boxes use their rotated rectangle; spheres, ellipsoids (any rotation) and upright cylinders an ellipse
+    x^T Q x <= 1 with Q = (q0, q1; q1, q2) (an ellipsoid's shadow: the Schur complement of its quadric, exact);
+    everything else its world axis-aligned bounding box (a rectangle with axes x, y). `grow` (metres) widens
+    every footprint (rectangles by `grow` per side, ellipses by `grow` on each radius).
     """
     gtype, rot, size = geoms.type, geoms.rot, geoms.size
     upright = jnp.abs(rot[:, 2, 2]) > 1.0 - _UPRIGHT_TOL
     aabb = aabb_half_extents(gtype, rot, size)
     rect_box = upright & (gtype == BOX)
-    disk = (gtype == SPHERE) | (upright & (gtype == CYLINDER))
+    ell = (gtype == SPHERE) | (gtype == ELLIPSOID)
+    disk = upright & (gtype == CYLINDER)
     ex = jnp.broadcast_to(jnp.array([1.0, 0.0], jnp.float32), (gtype.shape[0], 2))
     ey = jnp.broadcast_to(jnp.array([0.0, 1.0], jnp.float32), (gtype.shape[0], 2))
     # Columns of rot are the geom axes in the world; their xy parts span the footprint of an upright box.
     au = jnp.where(rect_box[:, None], rot[:, :2, 0], ex)
     av = jnp.where(rect_box[:, None], rot[:, :2, 1], ey)
-    half = jnp.where(rect_box[:, None], size[:, :2], aabb[:, :2])
-    r2 = jnp.where(disk, size[:, 0] ** 2, 0.0)
-    return geoms.pos[:, :2], au, av, half, disk, r2
+    half = jnp.where(rect_box[:, None], size[:, :2], aabb[:, :2]) + grow
+    # Ellipsoid x^T A x <= 1, A = R diag(1/r^2) R^T; its shadow on the floor: A_xy - a_xz a_xz^T / a_zz.
+    radii = jnp.maximum(ellipsoid_radii(gtype, size), 1e-6)
+    a = jnp.einsum("gik,gk,gjk->gij", rot, 1.0 / radii**2, rot)
+    q_ell = a[:, :2, :2] - a[:, :2, 2:3] * a[:, 2:3, :2] / a[:, 2:3, 2:3]
+    # grow the ellipse's semi-axes by `grow`: eigen-decompose the 2x2 form
+    tr, det = q_ell[:, 0, 0] + q_ell[:, 1, 1], q_ell[:, 0, 0] * q_ell[:, 1, 1] - q_ell[:, 0, 1] ** 2
+    disc = jnp.sqrt(jnp.maximum(0.25 * tr * tr - det, 0.0))
+    lam1, lam2 = 0.5 * tr + disc, jnp.maximum(0.5 * tr - disc, 1e-12)
+    v1 = jnp.stack([q_ell[:, 0, 1], lam1 - q_ell[:, 0, 0]], -1)
+    v1 = jnp.where(jnp.abs(q_ell[:, 0, 1])[:, None] > 1e-9 * tr[:, None], v1,
+                   jnp.where((q_ell[:, 0, 0] >= q_ell[:, 1, 1])[:, None], ex, ey))
+    v1 = v1 / jnp.linalg.norm(v1, axis=-1, keepdims=True)
+    v2 = jnp.stack([-v1[:, 1], v1[:, 0]], -1)
+    l1 = 1.0 / (lam1 ** -0.5 + grow) ** 2
+    l2 = 1.0 / (lam2 ** -0.5 + grow) ** 2
+    q_ell = l1[:, None, None] * v1[:, :, None] * v1[:, None, :] + l2[:, None, None] * v2[:, :, None] * v2[:, None, :]
+    r2 = 1.0 / (size[:, 0] + grow) ** 2
+    q0 = jnp.where(ell, q_ell[:, 0, 0], r2)
+    q1 = jnp.where(ell, q_ell[:, 0, 1], 0.0)
+    q2 = jnp.where(ell, q_ell[:, 1, 1], r2)
+    return geoms.pos[:, :2], au, av, half, ell | disk, jnp.stack([q0, q1, q2], -1)
 
 
-def _inside(px, py, centre, au, av, half, disk, r2):
+def _inside(px, py, centre, au, av, half, is_ell, q):
     """bool[g, N]: cell centres (px, py float[N]) inside each of g footprints."""
     dx = px[None, :] - centre[:, 0:1]
     dy = py[None, :] - centre[:, 1:2]
     lu = jnp.abs(dx * au[:, 0:1] + dy * au[:, 1:2])
     lv = jnp.abs(dx * av[:, 0:1] + dy * av[:, 1:2])
     in_rect = (lu <= half[:, 0:1]) & (lv <= half[:, 1:2])
-    in_disk = dx * dx + dy * dy <= r2[:, None]
-    return jnp.where(disk[:, None], in_disk, in_rect)
+    in_ell = q[:, 0:1] * dx * dx + 2.0 * q[:, 1:2] * dx * dy + q[:, 2:3] * dy * dy <= 1.0
+    return jnp.where(is_ell[:, None], in_ell, in_rect)
+
+
+def _neighbours4(m):
+    """bool[M, M]: cells with a 4-neighbour set in m."""
+    f = jnp.zeros_like(m)
+    return (
+        f.at[1:].set(m[:-1]) | f.at[:-1].set(m[1:]) | f.at[:, 1:].set(m[:, :-1]) | f.at[:, :-1].set(m[:, 1:])
+    )
+
+
+def _flood(seed, passable):
+    """bool[M, M]: the cells 4-connected to `seed` through `passable` cells (seed & passable included)."""
+
+    def grow(out):
+        for _ in range(8):  # a few steps per convergence check
+            out = out | (_neighbours4(out) & passable)
+        return out
+
+    def body(c):
+        out, _ = c
+        new = grow(out)
+        return new, jnp.any(new != out)
+
+    start = seed & passable
+    out, _ = jax.lax.while_loop(lambda c: c[1], body, (start, jnp.any(start)))
+    return out
+
+
+def floor_and_occupancy(
+    geoms: SceneGeoms,
+    mapg: MapGeometry,
+    low: float = OBSTACLE_LOW_M,
+    high: float = OBSTACLE_HIGH_M,
+    chunk: int = 16,
+):
+    """(floor bool[M, M], occupied bool[M, M]) of one scene on `mapg` (see `allocentric_gt`)."""
+    g = geoms.capacity
+    n_chunks = -(-g // chunk)
+    pad = n_chunks * chunk - g
+    zmin, zmax = geoms.vertical_extent()
+    valid = geoms.valid.astype(bool)
+    is_plane = geoms.type == PLANE
+    is_floor = geoms.seg == CLASS_ID["floor"]
+    solid = valid & ~is_plane & (zmin < high) & (zmax > low)
+    floor_fp = valid & is_floor & ~is_plane
+    has_plane_floor = jnp.any(valid & is_plane)
+    exact = _footprint_params(geoms)
+    grown = _footprint_params(geoms, grow=mapg.res * 0.71)  # every cell a geom touches: watertight walls
+
+    pts = cell_centers(mapg).reshape(-1, 2)
+
+    def padded(a, fill):
+        return jnp.concatenate([a, jnp.full((pad,) + a.shape[1:], fill, a.dtype)]).reshape(
+            (n_chunks, chunk) + a.shape[1:]
+        )
+
+    xs = tuple(padded(a, f) for a, f in zip(exact + grown, (0.0, 0.0, 0.0, 0.0, False, 0.0) * 2, strict=True))
+    xs = xs + (padded(solid, False), padded(floor_fp, False))
+
+    def body(carry, x):
+        occ, bar, flo = carry
+        e, w, so, fl = x[:6], x[6:12], x[12], x[13]
+        ins = _inside(pts[:, 0], pts[:, 1], *e)
+        occ = occ | jnp.any(ins & so[:, None], axis=0)
+        bar = bar | jnp.any(_inside(pts[:, 0], pts[:, 1], *w) & so[:, None], axis=0)
+        flo = flo | jnp.any(ins & fl[:, None], axis=0)
+        return (occ, bar, flo), None
+
+    n = pts.shape[0]
+    init = (jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, bool))
+    (occ, bar, flo), _ = jax.lax.scan(body, init, xs)
+    m = mapg.size
+    occ, bar, flo = occ.reshape(m, m), bar.reshape(m, m), flo.reshape(m, m)
+    # A plane floor: the cells the obstacles enclose (not reachable from the map border around them); the grown
+    # footprints close gaps finer than a cell, and the ring they add outside the walls is given back.
+    border = jnp.zeros((m, m), bool).at[0].set(True).at[-1].set(True).at[:, 0].set(True).at[:, -1].set(True)
+    outside = _flood(border & has_plane_floor, ~bar)
+    inside = ~outside & ~(_neighbours4(outside) & ~occ)
+    # the enclosed floor: the open cells no geometry touches and the geometry connected to them (walls, furniture) -
+    # not a stray geom outside, nor a lone wall that encloses nothing
+    region = _flood(inside & ~bar, inside)
+    flo = flo | (has_plane_floor & region)
+    return flo, occ
 
 
 def allocentric_gt(
@@ -134,54 +260,13 @@ def allocentric_gt(
     """Ground-truth labels uint8[M, M] (UNKNOWN / FREE / OCCUPIED) of one scene.
 
     Occupied: the cell centre lies in the horizontal footprint of a valid, non-plane geom whose vertical
-    extent overlaps (low, high). Free: not occupied and inside a floor footprint (class `floor` boxes; for a
-    `plane` floor, or any valid plane, the xy bounding box of the wall geoms). Geoms are processed `chunk` at
-    a time under `lax.scan`, so memory is O(M^2 * chunk).
+    extent overlaps (low, high). Free: not occupied and on the navigable floor: inside a floor box's footprint
+    (class `floor`: `sim.structure`), or, with a plane floor, enclosed by obstacles (not 4-connected to the map's
+    border through unoccupied cells; every cell an obstacle touches counts for that, so sub-cell gaps do not leak).
+    Geoms are processed `chunk` at a time under `lax.scan`, so memory is O(M^2 * chunk).
     """
-    g = geoms.capacity
-    n_chunks = -(-g // chunk)
-    pad = n_chunks * chunk - g
-    zmin, zmax = geoms.vertical_extent()
-    valid = geoms.valid.astype(bool)
-    is_plane = geoms.type == PLANE
-    is_floor = geoms.seg == CLASS_ID["floor"]
-    solid = valid & ~is_plane & (zmin < high) & (zmax > low)
-    floor_fp = valid & is_floor & ~is_plane
-    centre, au, av, half, disk, r2 = _footprint_params(geoms)
-
-    # Plane floors: the navigable area is the xy bounding box of the walls.
-    aabb = aabb_half_extents(geoms.type, geoms.rot, geoms.size)
-    walls = valid & (geoms.seg == CLASS_ID["wall"])
-    lo = jnp.min(jnp.where(walls[:, None], geoms.pos[:, :2] - aabb[:, :2], jnp.inf), axis=0)
-    hi = jnp.max(jnp.where(walls[:, None], geoms.pos[:, :2] + aabb[:, :2], -jnp.inf), axis=0)
-    has_plane_floor = jnp.any(valid & is_plane)
-
-    pts = cell_centers(mapg).reshape(-1, 2)
-
-    def padded(a, fill):
-        return jnp.concatenate([a, jnp.full((pad,) + a.shape[1:], fill, a.dtype)]).reshape(
-            (n_chunks, chunk) + a.shape[1:]
-        )
-
-    xs = (
-        padded(centre, 0.0), padded(au, 0.0), padded(av, 0.0), padded(half, 0.0), padded(disk, False),
-        padded(r2, 0.0), padded(solid, False), padded(floor_fp, False),
-    )
-
-    def body(carry, x):
-        occ, flo = carry
-        c, u, w, h, dk, rr, so, fl = x
-        ins = _inside(pts[:, 0], pts[:, 1], c, u, w, h, dk, rr)
-        occ = occ | jnp.any(ins & so[:, None], axis=0)
-        flo = flo | jnp.any(ins & fl[:, None], axis=0)
-        return (occ, flo), None
-
-    n = pts.shape[0]
-    (occ, flo), _ = jax.lax.scan(body, (jnp.zeros(n, bool), jnp.zeros(n, bool)), xs)
-    in_walls = jnp.all((pts >= lo[None]) & (pts <= hi[None]), axis=1)
-    flo = flo | (has_plane_floor & in_walls)
-    labels = jnp.where(occ, OCCUPIED, jnp.where(flo, FREE, UNKNOWN)).astype(jnp.uint8)
-    return labels.reshape(mapg.size, mapg.size)
+    flo, occ = floor_and_occupancy(geoms, mapg, low, high, chunk)
+    return jnp.where(occ, OCCUPIED, jnp.where(flo, FREE, UNKNOWN)).astype(jnp.uint8)
 
 
 # ------------------------------------------------------------------------------------------ coverage

@@ -5,7 +5,15 @@ Each factory `make_<name>(cfg) -> Network` returns a frozen `(init, apply)` pair
 
 from tvenet_jax.networks.aux import AuxConfig, AuxModel, AuxOutput, make_aux_model, transfer_encoder
 from tvenet_jax.networks.base import Network, TensorSpec, param_count
-from tvenet_jax.networks.factory import MapperConfig, NetworksConfig, config_for, make_mapper, make_network
+from tvenet_jax.networks.factory import (
+    MapperConfig,
+    Nets,
+    NetworksConfig,
+    config_for,
+    make_mapper,
+    make_network,
+    make_networks,
+)
 from tvenet_jax.networks.global_policy import GlobalPolicy, GlobalPolicyConfig, make_global_policy
 from tvenet_jax.networks.layers import IMAGE_MEAN, IMAGE_STD, MapperOutput
 from tvenet_jax.networks.local_policy import (
@@ -27,11 +35,11 @@ from tvenet_jax.networks.rest import ResT, ResTConfig, rest_lite, rest_reference
 from tvenet_jax.networks.tfpm import TFPM, TFPMConfig, make_tfpm
 
 __all__ = [
-    "IMAGE_MEAN", "IMAGE_STD", "AuxConfig", "AuxModel", "AuxOutput", "Buckets", "GlobalPolicy",
-    "GlobalPolicyConfig", "LocalPolicy", "LocalPolicyConfig", "LocalPolicyNetwork", "MapperConfig",
-    "MapperOutput", "Network", "NetworksConfig", "PoseConfig", "PoseEstimator", "ResNet18", "ResNetEncoder",
-    "ResNetMapper", "ResNetMapperConfig", "ResT", "ResTConfig", "TFPM", "TFPMConfig", "TensorSpec",
-    "config_for", "make_aux_model", "make_global_policy", "make_local_policy", "make_mapper", "make_network",
-    "make_pose", "make_resnet_mapper", "make_tfpm", "param_count", "rest_lite", "rest_reference_param_count",
-    "rest_small", "transfer_encoder",
+    "AuxConfig", "AuxModel", "AuxOutput", "Buckets", "GlobalPolicy", "GlobalPolicyConfig", "IMAGE_MEAN",
+    "IMAGE_STD", "LocalPolicy", "LocalPolicyConfig", "LocalPolicyNetwork", "MapperConfig", "MapperOutput", "Nets",
+    "Network", "NetworksConfig", "PoseConfig", "PoseEstimator", "ResNet18", "ResNetEncoder", "ResNetMapper",
+    "ResNetMapperConfig", "ResT", "ResTConfig", "TFPM", "TFPMConfig", "TensorSpec", "config_for", "make_aux_model",
+    "make_global_policy", "make_local_policy", "make_mapper", "make_network", "make_networks", "make_pose",
+    "make_resnet_mapper", "make_tfpm", "param_count", "rest_lite", "rest_reference_param_count", "rest_small",
+    "transfer_encoder",
 ]

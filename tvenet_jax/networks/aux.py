@@ -12,24 +12,16 @@ the same subtree name `encoder`, plus
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import flax.struct
 import jax
 
-from tvenet_jax.constants import NUM_SEMANTIC_CLASSES
+from tvenet_jax.core.config import AuxConfig  # noqa: F401  (re-exported)
 from tvenet_jax.networks.base import Network, TensorSpec, check_input
 from tvenet_jax.networks.layers import conv, norm_layer, normalize_image, resize_bilinear
 from tvenet_jax.networks.resnet import ResNet18, ResNetMapperConfig
 from tvenet_jax.networks.rest import ResT
 from tvenet_jax.networks.tfpm import TFPMConfig
-
-
-@dataclasses.dataclass(frozen=True)
-class AuxConfig:
-    fpn_dim: int = 64
-    num_classes: int = NUM_SEMANTIC_CLASSES
 
 
 @flax.struct.dataclass

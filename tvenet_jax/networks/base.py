@@ -20,6 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tvenet_jax.core.config import require  # noqa: F401  (re-exported)
+
 
 @dataclasses.dataclass(frozen=True)
 class TensorSpec:
@@ -201,9 +203,3 @@ def check_input(net: str, field: str, x: jax.Array, expected: Sequence[int | Non
         want = "[B, " + ", ".join("*" if e is None else str(e) for e in expected) + "]"
         hint = f" ({what})" if what else ""
         raise ValueError(f"{net}: input '{field}' must have shape {want}{hint}, got {list(shape)}")
-
-
-def require(cond: bool, msg: str) -> None:
-    """Config validation: raise a ValueError with `msg` (which names the field and the fix) unless `cond`."""
-    if not cond:
-        raise ValueError(msg)

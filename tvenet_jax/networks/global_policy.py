@@ -12,39 +12,12 @@ Outputs `(logits float32[B, goal_grid**2], value float32[B])`.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import flax.linen as nn
 import jax
 
-from tvenet_jax.networks.base import Network, TensorSpec, check_input, require
+from tvenet_jax.core.config import GlobalPolicyConfig  # noqa: F401  (re-exported)
+from tvenet_jax.networks.base import Network, TensorSpec, check_input
 from tvenet_jax.networks.layers import conv, resize_bilinear
-
-
-@dataclasses.dataclass(frozen=True)
-class GlobalPolicyConfig:
-    """`goal_grid=0` means ceil(G / 8) (30 for G = 240)."""
-
-    map_size: int = 240
-    in_channels: int = 4
-    goal_grid: int = 0
-    actor_channels: tuple[int, int, int, int] = (32, 64, 64, 64)
-    critic_channels: tuple[int, int, int, int, int] = (32, 64, 64, 64, 32)
-    critic_hidden: int = 256
-
-    def __post_init__(self):
-        require(self.map_size >= 16, f"GlobalPolicyConfig.map_size={self.map_size} must be >= 16")
-        require(len(self.actor_channels) == 4, f"GlobalPolicyConfig.actor_channels needs 4 widths, got "
-                f"{self.actor_channels}")
-        require(len(self.critic_channels) == 5, f"GlobalPolicyConfig.critic_channels needs 5 widths, got "
-                f"{self.critic_channels}")
-        require(self.goal_grid >= 0, f"GlobalPolicyConfig.goal_grid={self.goal_grid} must be >= 0 (0: G/8)")
-
-    @property
-    def grid(self) -> int:
-        """Goal grid side actually used."""
-        return self.goal_grid or math.ceil(self.map_size / 8)
 
 
 class GlobalPolicy(nn.Module):

@@ -17,13 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+# ImageNet statistics (ResT, torchvision ResNet and OccAnt all normalise with them; images in [0, 1]) and the
+# norms' epsilon live in core.config, shared with the torch mirrors.
+from tvenet_jax.core.config import IMAGE_MEAN, IMAGE_STD, NORM_EPS  # noqa: F401  (re-exported)
 from tvenet_jax.networks.conv_ops import conv2d, conv_general_dilated
 
-# ImageNet statistics (ResT, torchvision ResNet and OccAnt all normalise with them); images are in [0, 1].
-IMAGE_MEAN = (0.485, 0.456, 0.406)
-IMAGE_STD = (0.229, 0.224, 0.225)
-
-NORM_EPS = 1e-5
 BN_MOMENTUM = 0.9  # Flax convention (running = m * running + (1 - m) * batch); PyTorch momentum 0.1
 
 

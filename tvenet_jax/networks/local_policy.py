@@ -20,52 +20,10 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.constants import NUM_ACTIONS
-from tvenet_jax.networks.base import Network, TensorSpec, check_input, require
+from tvenet_jax.core.config import Buckets, LocalPolicyConfig  # noqa: F401  (re-exported)
+from tvenet_jax.networks.base import Network, TensorSpec, check_input
 from tvenet_jax.networks.layers import normalize_image
-from tvenet_jax.networks.resnet import RESNET18_WIDTHS, ResNetEncoder, _check_norm
-
-
-@dataclasses.dataclass(frozen=True)
-class Buckets:
-    """Value range and bucket count of one bucketed embedding (OccAnt's defaults below)."""
-
-    low: float
-    high: float
-    count: int
-    log_scale: bool = False
-
-    def __post_init__(self):
-        require(self.count >= 1 and self.high > self.low, f"Buckets needs count >= 1 and high > low, got {self}")
-        require(not self.log_scale or self.low > 0, f"Buckets with log_scale needs low > 0, got {self}")
-
-    def index(self, x: jax.Array) -> jax.Array:
-        """int32 bucket ids of float values `x`."""
-        x = x.astype(jnp.float32)
-        lo, hi = self.low, self.high
-        if self.log_scale:
-            x, lo, hi = jnp.log2(x), math.log2(lo), math.log2(hi)
-        x = self.count * (x - lo) / (hi - lo)
-        return jnp.clip(x, 0, self.count - 1).astype(jnp.int32)
-
-
-@dataclasses.dataclass(frozen=True)
-class LocalPolicyConfig:
-    image_size: int = 128
-    widths: tuple[int, int, int, int] = RESNET18_WIDTHS
-    norm: str = "group"
-    groups: int = 16
-    feature_dim: int = 256
-    embed_dim: int = 32
-    rho_buckets: Buckets = Buckets(0.0625, 4.0, 6, log_scale=True)
-    phi_buckets: Buckets = Buckets(-math.pi, math.pi, 72)
-    t_buckets: Buckets = Buckets(0.0, 1001.0, 30)
-    hidden: int = 256
-    num_actions: int = NUM_ACTIONS
-
-    def __post_init__(self):
-        require(self.image_size >= 32, f"LocalPolicyConfig.image_size={self.image_size} must be >= 32")
-        _check_norm("LocalPolicyConfig", self.norm, self.groups, tuple(self.widths))
+from tvenet_jax.networks.resnet import ResNetEncoder
 
 
 class LocalPolicy(nn.Module):

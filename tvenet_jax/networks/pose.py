@@ -10,28 +10,13 @@ a correction in the robot frame to add to the odometry increment.
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.networks.base import Network, TensorSpec, check_input, require
+from tvenet_jax.core.config import PoseConfig  # noqa: F401  (re-exported)
+from tvenet_jax.networks.base import Network, TensorSpec, check_input
 from tvenet_jax.networks.layers import conv
-
-
-@dataclasses.dataclass(frozen=True)
-class PoseConfig:
-    map_size: int = 64
-    channels: tuple[int, int, int] = (64, 32, 16)
-    hidden: int = 1024
-    head_hidden: int = 128
-    dropout: float = 0.5
-
-    def __post_init__(self):
-        require(self.map_size >= 22, f"PoseConfig.map_size={self.map_size} must be >= 22 (three valid 4x4/2 convs)")
-        require(len(self.channels) == 3, f"PoseConfig.channels needs 3 widths, got {self.channels}")
-        require(0.0 <= self.dropout < 1.0, f"PoseConfig.dropout={self.dropout} must be in [0, 1)")
 
 
 class PoseEstimator(nn.Module):

@@ -9,12 +9,11 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import jax
 
-from tvenet_jax.networks.base import Network, check_input, require
+from tvenet_jax.core.config import RESNET18_WIDTHS, ResNetMapperConfig  # noqa: F401  (re-exported)
+from tvenet_jax.networks.base import Network, check_input
 from tvenet_jax.networks.layers import (
     MapHead,
     MapperOutput,
@@ -24,15 +23,6 @@ from tvenet_jax.networks.layers import (
     normalize_image,
 )
 from tvenet_jax.networks.tfpm import mapper_specs
-
-RESNET18_WIDTHS = (64, 128, 256, 512)
-
-
-def _check_norm(owner: str, norm: str, groups: int, widths: tuple[int, ...]) -> None:
-    require(norm in ("batch", "group"), f"{owner}.norm must be 'batch' or 'group', got {norm!r}")
-    if norm == "group":
-        bad = [w for w in widths if w % groups]
-        require(not bad, f"{owner}.groups={groups} must divide every width {widths} (fails for {bad})")
 
 
 class BasicBlock(nn.Module):
@@ -74,26 +64,6 @@ class ResNet18(nn.Module):
                 x = BasicBlock(w, stride, self.norm, self.groups, name=f"layer{i + 1}_{j}")(x, train)
             feats.append(x)
         return tuple(feats)
-
-
-@dataclasses.dataclass(frozen=True)
-class ResNetMapperConfig:
-    """OccAnt-RGB-style baseline mapper settings (ResNet-18 + U-Net decoder)."""
-
-    image_size: int = 128
-    map_size: int = 64
-    widths: tuple[int, int, int, int] = RESNET18_WIDTHS
-    norm: str = "batch"
-    groups: int = 16
-    neck_dims: tuple[int, int, int] = (128, 64, 32)
-    neck_convs: int = 2
-    head_hidden: int = 16
-
-    def __post_init__(self):
-        require(self.image_size >= 32 and self.image_size % 32 == 0,
-                f"ResNetMapperConfig.image_size={self.image_size} must be a positive multiple of 32")
-        require(len(self.neck_dims) == 3, f"ResNetMapperConfig.neck_dims needs 3 widths, got {self.neck_dims}")
-        _check_norm("ResNetMapperConfig", self.norm, self.groups, tuple(self.widths) + tuple(self.neck_dims))
 
 
 class ResNetMapper(nn.Module):

@@ -1,6 +1,6 @@
 """ResT feature extractor (Zhang & Yang, NeurIPS 2021) without the classifier, as TFPM's backbone.
 
-Architecture (NHWC; layer names match the PyTorch mirror in `tvenet_jax.export.torch_modules`):
+Architecture (NHWC; layer names match the PyTorch mirror in `tvenet_jax.deploy.torch_modules`):
 - stem: conv3x3 s2 -> C/2 (no bias) + BN + ReLU, conv3x3 -> C/2 (no bias) + BN + ReLU, conv3x3 s2 -> C (no bias),
   then PA. PA(x) = x * sigmoid(DWConv3x3(x)).
 - stage i (i = 1..4): `depths[i]` pre-LN blocks y' = x + EMSA(LN(x)), y = y' + MLP(LN(y')) (GELU, exact; MLP ratio
@@ -15,50 +15,16 @@ LayerNorm/BatchNorm eps 1e-5 as in PyTorch's ResT. Input: an ImageNet-normalised
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.networks.base import require
-from tvenet_jax.networks.layers import NORM_EPS, DepthwiseConv, batch_norm, conv, layer_norm
+from tvenet_jax.core.config import NORM_EPS, ResTConfig, rest_lite, rest_small  # noqa: F401  (re-exported)
+from tvenet_jax.networks.layers import DepthwiseConv, batch_norm, conv, layer_norm
 
 # Reference ResT-Lite size reported by the ResT paper, with its 512 -> 1000 classifier.
 REST_LITE_REPORTED_PARAMS = 10.49e6
 REST_SMALL_REPORTED_PARAMS = 13.66e6
-
-
-@dataclasses.dataclass(frozen=True)
-class ResTConfig:
-    """ResT hyper-parameters (defaults: ResT-Lite)."""
-
-    dims: tuple[int, int, int, int] = (64, 128, 256, 512)
-    depths: tuple[int, int, int, int] = (2, 2, 2, 2)
-    heads: tuple[int, int, int, int] = (1, 2, 4, 8)
-    sr_ratios: tuple[int, int, int, int] = (8, 4, 2, 1)
-    mlp_ratio: float = 4.0
-    qkv_bias: bool = True
-    apply_transform: bool = True
-
-    def __post_init__(self):
-        for field in ("dims", "depths", "heads", "sr_ratios"):
-            v = getattr(self, field)
-            require(len(v) == 4 and all(int(a) >= 1 for a in v),
-                    f"ResTConfig.{field} must be 4 positive ints (one per stage), got {v}")
-        for i, (d, h) in enumerate(zip(self.dims, self.heads, strict=True)):
-            require(d % h == 0, f"ResTConfig.dims[{i}]={d} must be divisible by heads[{i}]={h}")
-        require(self.dims[0] % 2 == 0, f"ResTConfig.dims[0]={self.dims[0]} must be even (stem uses C/2)")
-
-
-def rest_lite(dims: tuple[int, int, int, int] | None = None) -> ResTConfig:
-    """ResT-Lite: dims 64/128/256/512, depths 2/2/2/2, heads 1/2/4/8, sr 8/4/2/1 (`dims` overrides widths)."""
-    return ResTConfig(dims=tuple(dims) if dims else (64, 128, 256, 512))
-
-
-def rest_small(dims: tuple[int, int, int, int] | None = None) -> ResTConfig:
-    """ResT-Small: as ResT-Lite with depths 2/2/6/2."""
-    return ResTConfig(dims=tuple(dims) if dims else (64, 128, 256, 512), depths=(2, 2, 6, 2))
 
 
 def rest_reference_param_count(cfg: ResTConfig, num_classes: int = 0) -> int:

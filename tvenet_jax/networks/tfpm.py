@@ -7,32 +7,13 @@ float32[B, V, V, 2] (channel 0 occupied, 1 explored).
 
 from __future__ import annotations
 
-import dataclasses
-
 import flax.linen as nn
 import jax
 
-from tvenet_jax.networks.base import Network, TensorSpec, check_input, require
+from tvenet_jax.core.config import TFPMConfig  # noqa: F401  (re-exported)
+from tvenet_jax.networks.base import Network, TensorSpec, check_input
 from tvenet_jax.networks.layers import MapHead, MapperOutput, UNetNeck, normalize_image
-from tvenet_jax.networks.rest import ResT, ResTConfig, rest_lite
-
-
-@dataclasses.dataclass(frozen=True)
-class TFPMConfig:
-    """TFPM mapper settings. `neck_dims` are the merge widths for i = 3, 2, 1 (the last is f_m's width)."""
-
-    image_size: int = 128
-    map_size: int = 64
-    extractor: ResTConfig = dataclasses.field(default_factory=rest_lite)
-    neck_dims: tuple[int, int, int] = (128, 64, 32)
-    neck_convs: int = 2
-    head_hidden: int = 16
-
-    def __post_init__(self):
-        require(self.image_size >= 32 and self.image_size % 32 == 0,
-                f"TFPMConfig.image_size={self.image_size} must be a positive multiple of 32 (stride of f4)")
-        require(self.map_size >= 1, f"TFPMConfig.map_size={self.map_size} must be positive")
-        require(len(self.neck_dims) == 3, f"TFPMConfig.neck_dims needs 3 widths, got {self.neck_dims}")
+from tvenet_jax.networks.rest import ResT
 
 
 class TFPM(nn.Module):

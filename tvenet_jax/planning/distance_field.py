@@ -1,7 +1,7 @@
 """JAX geodesic distance fields by wavefront relaxation: the jittable, vmappable training-path planner.
 
-Same graph as the host A* (`tvenet_jax.planning.grid`), so converged distances equal A* path lengths up to
-float32 rounding.
+Same graph as the host A* (`tvenet_jax.core.astar` on `tvenet_jax.core.grid`), so converged distances equal A* path
+lengths up to float32 rounding.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tvenet_jax.core.grid import MOVES, clear_around, disk_offsets, inflation_cells
 from tvenet_jax.maps.frames import MapGeometry, world_to_cell_index
-from tvenet_jax.planning.grid import MOVES, clear_around, disk_offsets, inflation_cells
 
 
 @flax.struct.dataclass
@@ -59,7 +59,7 @@ def distance_at(field, xy, origin, cell_m: float):
 
 
 def inflate(obstacle, radius: float):
-    """bool[H, W] obstacles dilated by a disk of `radius` cells (static), as `grid.inflate_np`."""
+    """bool[H, W] obstacles dilated by a disk of `radius` cells (static), as `core.grid.inflate_np`."""
     offs = disk_offsets(radius)
     r = int(np.abs(offs).max()) if offs.size else 0
     if r == 0:
@@ -76,7 +76,7 @@ def inflate(obstacle, radius: float):
 
 def nearest_free(free, cell):
     """int32[2]: the free cell nearest to `cell` (ties: first in raster order); `cell` itself if free or if
-    no cell is free (as `grid.nearest_free_np`)."""
+    no cell is free (as `core.grid.nearest_free_np`)."""
     h, w = free.shape
     ii, jj = jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij")
     d2 = jnp.where(free, (ii - cell[0]) ** 2 + (jj - cell[1]) ** 2, jnp.iinfo(jnp.int32).max)

@@ -25,21 +25,36 @@ def render_view(
     rgb_scale: jnp.ndarray | None = None,
     method: str = "fast",
     outputs: str = "rgb_depth_seg",
+    rays: jnp.ndarray | None = None,
 ) -> RenderOut:
     """Render one view (arguments as `raycast.render`). method "fast" (level camera, vertical extrusions: the
     scenes this project generates) or "reference" (any pose and geom rotation). outputs "rgb_depth_seg",
-    "depth_seg" or "rgb_depth": fields not rendered are zeros (the reference always renders all three)."""
+    "depth_seg" or "rgb_depth": fields not rendered are zeros (the reference always renders all three). rays:
+    optional float[S, S, 3] body-frame ray table of a calibrated camera (`core.camera.sim_ray_table`) replacing
+    the hfov pinhole; depth stays planar."""
     if method not in METHODS:
         raise ValueError(f"render method {method!r}; use one of {METHODS}")
     if outputs not in OUTPUTS:
         raise ValueError(f"render outputs {outputs!r}; use one of {OUTPUTS}")
     if method == "reference":
-        out = render(geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk, rgb_scale=rgb_scale)
+        out = render(
+            geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk, rgb_scale=rgb_scale, rays=rays
+        )
         if outputs == "depth_seg":
             out = out.replace(rgb=jnp.zeros_like(out.rgb))
         elif outputs == "rgb_depth":
             out = out.replace(seg=jnp.zeros_like(out.seg))
         return out
     return render_fast(
-        geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk, rgb_scale=rgb_scale, outputs=outputs
+        geoms,
+        lights,
+        cam_pos,
+        cam_rot,
+        hfov,
+        size=size,
+        far=far,
+        chunk=chunk,
+        rgb_scale=rgb_scale,
+        outputs=outputs,
+        rays=rays,
     )

@@ -15,7 +15,8 @@ planar depth: the horizontal part depends on the column only, the vertical part 
    top/bottom face inside the footprint) — the exact 3-D slab test, split into a column part and a row part,
    which costs a handful of flops per pixel and slot and fuses into one reduction (nothing [slots, rays]-sized is
    written to memory);
-4. spheres (exact 3-D quadratic, separable in the same way) and the plane floor are tested per pixel.
+4. spheres and ellipsoids (any rotation: exact 3-D quadratic in the frame scaled by 1/radii, separable in the
+   same way) and the plane floor are tested per pixel.
 
 Per-view culling: slots are ordered by the nearest footprint entry over the view's columns (slots that no column
 ray meets — padded, invalid, behind the camera or outside the horizontal wedge — sort last, at +inf) and scanned in
@@ -26,6 +27,10 @@ chunks). Ties between slots are broken by the lowest slot index, as in the refer
 `outputs` renders only what is consumed: "rgb_depth_seg" (all, the default), "depth_seg" (no normals, shading or
 texture lookups; rgb is zeros) for ground truth / frontier paths, "rgb_depth" (seg is zeros) for training.
 Geoms that are not vertical extrusions are not drawn by this path; `supports_fast_path` checks a table host-side.
+
+Calibrated cameras (`rays=`, a per-pixel ray table from `core.camera`): a distorted or fisheye pixel grid does not
+share horizontal rays along columns, so steps 1 and 3 use one horizontal ray per pixel ([H, W] instead of [1, W]
+and [H, 1], by broadcasting); everything else, culling and exactness included, is unchanged.
 """
 
 from __future__ import annotations
@@ -38,7 +43,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.render.raycast import Lights, RenderOut, exact_float32
-from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms, type_ranges
+from tvenet_jax.render.shading import shade_gl
+from tvenet_jax.sim.geoms import BOX, CYLINDER, ELLIPSOID, PLANE, SPHERE, SceneGeoms, ellipsoid_radii, type_ranges
 
 OUTPUTS = ("rgb_depth_seg", "depth_seg", "rgb_depth")
 _INF = 1e9
@@ -53,12 +59,12 @@ def _safe(d):
 @flax.struct.dataclass
 class Footprints:
     """2-D footprint test of the N box/cylinder slots (slots [0, N)) against the horizontal ray of each of the W
-    image columns.
+    image columns (leading axis 1), or of each pixel (leading axis H: a calibrated camera's ray table).
 
-    t0, t1: float32[W, N] planar depths where the column's horizontal ray enters / leaves slot n's footprint
+    t0, t1: float32[1 or H, W, N] planar depths where the horizontal ray enters / leaves slot n's footprint
     (t0 = +inf, t1 = -inf where it misses, the slot is invalid or not upright, or the footprint is behind);
-    nx, ny: float32[W, N] world side-face normal (x, y) at the entry; zlo, zhi: float32[N] vertical extent;
-    key: float32[N] nearest entry over all columns (+inf: no column ray meets the slot).
+    nx, ny: float32[1 or H, W, N] world side-face normal (x, y) at the entry; zlo, zhi: float32[N] vertical
+    extent; key: float32[N] nearest entry over all rays (+inf: no ray meets the slot).
     """
 
     t0: jnp.ndarray
@@ -71,7 +77,9 @@ class Footprints:
 
 
 def _footprints(geoms: SceneGeoms, n: int, o, dh) -> Footprints:
-    """o float[3] camera position; dh float[W, 2] horizontal ray directions (forward component 1)."""
+    """o float[3] camera position; dh float[..., W, 2] horizontal ray directions (forward component 1): [1, W, 2]
+    one per image column (pinhole), [H, W, 2] one per pixel (a calibrated camera's ray table); the fields then
+    have dh's leading axes, [..., W, N]."""
     typ, pos, rot, size, valid = geoms.type[:n], geoms.pos[:n], geoms.rot[:n], geoms.size[:n], geoms.valid[:n]
     rel = o[None, :2] - pos[:, :2]  # [N, 2]
     ax, ay = rot[:, :2, 0], rot[:, :2, 1]  # [N, 2] horizontal parts of the local x and y axes
@@ -90,7 +98,7 @@ def _footprints(geoms: SceneGeoms, n: int, o, dh) -> Footprints:
     b_ny = jnp.where(use_y, sy * ay[None, :, 1], sx * ax[None, :, 1])
     # Cylinder: the circle of radius size[0].
     r = size[:, 0]
-    a = jnp.sum(dh * dh, -1)[:, None]  # [W, 1]
+    a = jnp.sum(dh * dh, -1)[..., None]  # [..., W, 1]
     b = 2.0 * (dh @ rel.T)  # [W, N]
     c = jnp.sum(rel * rel, -1) - r**2
     disc = b * b - 4.0 * a * c
@@ -98,8 +106,8 @@ def _footprints(geoms: SceneGeoms, n: int, o, dh) -> Footprints:
     den = jnp.maximum(2.0 * a, _EPS)
     c_t0, c_t1 = (-b - sq) / den, (-b + sq) / den
     rr = jnp.maximum(r, _EPS)
-    c_nx = (rel[None, :, 0] + c_t0 * dh[:, None, 0]) / rr
-    c_ny = (rel[None, :, 1] + c_t0 * dh[:, None, 1]) / rr
+    c_nx = (rel[:, 0] + c_t0 * dh[..., None, 0]) / rr
+    c_ny = (rel[:, 1] + c_t0 * dh[..., None, 1]) / rr
 
     is_box, is_cyl = typ == BOX, typ == CYLINDER
     t0 = jnp.where(is_box, b_t0, c_t0)
@@ -116,17 +124,18 @@ def _footprints(geoms: SceneGeoms, n: int, o, dh) -> Footprints:
         ny=jnp.where(is_box, b_ny, c_ny),
         zlo=pos[:, 2] - half_h,
         zhi=pos[:, 2] + half_h,
-        key=jnp.min(t0, axis=0),
+        key=jnp.min(t0.reshape(-1, t0.shape[-1]), axis=0),
     )
 
 
 def _chunk_hits(fp: Footprints, slots, oz, inv_dz):
-    """Nearest hit over box/cylinder `slots` int[M] for every pixel: (t float[H, W], slot int32[H, W])."""
-    tza = (fp.zlo[slots] - oz)[None] * inv_dz[:, None]  # [H, M]
-    tzb = (fp.zhi[slots] - oz)[None] * inv_dz[:, None]
+    """Nearest hit over box/cylinder `slots` int[M] for every pixel: (t float[H, W], slot int32[H, W]).
+    inv_dz float[H, 1] (per row) or [H, W] (per pixel), broadcast against the footprints' [1 or H, W, M]."""
+    tza = (fp.zlo[slots] - oz) * inv_dz[..., None]  # [H, 1 or W, M]
+    tzb = (fp.zhi[slots] - oz) * inv_dz[..., None]
     tlo, thi = jnp.minimum(tza, tzb), jnp.maximum(tza, tzb)
-    enter = jnp.maximum(fp.t0[:, slots][None], tlo[:, None])  # [H, W, M]
-    leave = jnp.minimum(fp.t1[:, slots][None], thi[:, None])
+    enter = jnp.maximum(fp.t0[..., slots], tlo)  # [H, W, M]
+    leave = jnp.minimum(fp.t1[..., slots], thi)
     t = jnp.where((enter <= leave) & (enter > _EPS), enter, _INF)
     k = jnp.argmin(t, axis=-1)
     return jnp.min(t, axis=-1), slots[k].astype(jnp.int32)
@@ -139,18 +148,24 @@ def _merge(bt, bi, t, i):
 
 
 def _spheres_and_plane(geoms: SceneGeoms, o, dh, dz):
-    """Nearest sphere / plane hit per pixel: (t float[H, W], slot int32[H, W], -1 where none)."""
-    h, w = dz.shape[0], dh.shape[0]
+    """Nearest sphere / plane hit per pixel: (t float[H, W], slot int32[H, W], -1 where none); dh float[1 or H,
+    W, 2], dz float[H, 1 or W] (per column and row, or per pixel)."""
     ranges = type_ranges(geoms.capacity)
     s0, s1 = ranges[SPHERE]
-    rel = o[None] - geoms.pos[s0:s1]  # [Ns, 3]
-    bh = dh @ rel[:, :2].T  # [W, Ns]
-    b = bh[None] + dz[:, None, None] * rel[None, None, :, 2]  # [H, W, Ns]
-    a = (jnp.sum(dh * dh, -1)[None] + (dz * dz)[:, None])[..., None]  # [H, W, 1]
-    c = jnp.sum(rel * rel, -1) - geoms.size[s0:s1, 0] ** 2
+    # The sphere slots hold ellipsoids (a sphere: equal radii): in the frame scaled by 1/radii they are unit spheres,
+    # and the scaled ray direction is still (per column part) + dz * (per slot part).
+    typ = geoms.type[s0:s1]
+    mat = geoms.rot[s0:s1].transpose(0, 2, 1) / jnp.maximum(ellipsoid_radii(typ, geoms.size[s0:s1]), _EPS)[..., None]
+    ol = jnp.einsum("nij,nj->ni", mat, o[None] - geoms.pos[s0:s1])  # [Ns, 3] camera in the unit frames
+    u = jnp.einsum("...wk,nik->...wni", dh, mat[:, :, :2])  # [1 or H, W, Ns, 3]
+    wz = mat[:, :, 2]  # [Ns, 3]
+    dzn = dz[..., None]  # [H, 1 or W, 1]
+    b = jnp.sum(u * ol, -1) + dzn * jnp.sum(wz * ol, -1)  # [H, W, Ns]
+    a = jnp.sum(u * u, -1) + 2.0 * dzn * jnp.sum(u * wz, -1) + dzn * dzn * jnp.sum(wz * wz, -1)
+    c = jnp.sum(ol * ol, -1) - 1.0
     disc = b * b - a * c
     ts = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / a
-    ok = (disc > 0) & (ts > _EPS) & (geoms.valid[s0:s1] & (geoms.type[s0:s1] == SPHERE))
+    ok = (disc > 0) & (ts > _EPS) & (geoms.valid[s0:s1] & ((typ == SPHERE) | (typ == ELLIPSOID)))
     ts = jnp.where(ok, ts, _INF)
     k = jnp.argmin(ts, axis=-1)
     bt = jnp.min(ts, axis=-1)
@@ -159,12 +174,11 @@ def _spheres_and_plane(geoms: SceneGeoms, o, dh, dz):
     p = ranges[PLANE][0]
     nz = geoms.rot[p][:, 2]  # the plane's normal (local z) in world
     olz = jnp.dot(o - geoms.pos[p], nz)
-    dlz = (dh @ nz[:2])[None] + dz[:, None] * nz[2]  # [H, W]
+    dlz = (dh @ nz[:2]) + dz * nz[2]  # [H, W]
     tp = -olz / _safe(dlz)
     okp = (dlz < -_EPS) & (olz > 0) & (tp > _EPS) & geoms.valid[p] & (geoms.type[p] == PLANE)
     tp = jnp.where(okp, tp, _INF)
     better = tp < bt
-    del h, w
     return jnp.where(better, tp, bt), jnp.where(better, p, bi).astype(jnp.int32)
 
 
@@ -197,40 +211,6 @@ def _nearest(geoms: SceneGeoms, fp: Footprints, n: int, o, dh, dz, visible_chunk
     return bt, bi
 
 
-def _shade(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, d, rgb_scale):
-    """`raycast.shade` in structure-of-arrays form (XLA:CPU runs [R, L, 3] layouts ~20x slower) and with fewer
-    gathers: the per-geom colour (x rgb_scale) is folded once per view, the texture read from one flat table.
-
-    safe int[R]; hit bool[R]; p, n, d: (x, y, z) tuples of float[R] hit points, unit normals, ray directions;
-    returns uint8[R, 3].
-    """
-    base = geoms.rgb if rgb_scale is None else geoms.rgb * rgb_scale  # [G, 3]
-    tsize = geoms.tex.shape[1]
-    anx, any_, anz = (jnp.abs(c) for c in n)
-    ax0 = (anx >= any_) & (anx >= anz)  # argmax of |n|, first on ties
-    ax1 = ~ax0 & (any_ >= anz)
-    u = jnp.where(ax0, p[1], p[0])
-    v = jnp.where(ax0 | ax1, p[2], p[1])
-    period = geoms.tex_period[safe]
-    iu, iv = ((jnp.floor((w / period - jnp.floor(w / period)) * tsize)).astype(jnp.int32) for w in (u, v))
-    iu, iv = jnp.clip(iu, 0, tsize - 1), jnp.clip(iv, 0, tsize - 1)
-    tex = (safe * tsize + iv) * tsize + iu
-    inv_view = 1.0 / jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    head = jnp.maximum(-(d[0] * n[0] + d[1] * n[1] + d[2] * n[2]) * inv_view, 0.0)
-    light = [lights.ambient[c] + head * lights.headlight[c] for c in range(3)]
-    for k in range(lights.pos.shape[0]):  # the few light slots (static), each over all pixels
-        to = [jnp.where(lights.directional[k], -lights.dir[k, c], lights.pos[k, c] - p[c]) for c in range(3)]
-        inv = 1.0 / jnp.maximum(jnp.sqrt(to[0] * to[0] + to[1] * to[1] + to[2] * to[2]), _EPS)
-        lam = jnp.maximum((to[0] * n[0] + to[1] * n[1] + to[2] * n[2]) * inv, 0.0) * lights.valid[k]
-        light = [light[c] + lam * lights.diffuse[k, c] for c in range(3)]
-    out = []
-    for c in range(3):  # per channel: 1-D gathers and arithmetic
-        albedo = base[:, c][safe] * geoms.tex[..., c].reshape(-1)[tex]
-        color = jnp.where(hit, jnp.clip(albedo * light[c], 0.0, 1.0), 0.0)
-        out.append(jnp.round(color * 255.0).astype(jnp.uint8))
-    return jnp.stack(out, -1)
-
-
 @functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs"))
 @exact_float32
 def render_fast(
@@ -245,21 +225,33 @@ def render_fast(
     chunk: int = 16,
     rgb_scale: jnp.ndarray | None = None,
     outputs: str = "rgb_depth_seg",
+    rays: jnp.ndarray | None = None,
 ) -> RenderOut:
     """Render one view of a level camera (same arguments and result as `raycast.render`).
 
     cam_pos float[3]; cam_rot float[3, 3] columns forward, left, up with up = world z (`yaw_camera_rot`); hfov
     radians; rgb_scale optional float[G, 3]. `chunk` is how many box/cylinder slots one pass tests per pixel
-    (nearest first; exact for any value). `outputs` see the module doc.
+    (nearest first; exact for any value). `outputs` see the module doc. rays: optional float[S, S, 3] body-frame
+    ray of every pixel (forward > 0, any length; `core.camera.sim_ray_table` of a calibrated camera) instead of
+    the hfov pinhole; depth stays planar (along forward). Its pixels do not share columns, so the footprint test
+    runs per pixel instead of per column (about the cost of one extra pass over all slots).
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
     if outputs not in OUTPUTS:
         raise ValueError(f"outputs={outputs!r}; use one of {OUTPUTS}")
-    f = (size / 2.0) / jnp.tan(hfov / 2.0)
-    cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0
-    side = -cc / f  # body left / up component of column j / row i
-    dh = cam_rot[:2, 0][None] + side[:, None] * cam_rot[:2, 1][None]  # [W, 2]
-    dz = side * cam_rot[2, 2]  # [H]
+    if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
+        f = (size / 2.0) / jnp.tan(hfov / 2.0)
+        cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0
+        side = -cc / f  # body left / up component of column j / row i
+        dh = (cam_rot[:2, 0][None] + side[:, None] * cam_rot[:2, 1][None])[None]  # [1, W, 2]
+        dz = (side * cam_rot[2, 2])[:, None]  # [H, 1]
+    else:  # a ray table: per pixel [H, W, 2] and [H, W]
+        if rays.shape != (size, size, 3):
+            raise ValueError(f"rays must be float[{size}, {size}, 3] (the image size), got {rays.shape}")
+        lat = rays[..., 1] / rays[..., 0]  # body left / up component at unit forward
+        up = rays[..., 2] / rays[..., 0]
+        dh = cam_rot[:2, 0] + lat[..., None] * cam_rot[:2, 1]  # [H, W, 2]
+        dz = up * cam_rot[2, 2]  # [H, W]
     ranges = type_ranges(geoms.capacity)
     n = ranges[CYLINDER][1]  # box and cylinder slots are [0, n)
     fp = _footprints(geoms, n, cam_pos, dh)
@@ -279,27 +271,34 @@ def render_fast(
     r = size * size
     safe, hit, t = safe.reshape(r), hit.reshape(r), t.reshape(r)
     rows, cols = jnp.repeat(jnp.arange(size), size), jnp.tile(jnp.arange(size), size)
+    pr = rows if dh.shape[0] > 1 else 0  # footprints / horizontal rays per pixel, or per column (pinhole)
     sb = jnp.minimum(safe, n - 1)
-    dzp = dz[rows]
+    dzp = dz[rows, cols if dz.shape[1] > 1 else 0]
     inv = 1.0 / _safe(dzp)
     tlo = jnp.minimum((fp.zlo[sb] - cam_pos[2]) * inv, (fp.zhi[sb] - cam_pos[2]) * inv)
-    from_z = tlo > fp.t0[cols, sb]
+    from_z = tlo > fp.t0[pr, cols, sb]
     zero = jnp.zeros_like(dzp)
-    d = (dh[cols, 0], dh[cols, 1], dzp)
+    d = (dh[pr, cols, 0], dh[pr, cols, 1], dzp)
     p = tuple(cam_pos[c] + t * d[c] for c in range(3))
     gt = geoms.type[safe]
-    is_sph, is_pl = gt == SPHERE, gt == PLANE
-    inv_r = 1.0 / jnp.maximum(geoms.size[safe, 0], _EPS)
+    is_sph, is_pl = (gt == SPHERE) | (gt == ELLIPSOID), gt == PLANE
     n_pl = geoms.rot[ranges[PLANE][0], :, 2]  # the one plane slot's normal
     n_bc = (
-        jnp.where(from_z, zero, fp.nx[cols, sb]),
-        jnp.where(from_z, zero, fp.ny[cols, sb]),
+        jnp.where(from_z, zero, fp.nx[pr, cols, sb]),
+        jnp.where(from_z, zero, fp.ny[pr, cols, sb]),
         jnp.where(from_z, -jnp.sign(dzp), zero),
     )
-    nw = [jnp.where(is_sph, (p[c] - geoms.pos[safe, c]) * inv_r, jnp.where(is_pl, n_pl[c], n_bc[c])) for c in range(3)]
+    # ellipsoid normal: R diag(1/r^2) R^T (p - centre)
+    rot_s = geoms.rot[safe]  # [R, 3, 3]
+    inv_r2 = 1.0 / jnp.maximum(ellipsoid_radii(gt, geoms.size[safe]), _EPS) ** 2
+    rel = [p[c] - geoms.pos[safe, c] for c in range(3)]
+    lo = [(rel[0] * rot_s[:, 0, k] + rel[1] * rot_s[:, 1, k] + rel[2] * rot_s[:, 2, k]) * inv_r2[:, k]
+          for k in range(3)]
+    n_sph = [rot_s[:, c, 0] * lo[0] + rot_s[:, c, 1] * lo[1] + rot_s[:, c, 2] * lo[2] for c in range(3)]
+    nw = [jnp.where(is_sph, n_sph[c], jnp.where(is_pl, n_pl[c], n_bc[c])) for c in range(3)]
     inv_n = 1.0 / jnp.maximum(jnp.sqrt(nw[0] * nw[0] + nw[1] * nw[1] + nw[2] * nw[2]), _EPS)
     nw = tuple(c * inv_n for c in nw)
-    rgb = _shade(geoms, lights, safe, hit, p, nw, d, rgb_scale).reshape(size, size, 3)
+    rgb = shade_gl(geoms, lights, safe, hit, p, nw, cam_pos, cam_rot[:, 0], rgb_scale).reshape(size, size, 3)
     return RenderOut(rgb=rgb, depth=depth, seg=seg)
 
 

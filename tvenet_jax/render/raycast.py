@@ -1,10 +1,10 @@
-"""Batched, jittable ray-cast renderer for scenes of boxes, cylinders, spheres and a floor plane.
+"""Batched, jittable ray-cast renderer for scenes of boxes, cylinders, spheres, ellipsoids and a floor plane.
 
 One function, `render`, turns a padded `SceneGeoms` table, the lights and a camera pose into RGB, planar depth and
 semantic segmentation. It is pure JAX (no OpenGL, no Warp), so it vmaps over a batch of different apartments and
 runs inside the training `jit` on CPU or GPU. Rays are intersected analytically with every geom in its local frame;
-the geom axis is scanned in chunks so memory stays O(pixels x chunk). Shading is Lambertian with the scene's lights,
-a headlight and ambient light, and textures are sampled from per-geom tiles with world-planar mapping.
+the geom axis is scanned in chunks so memory stays O(pixels x chunk). Shading is MuJoCo's OpenGL lighting
+(`render.shading`: per-vertex on MuJoCo's tessellation, spotlights, headlight, specular, its texture coordinates).
 """
 
 from __future__ import annotations
@@ -15,28 +15,20 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.sim.geoms import BOX, CYLINDER, PLANE, SPHERE, SceneGeoms, type_ranges
+from tvenet_jax.render.shading import Lights, shade_gl
+from tvenet_jax.sim.geoms import (
+    BOX,
+    CYLINDER,
+    ELLIPSOID,
+    PLANE,
+    SPHERE,
+    SceneGeoms,
+    ellipsoid_radii,
+    type_ranges,
+)
 
 _INF = 1e9
 _EPS = 1e-6
-
-
-@flax.struct.dataclass
-class Lights:
-    """Scene lights, capacity L (unused slots have valid = False).
-
-    pos, dir: float32[L, 3] world position and direction; directional: bool[L]; diffuse: float32[L, 3];
-    valid: bool[L]; ambient: float32[3] (sum of the model's ambient terms); headlight: float32[3] diffuse of a light
-    at the camera looking along the view axis.
-    """
-
-    pos: jnp.ndarray
-    dir: jnp.ndarray
-    directional: jnp.ndarray
-    diffuse: jnp.ndarray
-    valid: jnp.ndarray
-    ambient: jnp.ndarray
-    headlight: jnp.ndarray
 
 
 @flax.struct.dataclass
@@ -55,6 +47,15 @@ def camera_rays(size: int, hfov: jnp.ndarray) -> jnp.ndarray:
     v, u = jnp.meshgrid(c, c, indexing="ij")
     d = jnp.stack([jnp.ones_like(u), -u / f, -v / f], axis=-1)
     return d.reshape(-1, 3)
+
+
+def table_rays(size: int, rays: jnp.ndarray) -> jnp.ndarray:
+    """A per-pixel ray table float[S, S, 3] (body frame, forward > 0) as `camera_rays` returns rays: float32[S*S, 3]
+    scaled to unit forward component (so t = planar depth)."""
+    if rays.shape != (size, size, 3):
+        raise ValueError(f"rays must be float[{size}, {size}, 3] (the image size), got {rays.shape}")
+    rays = rays.astype(jnp.float32)
+    return (rays / rays[..., :1]).reshape(-1, 3)
 
 
 def _safe_dir(d):
@@ -98,13 +99,16 @@ def _hit_cylinder(o, d, size):
 
 
 def _hit_sphere(o, d, size):
-    b = jnp.sum(o * d, axis=-1)
-    a = jnp.sum(d * d, axis=-1)
-    c = jnp.sum(o * o, axis=-1) - size[0] ** 2
+    """Ellipsoid with radii size float[3] about the local axes (a sphere: equal radii, `ellipsoid_radii`)."""
+    inv = 1.0 / jnp.maximum(size, _EPS)
+    os, ds = o * inv, d * inv
+    b = jnp.sum(os * ds, axis=-1)
+    a = jnp.sum(ds * ds, axis=-1)
+    c = jnp.sum(os * os, axis=-1) - 1.0
     disc = b * b - a * c
     t = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / a
     t = jnp.where((disc > 0) & (t > _EPS), t, _INF)
-    return t, (o + t[:, None] * d) / jnp.maximum(size[0], _EPS)
+    return t, (o + t[:, None] * d) * inv * inv
 
 
 def _hit_plane(o, d, size):
@@ -120,8 +124,10 @@ _HIT = {BOX: _hit_box, CYLINDER: _hit_cylinder, SPHERE: _hit_sphere, PLANE: _hit
 
 def _intersect(o, d, gtype, size):
     """Intersection with a geom of traced type (all four tests, selected): used once per ray for the winner."""
-    hits = [_HIT[k](o, d, size) for k in (BOX, CYLINDER, SPHERE, PLANE)]
+    radii = ellipsoid_radii(gtype, size)
+    hits = [_HIT[k](o, d, radii if k == SPHERE else size) for k in (BOX, CYLINDER, SPHERE, PLANE)]
     conds = [gtype == k for k in (BOX, CYLINDER, SPHERE, PLANE)]
+    conds[2] = conds[2] | (gtype == ELLIPSOID)
     t = jnp.select(conds, [h[0] for h in hits], _INF)
     n = jnp.select(conds, [h[1] for h in hits], hits[-1][1])
     return t, n
@@ -147,8 +153,14 @@ def _nearest_hit(geoms: SceneGeoms, origin, dirs, chunk: int):
 
         def one_geom(i, hit=hit, gtype=gtype):
             o, d = _local(geoms, i, origin, dirs)
-            t, _ = hit(o, d, geoms.size[i])
-            return jnp.where(geoms.valid[i] & (geoms.type[i] == gtype), t, _INF)
+            typ = geoms.type[i]
+            if gtype == SPHERE:  # the sphere slots hold spheres and ellipsoids
+                t, _ = hit(o, d, ellipsoid_radii(typ, geoms.size[i]))
+                ok = (typ == SPHERE) | (typ == ELLIPSOID)
+            else:
+                t, _ = hit(o, d, geoms.size[i])
+                ok = typ == gtype
+            return jnp.where(geoms.valid[i] & ok, t, _INF)
 
         def body(carry, idxs, one_geom=one_geom):
             bt, bi = carry
@@ -162,35 +174,20 @@ def _nearest_hit(geoms: SceneGeoms, origin, dirs, chunk: int):
     return best_t, best_i
 
 
-def _texture(geoms: SceneGeoms, idx, p_world, n_world):
-    """Per-ray texture colour float[R, 3] with world-planar mapping picked by the dominant normal axis."""
-    tsize = geoms.tex.shape[1]
-    ax = jnp.argmax(jnp.abs(n_world), axis=-1)
-    uv = jnp.where((ax == 0)[:, None], p_world[:, 1:3], jnp.where((ax == 1)[:, None], p_world[:, ::2], p_world[:, :2]))
-    uv = uv / geoms.tex_period[idx][:, None]
-    ij = jnp.clip(jnp.floor((uv - jnp.floor(uv)) * tsize).astype(jnp.int32), 0, tsize - 1)
-    return geoms.tex[idx, ij[:, 1], ij[:, 0]]
-
-
-def shade(geoms: SceneGeoms, lights: Lights, safe, hit, p_w, n_w, dirs, rgb_scale=None):
-    """Lambertian colour float[R, 3] in [0, 1] of the hit points (black where nothing is hit).
+def shade(geoms: SceneGeoms, lights: Lights, safe, hit, p_w, n_w, dirs, rgb_scale=None, eye=None, forward=None):
+    """uint8[R, 3] colour of the hit points as MuJoCo's OpenGL renderer draws them (`render.shading.shade_gl`).
 
     safe int[R] winning geom slot (0 where none); hit bool[R]; p_w float[R, 3] world hit points; n_w float[R, 3]
-    unit world normals; dirs float[R, 3] world ray directions; rgb_scale optional float[G, 3] colour multiplier.
+    unit world normals; dirs float[R, 3] world ray directions; eye float[3] camera position and forward float[3]
+    its view axis (default: from the rays); rgb_scale optional float[G, 3] colour multiplier.
     """
-    albedo = geoms.rgb[safe] * _texture(geoms, safe, p_w, n_w)
-    if rgb_scale is not None:
-        albedo = albedo * rgb_scale[safe]
-    to_light = jnp.where(
-        lights.directional[None, :, None], -lights.dir[None], lights.pos[None] - p_w[:, None]
-    )  # [R, L, 3]
-    to_light = to_light / jnp.maximum(jnp.linalg.norm(to_light, axis=-1, keepdims=True), _EPS)
-    lambert = jnp.maximum(jnp.einsum("rlk,rk->rl", to_light, n_w), 0.0) * lights.valid[None]
-    view = -dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
-    head = jnp.maximum(jnp.sum(view * n_w, axis=-1), 0.0)
-    light = lights.ambient[None] + lambert @ lights.diffuse + head[:, None] * lights.headlight[None]
-    color = jnp.clip(albedo * light, 0.0, 1.0)
-    return jnp.where(hit[:, None], color, 0.0)
+    if eye is None:
+        eye = p_w[0] - dirs[0]  # only for callers without a camera: the headlight then follows the first ray
+    if forward is None:
+        forward = dirs[0] / jnp.linalg.norm(dirs[0])
+    p = tuple(p_w[:, c] for c in range(3))
+    n = tuple(n_w[:, c] for c in range(3))
+    return shade_gl(geoms, lights, safe, hit, p, n, eye, forward, rgb_scale)
 
 
 def exact_float32(fn):
@@ -218,14 +215,17 @@ def render(
     far: float = 10.0,
     chunk: int = 16,
     rgb_scale: jnp.ndarray | None = None,
+    rays: jnp.ndarray | None = None,
 ) -> RenderOut:
     """Render one view.
 
     cam_pos float[3] world camera position; cam_rot float[3, 3] world rotation whose columns are the camera's
     forward, left and up axes; hfov radians (traced, so it can be jittered). rgb_scale optional float[G, 3] per-geom
-    colour multiplier (domain randomisation). Returns RenderOut with size x size pixels.
+    colour multiplier (domain randomisation). rays optional float[S, S, 3] body-frame ray of every pixel (forward
+    > 0, any length; a calibrated camera's table from `core.camera.sim_ray_table`) replacing the hfov pinhole;
+    depth stays planar. Returns RenderOut with size x size pixels.
     """
-    dirs_body = camera_rays(size, hfov)
+    dirs_body = camera_rays(size, hfov) if rays is None else table_rays(size, rays)
     dirs = dirs_body @ cam_rot.T
     t, idx = _nearest_hit(geoms, cam_pos, dirs, chunk)
     hit = idx >= 0
@@ -240,11 +240,10 @@ def render(
     n_w = jnp.einsum("rjk,rk->rj", geoms.rot[safe], n_l)
     n_w = n_w / jnp.maximum(jnp.linalg.norm(n_w, axis=-1, keepdims=True), _EPS)
     p_w = cam_pos[None] + t[:, None] * dirs
-    color = shade(geoms, lights, safe, hit, p_w, n_w, dirs, rgb_scale)
+    rgb = shade(geoms, lights, safe, hit, p_w, n_w, dirs, rgb_scale, eye=cam_pos, forward=cam_rot[:, 0])
 
     depth = jnp.where(hit & (t < far), t, far)
     seg = jnp.where(hit, geoms.seg[safe], 0)
-    rgb = jnp.round(color * 255.0).astype(jnp.uint8)
     return RenderOut(
         rgb=rgb.reshape(size, size, 3),
         depth=depth.reshape(size, size).astype(jnp.float32),

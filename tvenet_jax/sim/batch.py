@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -11,7 +10,7 @@ import numpy as np
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.env import EnvConfig, EnvParams, RandomizationParams, no_randomization
 from tvenet_jax.sim.physics import slot_params
-from tvenet_jax.sim.scene_loader import LoadedScene, load_scene
+from tvenet_jax.sim.scene_loader import LoadedScene
 from tvenet_jax.sim.spawn import spawn_points
 
 
@@ -39,15 +38,3 @@ def make_params(
 def stack_params(params: Sequence[EnvParams]) -> EnvParams:
     """Stack per-scene params along a new leading axis (all scenes must share the config's capacities)."""
     return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *params)
-
-
-def load_batch(
-    paths: Sequence[str | Path],
-    cfg: EnvConfig,
-    noise: actuation.NoiseParams | None = None,
-    randomization: RandomizationParams | None = None,
-) -> tuple[list[LoadedScene], EnvParams]:
-    """Load scenes and return them with their stacked params (one entry per path)."""
-    scenes = [load_scene(p, capacity=cfg.max_geoms, robot=cfg.robot) for p in paths]
-    params = [make_params(s, cfg, noise, randomization, seed=i) for i, s in enumerate(scenes)]
-    return scenes, stack_params(params)

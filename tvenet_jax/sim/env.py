@@ -21,16 +21,19 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
-from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, NUM_ACTIONS, STOP, TURN_STEP_RAD
+from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, NUM_ACTIONS, STOP, TURN_LEFT, TURN_RIGHT, TURN_STEP_RAD
+from tvenet_jax.core.camera import CameraModel, network_camera, sim_ray_table
 from tvenet_jax.maps.frames import compose, relative, wrap_angle
 from tvenet_jax.render import render_view
 from tvenet_jax.render.raycast import Lights, RenderOut, yaw_camera_rot
 from tvenet_jax.sim import actuation
+from tvenet_jax.sim import sensor as sensing
 from tvenet_jax.sim.geoms import SceneGeoms
 from tvenet_jax.sim.jetbot import JetbotConfig
+from tvenet_jax.sim.mjx_import import mjx
 from tvenet_jax.sim.physics import PhysicsConfig, SlotParams, build_template, with_slots
+from tvenet_jax.sim.sensor import SensorConfig, SensorParams
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +51,15 @@ class EnvConfig:
     # "rgb_depth_seg" (all), "depth_seg" (no shading) or "rgb_depth" (no segmentation; zeros where not rendered).
     render_method: str = "fast"
     render_outputs: str = "rgb_depth_seg"
+    # Camera (core.camera.CameraModel) of the frames the robot runtime receives, e.g.
+    # `load_calibration(path).scaled(224, 224)` for the CSI pipeline's 224x224 frames. The renderer casts one ray
+    # per pixel of the image_size network input made from them (the runtime's centre square crop and resize), and
+    # the ground-truth ego map back-projects depth through the same rays (Appearance.rays). Default "ideal": the
+    # square pinhole of robot.hfov_deg (RandomizationParams.hfov jitters it; it does not apply to a calibration).
+    camera: CameraModel = CameraModel()
+    # Sensor realism (sim/sensor.py): per-episode ranges of exposure, white balance, noise, JPEG quantisation and
+    # motion blur applied to the rendered RGB (not to depth / segmentation); all 0 (the default) = off, no cost.
+    sensor: SensorConfig = SensorConfig()
 
 
 @flax.struct.dataclass
@@ -95,12 +107,22 @@ class EnvParams:
 @flax.struct.dataclass
 class Appearance:
     """Per-episode randomised appearance: rgb_scale float32[G, 3], light_scale float32, cam_height float32 (m),
-    hfov float32 (rad)."""
+    hfov float32 (rad); rays float32[S, S, 3] the body-frame ray table of a calibrated camera (`EnvConfig.camera`),
+    a float32[1] placeholder for the ideal pinhole (whose rays come from hfov; not zero-size, which checkpoints
+    cannot hold); sensor: the episode's sensor effects
+    (`EnvConfig.sensor`; identity when off)."""
 
     rgb_scale: jnp.ndarray
     light_scale: jnp.ndarray
     cam_height: jnp.ndarray
     hfov: jnp.ndarray
+    rays: jnp.ndarray
+    sensor: SensorParams
+
+    @property
+    def ray_table(self):
+        """The ray table for `render_view` / `ego_map_from_depth` (`rays=`), None for the ideal pinhole."""
+        return self.rays if self.rays.shape[-1] == 3 else None  # float32[..., 1]: the placeholder
 
 
 @flax.struct.dataclass
@@ -130,6 +152,9 @@ class EnvState:
     appearance: Appearance
 
 
+_SENSOR_STREAM = 0x5E  # sensor randomness is folded off the env keys, so the other streams stay as they were
+
+
 class JetbotEnv:
     """Holds the static config, the physics template and its calibration; all methods are pure in their args."""
 
@@ -139,6 +164,7 @@ class JetbotEnv:
         self.mjx_template = mjx.put_model(self.mj_template)
         self.duration = cfg.physics.timestep * cfg.physics.substeps
         self.gain = self._calibrate()
+        self.rays = sim_ray_table(cfg.camera, cfg.image_size)  # None (ideal pinhole) or float32[S, S, 3]
 
     # -- physics -------------------------------------------------------------------------------------------
     def _controls(self, qpos, twist_body, wheels):
@@ -205,11 +231,32 @@ class JetbotEnv:
             rgb_scale=appearance.rgb_scale,
             method=self.cfg.render_method,
             outputs=self.cfg.render_outputs,
+            rays=appearance.ray_table,
         )
 
-    def _observe(self, params, pose, appearance, odom_delta) -> Observation:
+    def _observe(self, params, pose, appearance, odom_delta, key=None, action=None) -> Observation:
         out = self.render(params, pose, appearance)
-        return Observation(rgb=out.rgb, depth=out.depth, seg=out.seg, odom_delta=odom_delta)
+        rgb = out.rgb
+        if self.cfg.sensor.enabled:  # static: nothing is traced when off
+            rgb = self._sense(out, appearance, key, action)
+        return Observation(rgb=rgb, depth=out.depth, seg=out.seg, odom_delta=odom_delta)
+
+    def _sense(self, out: RenderOut, appearance: Appearance, key, action):
+        """The sensor chain (`sensor.apply`) on a rendered frame; motion blur follows the commanded motion of
+        `action` (None: the robot stood still, as at reset)."""
+        s = self.cfg.image_size
+        if self.cfg.camera.is_ideal:
+            fx, c = (s / 2.0) / jnp.tan(appearance.hfov / 2.0), s / 2.0 - 0.5
+            fx, cx, cy = fx, c, c
+        else:
+            net = network_camera(self.cfg.camera, s)
+            fx, cx, cy = net.fx, net.cx, net.cy
+        if action is None:
+            fwd, turn = 0.0, 0.0
+        else:
+            fwd = jnp.where(action == FORWARD, FORWARD_STEP_M, 0.0)
+            turn = jnp.where(action == TURN_LEFT, TURN_STEP_RAD, jnp.where(action == TURN_RIGHT, -TURN_STEP_RAD, 0.0))
+        return sensing.apply(key, out.rgb, out.depth, appearance.sensor, fwd, turn, fx, cx, cy)
 
     # -- API ----------------------------------------------------------------------------------------------
     def sample_appearance(self, params: EnvParams, key) -> Appearance:
@@ -222,6 +269,8 @@ class JetbotEnv:
             light_scale=1.0 + dr.light * u(k2),
             cam_height=self.cfg.robot.cam_height + dr.cam_height * u(k3),
             hfov=jnp.float32(math.radians(self.cfg.robot.hfov_deg)) + dr.hfov * u(k4),
+            rays=jnp.zeros((1,), jnp.float32) if self.rays is None else jnp.asarray(self.rays),
+            sensor=sensing.sample_params(self.cfg.sensor, jax.random.fold_in(key, _SENSOR_STREAM)),
         )
 
     def reset(self, params: EnvParams, key) -> EnvState:
@@ -237,7 +286,9 @@ class JetbotEnv:
         """Episode from a given start pose (x, y, yaw) — validate host-side poses with `spawn.check_pose`."""
         pose = jnp.asarray(pose, jnp.float32)
         qpos = jnp.zeros(self.mj_template.nq, jnp.float32).at[:3].set(pose)
-        obs = self._observe(params, pose, appearance, jnp.zeros(3, jnp.float32))
+        obs = self._observe(
+            params, pose, appearance, jnp.zeros(3, jnp.float32), key=jax.random.fold_in(key, _SENSOR_STREAM)
+        )
         return EnvState(
             qpos=qpos,
             pose=pose,
@@ -265,7 +316,9 @@ class JetbotEnv:
         # turning away from a wall in contact with it is not one.
         blocked = (action == FORWARD) & (true_delta[0] < 0.5 * delta[0])
         collided = blocked & (min_dist < 2.0 * self.cfg.robot.contact_margin)
-        obs = self._observe(params, pose, state.appearance, odom_delta)
+        obs = self._observe(
+            params, pose, state.appearance, odom_delta, key=jax.random.fold_in(key, _SENSOR_STREAM), action=action
+        )
         return state.replace(
             qpos=qpos, pose=pose, odom_pose=odom_pose, obs=obs, collided=collided, t=state.t + 1, key=key
         )

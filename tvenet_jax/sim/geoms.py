@@ -2,7 +2,8 @@
 
 One `SceneGeoms` describes one scene with a fixed capacity `G` of geom slots; a batch of scenes is the same
 pytree with a leading batch axis, so different apartments share one compiled program. Unused slots have
-`valid = False`, sit far below the floor and are never drawn or rasterised.
+`valid = False`, sit far below the floor and are never drawn or rasterised. The type ids and slot ranges are
+`tvenet_jax.core.geoms` (re-exported here).
 """
 
 from __future__ import annotations
@@ -11,46 +12,46 @@ import flax.struct
 import jax.numpy as jnp
 import numpy as np
 
-BOX, CYLINDER, SPHERE, PLANE = 0, 1, 2, 3
-GEOM_TYPE_NAMES = {BOX: "box", CYLINDER: "cylinder", SPHERE: "sphere", PLANE: "plane"}
-TEX_SIZE = 16  # texture tile resolution kept per geom for the JAX renderer
-PAD_Z = -50.0  # where unused slots are parked
+from tvenet_jax.core.geoms import (  # noqa: F401  (the type layout, re-exported)
+    BOX,
+    CYLINDER,
+    PAD_Z,
+    PLANE,
+    SPHERE,
+    TEX_SIZE,
+    type_ranges,
+)
+from tvenet_jax.core.geoms import GEOM_TYPE_NAMES as _CORE_TYPE_NAMES
 
-
-_TYPE_SHARE = ((BOX, 0.70), (CYLINDER, 0.22), (SPHERE, 0.07))
-
-
-def type_ranges(capacity: int) -> dict[int, tuple[int, int]]:
-    """Static slot range [start, stop) of each geom type in a table of `capacity` slots.
-
-    Slots are grouped by type (boxes, cylinders, spheres, then one plane) so the renderer can run a specialised
-    intersection per group instead of testing every type against every slot.
-    """
-    if capacity < 8:
-        raise ValueError(f"geom capacity {capacity} is too small; use at least 8 (config env.max_geoms)")
-    counts, start, out = {}, 0, {}
-    rest = capacity - 1
-    for gtype, share in _TYPE_SHARE:
-        counts[gtype] = max(1, int(round(rest * share)))
-    counts[BOX] = rest - counts[CYLINDER] - counts[SPHERE]
-    for gtype in (BOX, CYLINDER, SPHERE):
-        out[gtype] = (start, start + counts[gtype])
-        start += counts[gtype]
-    out[PLANE] = (start, start + 1)
-    return out
+# Ellipsoids share the sphere slots (`type_ranges(...)[SPHERE]`): the renderers and maps treat that range as
+# ellipsoids with radii `size` (a sphere is the case of equal radii, stored as (r, 0, 0) or (r, r, r)).
+ELLIPSOID = 4
+GEOM_TYPE_NAMES = {**_CORE_TYPE_NAMES, ELLIPSOID: "ellipsoid"}
+# Texture-coordinate layouts of MuJoCo's builtin shapes (render_context.c, `SceneGeoms.uv[:, 2]`).
+UV_NONE, UV_BOX, UV_PLANE, UV_PLANE_INF, UV_SPHERE, UV_CYLINDER, UV_CAP_TOP, UV_CAP_BOTTOM = range(8)
+MJ_SPECULAR, MJ_SHININESS = 0.5, 0.5  # MuJoCo's material defaults (also for geoms without a material)
 
 
 @flax.struct.dataclass
 class SceneGeoms:
     """Static scene geometry, capacity G.
 
-    type:      int32[G]        BOX / CYLINDER / SPHERE / PLANE
+    type:      int32[G]        BOX / CYLINDER / SPHERE / PLANE / ELLIPSOID (in the sphere slots)
     pos:       float32[G, 3]   world position of the geom centre
     rot:       float32[G, 3, 3] world rotation (columns = geom axes in world)
-    size:      float32[G, 3]   box half-sizes; cylinder (radius, half-height, 0); sphere (radius, 0, 0)
+    size:      float32[G, 3]   box half-sizes; cylinder (radius, half-height, 0); sphere (radius, 0, 0);
+                               ellipsoid (rx, ry, rz) along its local axes
     rgb:       float32[G, 3]   material colour in [0, 1] (multiplies the texture)
     tex:       float32[G, T, T, 3] texture tile in [0, 1] (all ones when untextured)
-    tex_period: float32[G]     metres covered by one tile repeat (world-planar mapping)
+    uv:        float32[G, 3]   MuJoCo's 2-D texture mapping (explicit UVs of its builtin shapes, then the texture
+                               matrix): (scale_s, scale_t, mode), mode one of the UV_* ids (UV_NONE: untextured)
+    tess:      float32[G, 6]   MuJoCo's tessellation, for its per-vertex (Gouraud) lighting: boxes (numquads, ...)
+                               quads per face side; a plane (a_x, a_y, d_x, d_y, q_x, q_y): grid lines at a + k d in
+                               its frame after moving it by q round(c / q) towards the camera c (q = 0: fixed);
+                               zeros: lit per pixel (cylinders, spheres, ellipsoids)
+    specular:  float32[G]      material specular reflectance (MuJoCo `specular`, 0.5 by default)
+    shininess: float32[G]      specular exponent / 128 (MuJoCo `shininess`, 0.5 by default)
+    emission:  float32[G]      material emission (MuJoCo `emission`, a multiple of rgb)
     seg:       int32[G]        semantic class id (tvenet_jax.constants.SEMANTIC_CLASSES)
     valid:     bool[G]         slot in use
     collide:   bool[G]         the robot can bump into it (contype/conaffinity set and within the robot's height)
@@ -62,7 +63,11 @@ class SceneGeoms:
     size: jnp.ndarray
     rgb: jnp.ndarray
     tex: jnp.ndarray
-    tex_period: jnp.ndarray
+    uv: jnp.ndarray
+    tess: jnp.ndarray
+    specular: jnp.ndarray
+    shininess: jnp.ndarray
+    emission: jnp.ndarray
     seg: jnp.ndarray
     valid: jnp.ndarray
     collide: jnp.ndarray
@@ -77,16 +82,23 @@ class SceneGeoms:
         return self.pos[..., 2] - half[..., 2], self.pos[..., 2] + half[..., 2]
 
 
+def ellipsoid_radii(gtype, size):
+    """Radii float[..., G, 3] of the slots' ellipsoids: `size` for ELLIPSOID, (r, r, r) for SPHERE (others: junk)."""
+    xp = np if isinstance(size, np.ndarray) else jnp
+    return xp.where((gtype == ELLIPSOID)[..., None], size, size[..., :1])
+
+
 def aabb_half_extents(gtype, rot, size):
-    """World axis-aligned half extents float[..., G, 3] of boxes/cylinders/spheres (planes: 0)."""
+    """World axis-aligned half extents float[..., G, 3] of boxes/cylinders/spheres/ellipsoids (planes: 0); exact
+    for every type (an ellipsoid's extent along world axis i is the norm of row i of rot * diag(radii))."""
     xp = np if isinstance(rot, np.ndarray) else jnp
     box_local = size
     cyl_local = xp.stack([size[..., 0], size[..., 0], size[..., 1]], axis=-1)
-    sph_local = xp.stack([size[..., 0]] * 3, axis=-1)
-    local = xp.where(
-        (gtype == BOX)[..., None], box_local, xp.where((gtype == CYLINDER)[..., None], cyl_local, sph_local)
-    )
+    local = xp.where((gtype == BOX)[..., None], box_local, cyl_local)
     half = xp.einsum("...ij,...j->...i", xp.abs(rot), local)
+    radii = ellipsoid_radii(gtype, size)
+    ell = xp.sqrt(xp.sum((rot * radii[..., None, :]) ** 2, axis=-1))
+    half = xp.where(((gtype == SPHERE) | (gtype == ELLIPSOID))[..., None], ell, half)
     return xp.where((gtype == PLANE)[..., None], 0.0, half)
 
 
@@ -103,7 +115,11 @@ def empty_geoms(capacity: int) -> SceneGeoms:
         size=np.full((g, 3), 1e-3, np.float32),
         rgb=np.zeros((g, 3), np.float32),
         tex=np.ones((g, TEX_SIZE, TEX_SIZE, 3), np.float32),
-        tex_period=np.ones((g,), np.float32),
+        uv=np.zeros((g, 3), np.float32),
+        tess=np.zeros((g, 6), np.float32),
+        specular=np.full((g,), MJ_SPECULAR, np.float32),
+        shininess=np.full((g,), MJ_SHININESS, np.float32),
+        emission=np.zeros((g,), np.float32),
         seg=np.zeros((g,), np.int32),
         valid=np.zeros((g,), bool),
         collide=np.zeros((g,), bool),

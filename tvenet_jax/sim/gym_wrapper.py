@@ -121,6 +121,7 @@ def _observe(
         cfg.robot.cam_forward,
         ego,
         far=cfg.far,
+        rays=state.appearance.ray_table,  # a calibrated camera's rays (EnvConfig.camera)
     )
     seen = update_seen(seen, ego_gt, state.pose, mapg, ego)
     covered, _ = coverage(seen, gt, mapg.res)

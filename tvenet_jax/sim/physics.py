@@ -14,16 +14,17 @@ import flax.struct
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from tvenet_jax.sim import geoms as G
 from tvenet_jax.sim.jetbot import JetbotConfig, add_jetbot, tune_servos
+from tvenet_jax.sim.mjx_import import mjx
 from tvenet_jax.sim.scene_loader import SceneError
 
 SLOT_TYPES = (
     (G.BOX, "box", mujoco.mjtGeom.mjGEOM_BOX),
     (G.CYLINDER, "cylinder", mujoco.mjtGeom.mjGEOM_CYLINDER),
     (G.SPHERE, "sphere", mujoco.mjtGeom.mjGEOM_SPHERE),
+    (G.ELLIPSOID, "ellipsoid", mujoco.mjtGeom.mjGEOM_ELLIPSOID),
 )
 
 
@@ -34,6 +35,7 @@ class PhysicsConfig:
     box_slots: int = 113  # = the geom layout of capacity 160 (geoms.type_ranges), so any loadable scene fits
     cylinder_slots: int = 35
     sphere_slots: int = 11
+    ellipsoid_slots: int = 0  # scenes with collidable ellipsoids need some (MuJoCo ellipsoids, as authored)
     timestep: float = 0.05
     substeps: int = 8  # physics steps per action
     solver_iterations: int = 2
@@ -48,7 +50,8 @@ class PhysicsConfig:
 
     @property
     def slot_counts(self) -> dict[int, int]:
-        return {G.BOX: self.box_slots, G.CYLINDER: self.cylinder_slots, G.SPHERE: self.sphere_slots}
+        return {G.BOX: self.box_slots, G.CYLINDER: self.cylinder_slots, G.SPHERE: self.sphere_slots,
+                G.ELLIPSOID: self.ellipsoid_slots}
 
 
 @flax.struct.dataclass
@@ -94,6 +97,9 @@ def _rbound_aabb(gtype: int, size: np.ndarray) -> tuple[float, np.ndarray]:
         half = size
     elif gtype == G.CYLINDER:
         half = np.array([size[0], size[0], size[1]])
+    elif gtype == G.ELLIPSOID:
+        half = np.asarray(size)
+        return float(np.max(half)), np.concatenate([np.zeros(3), half])
     else:
         half = np.array([size[0]] * 3)
     return float(np.linalg.norm(half) if gtype != G.SPHERE else size[0]), np.concatenate([np.zeros(3), half])

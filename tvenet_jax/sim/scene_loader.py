@@ -4,32 +4,52 @@
 - `mj_model`: the scene with the robot inserted (for MuJoCo's OpenGL renderer, videos and the C physics),
 - `geoms`: the padded `SceneGeoms` table that the JAX renderer and the ground-truth maps read,
 - `lights`: the scene lights for the JAX renderer,
-- bounds of the apartment (for the map origin).
-Conventions (geom names → classes, floors, allowed types) are in docs/CONVENTIONS.md.
+- bounds of the apartment (for the map origin), the structure inferred from the geometry (`structure`).
+
+MJCF as people write it: static bodies (no joints; their frames are composed into the geoms' world poses),
+`<default>` classes, `<include>`, `rgba` without a material, materials with or without textures. Supported static
+geoms: boxes (any rotation that keeps one box axis vertical), upright cylinders and capsules (a capsule is its
+cylinder plus two spheres, the same solid), spheres, ellipsoids (any rotation) and one horizontal plane at z = 0
+as the floor. Names are optional: floors, walls and the navigable area come from the geometry
+(`tvenet_jax.sim.structure`); a name whose prefix is a class (`bed_0`) only sets the semantic class. Conventions:
+docs/CONVENTIONS.md.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import cv2
 import mujoco
 import numpy as np
 
-from tvenet_jax.constants import CLASS_ID, SEMANTIC_CLASSES, semantic_class_of
+from tvenet_jax.constants import CLASS_ID, SEMANTIC_CLASSES
 from tvenet_jax.render.raycast import Lights
 from tvenet_jax.sim import geoms as G
+from tvenet_jax.sim import structure as S
 from tvenet_jax.sim.jetbot import JetbotConfig, add_jetbot
 
-MAX_LIGHTS = 4
+MAX_LIGHTS = 4  # light slots of the JAX renderer (each costs per pixel)
+GL_MAX_LIGHTS = 8  # OpenGL's fixed-function lights: MuJoCo's GL renderer draws the headlight + the first 7
 ROBOT_TOP_M = 0.2  # geoms starting above this height pass over the robot
-_MJ_TO_TYPE = {
-    mujoco.mjtGeom.mjGEOM_BOX: G.BOX,
-    mujoco.mjtGeom.mjGEOM_CYLINDER: G.CYLINDER,
-    mujoco.mjtGeom.mjGEOM_SPHERE: G.SPHERE,
-    mujoco.mjtGeom.mjGEOM_PLANE: G.PLANE,
+MAP_MARGIN_M = 0.5  # free space kept around the apartment inside an allocentric map (odometry drift)
+UPRIGHT_TOL = 1e-4  # |cos| of an axis to world z above 1 - tol: vertical
+SUPPORTED = (
+    "box (any rotation that keeps a box axis vertical), upright cylinder or capsule, sphere, ellipsoid, and one "
+    "horizontal plane at z = 0 as the floor"
+)
+_MJ = mujoco.mjtGeom
+_KIND = {
+    _MJ.mjGEOM_BOX: "box",
+    _MJ.mjGEOM_CYLINDER: "cylinder",
+    _MJ.mjGEOM_CAPSULE: "capsule",
+    _MJ.mjGEOM_SPHERE: "sphere",
+    _MJ.mjGEOM_ELLIPSOID: "ellipsoid",
+    _MJ.mjGEOM_PLANE: "plane",
 }
+MAX_PLANE_GRID = 200  # mjMAXPLANEGRID
 
 
 class SceneError(ValueError):
@@ -45,11 +65,33 @@ class LoadedScene:
     lights: Lights  # numpy arrays
     bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax of the apartment
     num_geoms: int  # used slots
+    geom_class: np.ndarray | None = None  # int32[mj_model.ngeom] semantic class of every geom (-1: not drawn)
+    structure: tuple = ()  # (Item, Inferred) per static scene geom, for `scenes.validate`
+    slot_counts: tuple = ()  # ((type, used slots), ...) of the table
+    slot_geom: np.ndarray | None = None  # int32[G] the mj_model geom id of every slot (-1: unused)
 
     @property
     def center(self) -> tuple[float, float]:
         x0, y0, x1, y1 = self.bounds
         return (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+
+    def map_cells(self, res: float = 0.05, margin: float = MAP_MARGIN_M, multiple: int = 16) -> int:
+        """Side M (cells, a multiple of `multiple`) of the smallest centred allocentric map that holds the
+        apartment with `margin` metres of room on every side (for odometry drift)."""
+        x0, y0, x1, y1 = self.bounds
+        need = max(x1 - x0, y1 - y0) + 2 * margin
+        return int(math.ceil(need / res / multiple - 1e-9)) * multiple
+
+
+@dataclasses.dataclass
+class _Part:
+    """One table row: a geom, or one piece of a capsule."""
+
+    gid: int
+    gtype: int
+    pos: np.ndarray
+    rot: np.ndarray
+    size: np.ndarray
 
 
 def _compile(spec: mujoco.MjSpec, where: str) -> mujoco.MjModel:
@@ -69,15 +111,18 @@ def read_spec(path: str | Path) -> mujoco.MjSpec:
         raise SceneError(f"{path}: not a valid MJCF file: {e}") from e
 
 
-def _check_structure(spec: mujoco.MjSpec, where: str) -> None:
-    bodies = [b.name or "<unnamed>" for b in spec.worldbody.bodies]
-    if bodies:
-        raise SceneError(
-            f"{where}: worldbody has bodies {bodies[:5]}; a scene holds only static geoms in <worldbody> — "
-            "remove robot/bodies, the loader inserts the Jetbot itself"
-        )
-    if spec.joints:
-        raise SceneError(f"{where}: scene has joints; a scene must be static (remove the <joint> elements)")
+def check_static(model: mujoco.MjModel, where: str) -> None:
+    """Bodies are fine when nothing moves: a joint (a robot, a door on a hinge) is an error naming its body."""
+    if model.njnt == 0:
+        return
+    j = 0
+    body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[j])) or "(unnamed body)"
+    joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or "(unnamed joint)"
+    raise SceneError(
+        f"{where}: body {body!r} has joint {joint!r} ({model.njnt} joint(s) in all); a scene is static: bodies may "
+        "group furniture but must have no joints (remove the <joint>/<freejoint> elements; a robot in the file must "
+        "go - the loader inserts the Jetbot itself)"
+    )
 
 
 def _texture_tile(m: mujoco.MjModel, texid: int) -> np.ndarray:
@@ -91,139 +136,456 @@ def _texture_tile(m: mujoco.MjModel, texid: int) -> np.ndarray:
     return tile.astype(np.float32) / 255.0
 
 
+def geom_name(m: mujoco.MjModel, gid: int) -> str:
+    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, gid) or ""
+
+
+def _label(m: mujoco.MjModel, gid: int) -> str:
+    name = geom_name(m, gid)
+    if name:
+        return repr(name)
+    body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[gid]))
+    return f"#{gid} (unnamed{', in body ' + repr(body) if body else ''})"
+
+
+def _vertical_axis(rot: np.ndarray) -> int | None:
+    k = int(np.argmax(np.abs(rot[2])))
+    return k if abs(rot[2, k]) > 1.0 - UPRIGHT_TOL else None
+
+
+def _tilted(m, gid, kind, rot, where) -> SceneError:
+    tilt = math.degrees(math.acos(min(1.0, float(np.max(np.abs(rot[2]))) if kind == "box" else abs(rot[2, 2]))))
+    return SceneError(
+        f"{where}: geom {_label(m, gid)} ({kind}) is tilted {tilt:.1f} deg off vertical; static geoms may only turn "
+        f"about the vertical axis. Supported: {SUPPORTED} (make it upright or split it into upright boxes)"
+    )
+
+
+def _parts(m: mujoco.MjModel, gid: int, pos, rot, where: str) -> list[_Part]:
+    """Table rows of one geom in the world frame (raises SceneError for what the tables cannot hold exactly)."""
+    t = int(m.geom_type[gid])
+    s = np.array(m.geom_size[gid], np.float64)
+    if t not in _KIND:
+        kind = mujoco.mjtGeom(t).name.removeprefix("mjGEOM_").lower()
+        hint = " (use a plane at z = 0 or floor boxes instead)" if kind == "hfield" else ""
+        raise SceneError(f"{where}: geom {_label(m, gid)} has type {kind!r}{hint}; scenes support {SUPPORTED}")
+    kind = _KIND[t]
+    if kind == "plane":
+        if rot[2, 2] < 1.0 - UPRIGHT_TOL or abs(pos[2]) > S.FLOOR_TOL_M:
+            raise SceneError(
+                f"{where}: plane {_label(m, gid)} is not a horizontal floor at z = 0 (normal z {rot[2, 2]:.3f}, "
+                f"height {pos[2]:.3f} m); a plane may only be the floor: give it pos \"x y 0\" and no rotation, and "
+                "use boxes for walls"
+            )
+        return [_Part(gid, G.PLANE, pos, rot, s)]
+    if kind == "box":
+        k = _vertical_axis(rot)
+        if k is None:
+            raise _tilted(m, gid, kind, rot, where)
+        if k != 2:  # re-label the axes so that local z is the vertical one (the same box)
+            i, j = [a for a in (0, 1, 2) if a != k]
+            cols = rot[:, [i, j, k]].copy()
+            if np.linalg.det(cols) < 0:
+                cols[:, 0] *= -1
+            return [_Part(gid, G.BOX, pos, cols, s[[i, j, k]])]
+        return [_Part(gid, G.BOX, pos, rot, s)]
+    if kind in ("cylinder", "capsule"):
+        if abs(rot[2, 2]) <= 1.0 - UPRIGHT_TOL:
+            raise _tilted(m, gid, kind, rot, where)
+        cyl = _Part(gid, G.CYLINDER, pos, rot, np.array([s[0], s[1], 0.0]))
+        if kind == "cylinder":
+            return [cyl]
+        axis = rot[:, 2] * s[1]
+        ball = np.array([s[0], 0.0, 0.0])
+        return [cyl, _Part(gid, G.SPHERE, pos + axis, rot, ball), _Part(gid, G.SPHERE, pos - axis, rot, ball)]
+    if kind == "sphere":
+        return [_Part(gid, G.SPHERE, pos, rot, np.array([s[0], 0.0, 0.0]))]
+    return [_Part(gid, G.ELLIPSOID, pos, rot, s)]
+
+
+def _mjv_size(t: int, s: np.ndarray) -> np.ndarray:
+    """The scaling MuJoCo's OpenGL renderer applies to its unit builtin shapes (`mjv_initGeom`)."""
+    if t in (_MJ.mjGEOM_CYLINDER, _MJ.mjGEOM_CAPSULE):
+        return np.array([s[0], s[0], s[1]])
+    if t == _MJ.mjGEOM_SPHERE:
+        return np.array([s[0]] * 3)
+    return np.asarray(s, np.float64)
+
+
+def _appearance(m: mujoco.MjModel, gid: int):
+    """(rgba, tile, (scale_s, scale_t), specular, shininess, emission) as MuJoCo's OpenGL renderer draws geom gid:
+    its `setMaterial` rules and the texture matrix of `settexture` (texrepeat, times the mjv size if texuniform)."""
+    mat = int(m.geom_matid[gid])
+    geom_rgba = np.array(m.geom_rgba[gid], np.float32)
+    default = np.allclose(geom_rgba, [0.5, 0.5, 0.5, 1.0], atol=0, rtol=0)
+    rgba = np.array(m.mat_rgba[mat], np.float32) if (mat >= 0 and default) else geom_rgba  # mjv setMaterial
+    spec, shiny, emis = G.MJ_SPECULAR, G.MJ_SHININESS, 0.0
+    tile = np.ones((G.TEX_SIZE, G.TEX_SIZE, 3), np.float32)
+    scale = None
+    if mat >= 0:
+        spec, shiny, emis = float(m.mat_specular[mat]), float(m.mat_shininess[mat]), float(m.mat_emission[mat])
+        texid = int(m.mat_texid[mat, int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
+        if texid >= 0:
+            tile = _texture_tile(m, texid)  # cube textures: mapped like 2-D ones (an approximation)
+            rep = np.array(m.mat_texrepeat[mat], np.float64)
+            scl = np.where(rep > 0, rep, 1.0)
+            size = _mjv_size(int(m.geom_type[gid]), m.geom_size[gid])[:2]
+            if m.mat_texuniform[mat]:
+                scl = np.where(size > 0, scl * size, scl)
+            scale = (float(scl[0]), float(scl[1]))
+    return rgba, tile, scale, spec, shiny, emis
+
+
+_UV_MODE = {G.BOX: G.UV_BOX, G.SPHERE: G.UV_SPHERE, G.ELLIPSOID: G.UV_SPHERE, G.CYLINDER: G.UV_CYLINDER}
+
+
+def _uv(part: _Part, k: int, n_parts: int, scale, plane_size) -> np.ndarray:
+    """`SceneGeoms.uv` row of part k of a geom (a capsule: cylinder, top cap, bottom cap)."""
+    if scale is None:
+        return np.zeros(3, np.float32)
+    if part.gtype == G.PLANE:
+        mode = G.UV_PLANE if (plane_size[0] > 0 and plane_size[1] > 0) else G.UV_PLANE_INF
+    elif n_parts == 3 and k > 0:
+        mode = G.UV_CAP_TOP if k == 1 else G.UV_CAP_BOTTOM
+    else:
+        mode = _UV_MODE[part.gtype]
+    return np.array([scale[0], scale[1], mode], np.float32)
+
+
+def _plane_tess(m: mujoco.MjModel, gid: int) -> np.ndarray:
+    """(a_x, a_y, d_x, d_y, q_x, q_y) of MuJoCo's plane grid (`makePlane` / `addGeomsInRange` recentring)."""
+    zfar = m.vis.map.zfar * m.stat.extent
+    out = np.zeros(6)
+    mat = int(m.geom_matid[gid])
+    for k in range(2):
+        sz, spacing = float(m.geom_size[gid, k]), float(m.geom_size[gid, 2])
+        if sz > 0:
+            sz2 = max(spacing, sz / (MAX_PLANE_GRID - 2))
+            nn = int(math.floor(sz / max(mujoco.mjMINVAL, sz2)))
+            nn -= nn % 2
+            out[k], out[2 + k], out[4 + k] = -sz + (sz - nn * sz2), 2 * sz2, 0.0
+        else:
+            rep = float(m.mat_texrepeat[mat, k]) if mat >= 0 else 0.0
+            sx = 2.0 / rep if rep > 0 else 2.1 * zfar / (MAX_PLANE_GRID - 2)
+            d = (2.1 * zfar + 2 * sx) / MAX_PLANE_GRID
+            out[k], out[2 + k], out[4 + k] = 0.0, d, 2 * sx
+    return out
+
+
+def _capacity_for(counts: dict[int, int], start: int) -> int:
+    """Smallest capacity >= start (a multiple of 16) whose typed slot ranges hold `counts` slots per type."""
+    cap = max(16, -(-start // 16) * 16)
+    while True:
+        r = G.type_ranges(cap)
+        if all(n <= r[t][1] - r[t][0] for t, n in counts.items()):
+            return cap
+        cap += 16
+
+
+def slot_type(gtype: int) -> int:
+    """The slot range a table row lives in (ellipsoids share the sphere slots)."""
+    return G.SPHERE if gtype == G.ELLIPSOID else gtype
+
+
 def extract_geoms(
     m: mujoco.MjModel, capacity: int, where: str, skip_body: int | None = None
 ) -> tuple[G.SceneGeoms, int]:
-    """Fill a padded SceneGeoms table from the compiled model's world-body geoms."""
-    table = G.empty_geoms(capacity)
-    ranges = G.type_ranges(capacity)
-    fill = {t: a for t, (a, _) in ranges.items()}
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    n = 0
-    for gid in range(m.ngeom):
-        if skip_body is not None and m.geom_bodyid[gid] != 0:
-            continue
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, gid) or f"geom{gid}"
-        mj_type = int(m.geom_type[gid])
-        if mj_type not in _MJ_TO_TYPE:
-            tname = mujoco.mjtGeom(mj_type).name.replace("mjGEOM_", "").lower()
-            raise SceneError(
-                f"{where}: geom {name!r} has type {tname!r}; scenes support box, cylinder, sphere and a plane floor "
-                "(replace it with one of those)"
-            )
-        mat = int(m.geom_matid[gid])
-        rgba = np.array(m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[gid], np.float32)
-        if rgba[3] <= 0.0:
-            continue  # invisible geoms are neither drawn nor mapped
-        tile = np.ones((G.TEX_SIZE, G.TEX_SIZE, 3), np.float32)
-        period = 1.0
-        if mat >= 0:
-            texid = int(m.mat_texid[mat, int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
-            if texid >= 0:
-                tile = _texture_tile(m, texid)
-                rep = float(max(m.mat_texrepeat[mat, 0], 1e-3))
-                if m.mat_texuniform[mat]:
-                    period = 1.0 / rep
-                else:
-                    period = float(2.0 * np.max(m.geom_size[gid][:2])) / rep if mj_type != 3 else 1.0 / rep
-        gtype = _MJ_TO_TYPE[mj_type]
-        if fill[gtype] >= ranges[gtype][1]:
-            total = sum(1 for i in range(m.ngeom) if int(m.geom_type[i]) == mj_type)
-            raise SceneError(
-                f"{where}: scene has {total} {G.GEOM_TYPE_NAMES[gtype]} geoms but the padded layout of capacity "
-                f"{capacity} holds {ranges[gtype][1] - ranges[gtype][0]}; raise `env.max_geoms` (config) or "
-                "simplify the scene"
-            )
-        slot = fill[gtype]
-        fill[gtype] += 1
-        seg = semantic_class_of(name)
-        if mj_type == mujoco.mjtGeom.mjGEOM_PLANE:
-            seg = CLASS_ID["floor"]
-        table.type[slot] = gtype
-        table.pos[slot] = d.geom_xpos[gid]
-        table.rot[slot] = d.geom_xmat[gid].reshape(3, 3)
-        table.size[slot] = m.geom_size[gid]
-        table.rgb[slot] = rgba[:3]
-        table.tex[slot] = tile
-        table.tex_period[slot] = max(period, 1e-3)
-        table.seg[slot] = seg
-        table.valid[slot] = True
-        table.collide[slot] = (
-            bool(m.geom_contype[gid] or m.geom_conaffinity[gid]) and mj_type != mujoco.mjtGeom.mjGEOM_PLANE
-        )
-        n += 1
+    """Padded SceneGeoms table of the compiled scene model's static geoms (see `convert`)."""
+    table, n, _, _, _ = convert(m, capacity, where)
     return table, n
 
 
-def extract_lights(m: mujoco.MjModel) -> Lights:
-    nl = min(m.nlight, MAX_LIGHTS)
+def convert(m: mujoco.MjModel, capacity: int | None, where: str):
+    """(table, used slots, per-geom class int32[ngeom] (-1 where not drawn), [(Item, Inferred)], slot_geom
+    int32[capacity] the MuJoCo geom of every slot (-1: unused)); capacity None: the smallest (a multiple of 16)
+    that holds the scene."""
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    pos = np.zeros((MAX_LIGHTS, 3), np.float32)
+    vopt = mujoco.MjvOption()
+    rows, items, gids = [], [], []
+    for gid in range(m.ngeom):
+        pos = np.array(d.geom_xpos[gid], np.float64)
+        rot = np.array(d.geom_xmat[gid], np.float64).reshape(3, 3)
+        appearance = _appearance(m, gid)
+        if appearance[0][3] <= 0.0 or not vopt.geomgroup[min(max(int(m.geom_group[gid]), 0), 5)]:
+            continue  # not drawn by MuJoCo's viewer (alpha 0 or a hidden group): neither drawn nor mapped here
+        parts = _parts(m, gid, pos, rot, where)
+        if int(m.geom_type[gid]) == _MJ.mjGEOM_PLANE:
+            lo, hi = (-np.inf, -np.inf, pos[2]), (np.inf, np.inf, pos[2])
+            half_xy = (np.inf, np.inf)
+        else:
+            halves = [G.aabb_half_extents(np.int32(p.gtype), p.rot, p.size) for p in parts]
+            lo = np.min([p.pos - h for p, h in zip(parts, halves, strict=True)], axis=0)
+            hi = np.max([p.pos + h for p, h in zip(parts, halves, strict=True)], axis=0)
+            half_xy = (float(parts[0].size[0]), float(parts[0].size[1]))
+        items.append(
+            S.Item(
+                name=geom_name(m, gid),
+                kind=_KIND[int(m.geom_type[gid])],
+                upright=parts[0].gtype != G.ELLIPSOID and abs(parts[0].rot[2, 2]) > 1 - UPRIGHT_TOL,
+                half_xy=half_xy,
+                lo=tuple(float(v) for v in lo),
+                hi=tuple(float(v) for v in hi),
+            )
+        )
+        rows.append((parts, appearance))
+        gids.append(gid)
+    planes = [g for g, (parts, _) in zip(gids, rows, strict=True) if parts[0].gtype == G.PLANE]
+    if len(planes) > 1:
+        raise SceneError(
+            f"{where}: {len(planes)} planes ({', '.join(_label(m, g) for g in planes)}); a scene has at most one "
+            "plane, the floor at z = 0 - make the others boxes"
+        )
+    try:
+        inferred = S.infer(items, where)
+    except ValueError as e:
+        raise SceneError(str(e)) from None
+
+    counts: dict[int, int] = {}
+    for parts, _ in rows:
+        for p in parts:
+            counts[slot_type(p.gtype)] = counts.get(slot_type(p.gtype), 0) + 1
+    if capacity is None:  # the smallest table that holds the scene
+        capacity = _capacity_for(counts, 16)
+    ranges = G.type_ranges(capacity)
+    over = [t for t, c in counts.items() if c > ranges[t][1] - ranges[t][0]]
+    if over:
+        need = _capacity_for(counts, capacity)
+        what = ", ".join(
+            f"{counts[t]} {G.GEOM_TYPE_NAMES[t]} slots (room for {ranges[t][1] - ranges[t][0]})" for t in over
+        )
+        raise SceneError(
+            f"{where}: the scene needs {what} in a table of capacity {capacity} (capsules take a cylinder and two "
+            f"sphere slots); the smallest capacity that holds it is {need}: raise `env.max_geoms` (config) / "
+            f"--max-geoms to {need}, or simplify the scene"
+        )
+
+    table = G.empty_geoms(capacity)
+    fill = {t: a for t, (a, _) in ranges.items()}
+    classes = np.full(m.ngeom, -1, np.int32)
+    slot_geom = np.full(capacity, -1, np.int32)
+    for (parts, (rgba, tile, scale, spec, shiny, emis)), inf, gid in zip(rows, inferred, gids, strict=True):
+        classes[gid] = inf.cls
+        collide = bool(m.geom_contype[gid] or m.geom_conaffinity[gid])
+        for k, p in enumerate(parts):
+            slot = fill[slot_type(p.gtype)]
+            fill[slot_type(p.gtype)] += 1
+            slot_geom[slot] = gid
+            table.type[slot] = p.gtype
+            table.pos[slot] = p.pos
+            table.rot[slot] = p.rot
+            table.size[slot] = p.size
+            table.rgb[slot] = rgba[:3]
+            table.tex[slot] = tile
+            table.uv[slot] = _uv(p, k, len(parts), scale, m.geom_size[gid][:2])
+            table.specular[slot] = spec
+            table.shininess[slot] = shiny
+            table.emission[slot] = emis
+            table.seg[slot] = inf.cls
+            table.valid[slot] = True
+            table.collide[slot] = collide and p.gtype != G.PLANE
+            if p.gtype == G.BOX:
+                table.tess[slot, 0] = m.vis.quality.numquads
+            elif p.gtype == G.PLANE:
+                table.tess[slot] = _plane_tess(m, gid)
+    n = sum(counts.values())
+    zmin, _ = table.vertical_extent()
+    table.collide[:] &= zmin < ROBOT_TOP_M
+    return table, n, classes, list(zip(items, inferred, strict=True)), slot_geom
+
+
+def extract_lights(m: mujoco.MjModel) -> Lights:
+    """The lights MuJoCo's OpenGL renderer uses: the headlight (GL light 0) and the spot and directional lights
+    that get a GL light index below 8 (point and image lights are not drawn by it)."""
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_camlight(m, d)  # light_xpos / light_xdir
+    z3 = lambda: np.zeros((MAX_LIGHTS, 3), np.float32)  # noqa: E731
+    pos, ambient, diffuse, specular = z3(), z3(), z3(), z3()
     direc = np.tile(np.array([0, 0, -1], np.float32), (MAX_LIGHTS, 1))
-    directional = np.zeros((MAX_LIGHTS,), bool)
-    diffuse = np.zeros((MAX_LIGHTS, 3), np.float32)
-    valid = np.zeros((MAX_LIGHTS,), bool)
-    ambient = np.array(m.vis.headlight.ambient, np.float32)
-    for i in range(nl):
-        pos[i] = d.light_xpos[i]
-        direc[i] = d.light_xdir[i]
-        directional[i] = int(m.light_type[i]) == int(mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-        diffuse[i] = m.light_diffuse[i]
-        valid[i] = bool(m.light_active[i])
-        ambient = ambient + np.array(m.light_ambient[i], np.float32)
-    headlight = np.array(m.vis.headlight.diffuse, np.float32) if m.vis.headlight.active else np.zeros(3, np.float32)
+    atten = np.tile(np.array([1, 0, 0], np.float32), (MAX_LIGHTS, 1))
+    directional = np.zeros(MAX_LIGHTS, bool)
+    valid = np.zeros(MAX_LIGHTS, bool)
+    castshadow = np.zeros(MAX_LIGHTS, bool)
+    cutoff_cos = np.full(MAX_LIGHTS, -1.0, np.float32)
+    exponent = np.zeros(MAX_LIGHTS, np.float32)
+    head_on = bool(m.vis.headlight.active)
+    index = int(head_on)  # the GL light index of the next model light
+    k = 0
+    spot, direct = int(mujoco.mjtLightType.mjLIGHT_SPOT), int(mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    for i in range(m.nlight):
+        if not m.light_active[i]:
+            continue
+        this, index = index, index + 1
+        kind = int(m.light_type[i])
+        if this >= GL_MAX_LIGHTS or kind not in (spot, direct) or k >= MAX_LIGHTS:
+            continue
+        pos[k], direc[k] = d.light_xpos[i], d.light_xdir[i]
+        directional[k] = kind == direct
+        ambient[k], diffuse[k], specular[k] = m.light_ambient[i], m.light_diffuse[i], m.light_specular[i]
+        if kind == spot:
+            atten[k] = m.light_attenuation[i]
+            cutoff_cos[k] = math.cos(math.radians(min(float(m.light_cutoff[i]), 180.0)))
+            exponent[k] = m.light_exponent[i]
+        castshadow[k] = bool(m.light_castshadow[i])
+        valid[k] = True
+        k += 1
+    global_ambient = 0.0 if (head_on or valid.any()) else 0.3  # GL_LIGHT_MODEL_AMBIENT when no light is on
+    head = lambda v: np.array(v, np.float32) if head_on else np.zeros(3, np.float32)  # noqa: E731
     return Lights(
         pos=pos,
         dir=direc,
         directional=directional,
         diffuse=diffuse,
         valid=valid,
-        ambient=ambient.astype(np.float32),
-        headlight=headlight,
+        ambient=(head(m.vis.headlight.ambient) + global_ambient).astype(np.float32),
+        headlight=head(m.vis.headlight.diffuse),
+        head_specular=head(m.vis.headlight.specular),
+        light_ambient=ambient,
+        specular=specular,
+        attenuation=atten,
+        cutoff_cos=cutoff_cos,
+        exponent=exponent,
+        castshadow=castshadow,
     )
 
 
-def scene_bounds(table: G.SceneGeoms, where: str) -> tuple[float, float, float, float]:
-    """Apartment bounds from floor boxes (or walls when the floor is a plane)."""
-    half = G.aabb_half_extents(table.type, table.rot, table.size)
-    floor = table.valid & (table.seg == CLASS_ID["floor"]) & (table.type != G.PLANE)
-    if not floor.any():
-        floor = table.valid & (table.seg == CLASS_ID["wall"])
-    if not floor.any():
-        raise SceneError(
-            f"{where}: no floor geoms (name them floor_<room>, thin boxes with top at z=0) and no walls to bound a "
-            "plane floor; add floor boxes"
+def unsupported_lights(m: mujoco.MjModel) -> list[str]:
+    """Lights the JAX renderer leaves dark: point/image types and those past OpenGL's 8 (MuJoCo's GL renderer does
+    not draw them either), and spot/directional lights past its MAX_LIGHTS slots."""
+    out, index, used = [], int(bool(m.vis.headlight.active)), 0
+    for i in range(m.nlight):
+        if not m.light_active[i]:
+            continue
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_LIGHT, i) or f"#{i}"
+        kind = mujoco.mjtLightType(int(m.light_type[i])).name.removeprefix("mjLIGHT_").lower()
+        if kind not in ("spot", "directional"):
+            out.append(f"light {name!r} is a {kind} light, which MuJoCo's OpenGL renderer does not draw")
+        elif index >= GL_MAX_LIGHTS:
+            out.append(f"light {name!r} is past OpenGL's {GL_MAX_LIGHTS} lights (headlight included): not drawn")
+        elif used >= MAX_LIGHTS:
+            out.append(f"light {name!r} is past the JAX renderer's {MAX_LIGHTS} light slots: not drawn by it "
+                       "(MuJoCo's GL draws it)")
+        else:
+            used += 1
+        index += 1
+    return out
+
+
+def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
+    """The navigable floor on a map around the scene: (floor bool[M, M], occupied bool[M, M], MapGeometry), as
+    `maps.ground_truth.floor_and_occupancy`.
+
+    The raster covers every finite geom plus `margin` cells, so that its border is outside the apartment (a plane
+    floor's navigable area is what obstacles enclose); its origin is a multiple of `res` (cell centres at
+    (k + 0.5) res) and its size a multiple of 16 cells (the geoms are shifted, not the map: few compilations)."""
+    import jax
+
+    from tvenet_jax.maps.frames import MapGeometry
+
+    valid = np.asarray(table.valid) & (np.asarray(table.type) != G.PLANE)
+    half = G.aabb_half_extents(np.asarray(table.type), np.asarray(table.rot), np.asarray(table.size))
+    pos = np.asarray(table.pos)
+    if not valid.any():
+        lo = hi = np.zeros(2)
+    else:
+        lo = (pos[valid, :2] - half[valid, :2]).min(0)
+        hi = (pos[valid, :2] + half[valid, :2]).max(0)
+    origin = np.floor(lo / res) * res - margin * res
+    size = int(math.ceil(float(np.max(hi - origin)) / res)) + margin
+    size = -(-size // 16) * 16
+    shifted = table.replace(pos=(pos - np.array([origin[0], origin[1], 0.0])).astype(np.float32))
+    floor, occ = _floor_fn(size, res)(jax.tree_util.tree_map(np.asarray, shifted))
+    return np.asarray(floor), np.asarray(occ), MapGeometry(size, res, (float(origin[0]), float(origin[1])))
+
+
+_FLOOR_FNS: dict = {}
+
+
+def _floor_fn(size: int, res: float):
+    if (size, res) not in _FLOOR_FNS:
+        import functools
+
+        import jax
+
+        from tvenet_jax.maps.frames import MapGeometry
+        from tvenet_jax.maps.ground_truth import floor_and_occupancy
+
+        _FLOOR_FNS[size, res] = jax.jit(
+            functools.partial(floor_and_occupancy, mapg=MapGeometry(size, res, (0.0, 0.0)))
         )
-    lo = (table.pos[floor, :2] - half[floor, :2]).min(axis=0)
-    hi = (table.pos[floor, :2] + half[floor, :2]).max(axis=0)
-    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    return _FLOOR_FNS[size, res]
 
 
-def load_scene(path: str | Path, *, capacity: int = 160, robot: JetbotConfig | None = None) -> LoadedScene:
-    """Read, check and convert a scene MJCF. Raises SceneError with the file and the fix on bad input."""
+def scene_bounds(table: G.SceneGeoms, where: str) -> tuple[float, float, float, float]:
+    """Apartment bounds: the bounding box of the navigable floor (floor boxes, or what obstacles enclose on a plane),
+    walls included."""
+    floor, _, mapg = floor_region(table)
+    ii, jj = np.nonzero(floor)
+    if len(ii) == 0:
+        has_plane = bool((np.asarray(table.valid) & (np.asarray(table.type) == G.PLANE)).any())
+        raise SceneError(
+            f"{where}: no enclosed free floor: "
+            + (
+                "the plane floor is not enclosed by walls or furniture (the outside leaks in through a gap); close "
+                "the walls around the rooms, or add floor boxes (thin boxes with their top at z = 0)"
+                if has_plane
+                else "add a floor: a plane at z = 0 inside walls, or thin boxes with their top at z = 0"
+            )
+        )
+    x0, y0 = mapg.origin[0] + jj.min() * mapg.res, mapg.origin[1] + ii.min() * mapg.res
+    x1, y1 = mapg.origin[0] + (jj.max() + 1) * mapg.res, mapg.origin[1] + (ii.max() + 1) * mapg.res
+    floors = np.asarray(table.valid) & (np.asarray(table.seg) == CLASS_ID["floor"]) & (np.asarray(table.type) == G.BOX)
+    if floors.any() and not (np.asarray(table.valid) & (np.asarray(table.type) == G.PLANE)).any():
+        half = G.aabb_half_extents(table.type, table.rot, table.size)  # floor boxes: their exact union's box
+        lo = (table.pos[floors, :2] - half[floors, :2]).min(axis=0)
+        hi = (table.pos[floors, :2] + half[floors, :2]).max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    return float(x0), float(y0), float(x1), float(y1)
+
+
+def non_finite_field(model: mujoco.MjModel) -> str | None:
+    """'geom 'name' pos' (etc.) of the first geom or light with a NaN/inf coordinate, size or orientation."""
+    for kind, obj, n, fields in (
+        ("geom", mujoco.mjtObj.mjOBJ_GEOM, model.ngeom, ("geom_pos", "geom_size", "geom_quat", "geom_rgba")),
+        ("body", mujoco.mjtObj.mjOBJ_BODY, model.nbody, ("body_pos", "body_quat")),
+        ("light", mujoco.mjtObj.mjOBJ_LIGHT, model.nlight, ("light_pos", "light_dir", "light_diffuse")),
+    ):
+        for fld in fields:
+            values = np.asarray(getattr(model, fld, np.zeros((n, 0))))
+            bad = np.flatnonzero(~np.isfinite(values.reshape(n, -1)).all(axis=1)) if n else []
+            if len(bad):
+                i = int(bad[0])
+                name = mujoco.mj_id2name(model, obj, i) or f"#{i} (unnamed)"
+                return f"{kind} {name!r} {fld.split('_', 1)[1]}"
+    return None
+
+
+def load_scene(path: str | Path, *, capacity: int | None = 160, robot: JetbotConfig | None = None) -> LoadedScene:
+    """Read, check and convert a scene MJCF. Raises SceneError with the file and the fix on bad input (a scene
+    too big for `capacity` names the capacity that holds it); capacity None: the smallest that holds the scene."""
     path = Path(path)
     where = str(path)
     spec = read_spec(path)
-    _check_structure(spec, where)
     scene_model = _compile(spec, where)
-    from scenes.validate import non_finite_field
-
+    check_static(scene_model, where)
     bad = non_finite_field(scene_model)
     if bad:
         raise SceneError(f"{where}: {bad} is NaN or infinite; give finite numbers in the XML")
-    table, n = extract_geoms(scene_model, capacity, where)
-    zmin, _ = table.vertical_extent()
-    table.collide[:] &= zmin < ROBOT_TOP_M
+    table, n, classes, structure, slot_geom = convert(scene_model, capacity, where)
     if not (table.valid & (table.seg == CLASS_ID["floor"])).any():
         raise SceneError(
-            f"{where}: no floor: add a geom named floor_<room> (thin box, top at z=0) or a plane named floor"
+            f"{where}: no floor: add a plane at z = 0 (inside walls) or thin boxes with their top at z = 0 (one per "
+            "room); any names"
         )
     lights = extract_lights(scene_model)
     bounds = scene_bounds(table, where)
     add_jetbot(spec, robot or JetbotConfig())
     full = _compile(spec, where + " (with the Jetbot inserted)")
+    geom_class = np.full(full.ngeom, -1, np.int32)
+    geom_class[: scene_model.ngeom] = classes  # the robot's body comes last: scene geoms keep their ids
+    typ = np.asarray(table.type)[np.asarray(table.valid)]
+    slot_counts = tuple((t, int(np.sum(np.vectorize(slot_type)(typ) == t))) for t in (G.BOX, G.CYLINDER, G.SPHERE))
     return LoadedScene(
         name=spec.modelname or path.stem,
         path=where,
@@ -232,6 +594,10 @@ def load_scene(path: str | Path, *, capacity: int = 160, robot: JetbotConfig | N
         lights=lights,
         bounds=bounds,
         num_geoms=n,
+        geom_class=geom_class,
+        structure=tuple(structure),
+        slot_counts=slot_counts,
+        slot_geom=slot_geom,
     )
 
 

@@ -19,6 +19,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from tvenet_jax.networks.factory import Nets
 from tvenet_jax.training import config as C
 from tvenet_jax.training.weights import flatten, is_weights_dir, load_weights
 
@@ -222,7 +223,6 @@ def load_variables(checkpoint: str | Path, step: int | None = None):
     """(TrainConfig, networks' variables) of a training run or of its checkpoints folder.
 
     Raises CheckpointError (a ConfigError) for a missing, corrupted or mismatching checkpoint, naming the file."""
-    from tvenet_jax.agents.tvenet import Nets
     path = Path(checkpoint).absolute()
     if is_weights_dir(path):  # shipped weights (training.weights)
         cfg = C.load_json(path / "config.json")

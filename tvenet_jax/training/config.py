@@ -15,10 +15,19 @@ import math
 import typing
 from pathlib import Path
 
-from tvenet_jax.agents.base import MapConfig
+from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig, re-exported)
+    AuxTrainConfig,
+    EvalConfig,
+    MapConfig,
+    MapperTrainConfig,
+    NetworksConfig,
+    PlannerConfig,
+    RewardConfig,
+    SceneSetConfig,
+    TMFConfig,
+)
 from tvenet_jax.core.modes import GOAL_MASKS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
-from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
 
@@ -27,83 +36,6 @@ EVAL_EVERY = 25  # steps between map measurements in evaluation rollouts
 
 class ConfigError(ValueError):
     pass
-
-
-@dataclasses.dataclass(frozen=True)
-class SceneSetConfig:
-    """Procedurally generated scenes for training (split train) and held-out evaluation (split val)."""
-
-    train_count: int = 16
-    val_count: int = 4
-    min_rooms: int = 1
-    max_rooms: int = 8
-    min_area: float = 15.0
-    max_area: float = 150.0
-    cache_dir: str = ""  # default: <workdir>/scenes
-
-
-@dataclasses.dataclass(frozen=True)
-class RewardConfig:
-    """Eq. (13) local reward and eq. (14) global reward scales."""
-
-    slack: float = -0.3  # C0 per step
-    collision: float = -1.0  # C1
-    success_radius: float = 0.25
-    coverage: float = 0.02  # C2 per m² newly covered (ANS); OccAnt's 1e-4 per cell is 0.04 per m²
-    max_progress: float = 0.35  # |geodesic progress| per step is clipped to this (m): a step moves ~0.25 m
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannerConfig:
-    downsample: int = 4
-    num_iters: int = 0  # 0: enough sweeps for an exact field
-    step_m: float = 0.5  # short-term goal distance along the path (OccAnt: 0.5 m)
-    robot_radius: float = 0.12
-    stg_timeout: int = 12  # steps a short-term goal is held before replanning (also on arrival / new goal)
-
-
-@dataclasses.dataclass(frozen=True)
-class TMFConfig:
-    """Training Mapper First: mapper updates per mapper epoch = clip(start * (loss / loss0) ** power, min, start)."""
-
-    enabled: bool = True
-    start_updates: int = 400
-    min_updates: int = 10
-    power: float = 2.0
-    fixed_updates: int = 10  # used when TMF is off
-
-
-@dataclasses.dataclass(frozen=True)
-class MapperTrainConfig:
-    lr: float = 1e-3
-    replay_size: int = 40_000
-    batch_size: int = 180
-    pose_loss_coef: float = 1.0
-    max_grad_norm: float = 1.0
-    occupied_pos_weight: float = 1.0  # weight of occupied-cell positives in the BCE; 1.0 = the paper's plain BCE
-    tmf: TMFConfig = TMFConfig()
-
-
-@dataclasses.dataclass(frozen=True)
-class AuxTrainConfig:
-    """Aux task pretraining of the visual encoder (classification + segmentation of rendered frames)."""
-
-    enabled: bool = True
-    frames: int = 2048  # rendered frames collected for the stage
-    steps: int = 1000
-    batch_size: int = 32
-    lr: float = 1e-3
-
-
-@dataclasses.dataclass(frozen=True)
-class EvalConfig:
-    """End-of-run evaluation: `episodes` episodes of `steps` steps over `scenes` apartments of `split` (test for
-    reported numbers; val only for model selection)."""
-
-    episodes: int = 20
-    steps: int = 500
-    split: str = "test"
-    scenes: int = 10
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,7 +24,6 @@ import optax
 from tvenet_jax.agents import base
 from tvenet_jax.agents.tvenet import (
     ActRecord,
-    AgentConfig,
     Nets,
     Percept,
     TVENetState,
@@ -36,6 +35,8 @@ from tvenet_jax.agents.tvenet import (
     plan_and_act,
 )
 from tvenet_jax.agents.tvenet import init_state as init_agent_state
+from tvenet_jax.constants import FORWARD
+from tvenet_jax.core.config import AgentConfig, agent_config
 from tvenet_jax.maps.frames import compose, relative
 from tvenet_jax.planning.distance_field import distance_at
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
@@ -57,6 +58,7 @@ class Runner:
     {'mapper','pose','global_policy','local_policy','pose_gate'}; opt_mapper / opt_local / opt_global optax
     states; replay: replay.Replay; loss0, loss_ema float32 mapper loss at start / running (TMF); pose_sq
     float32[2] running mean squared pose error (estimator, odometry) on fresh rollout frames (-1 before any);
+    vnorm_local / vnorm_global: return statistics the value heads are normalised by (ppo.ValueNorm);
     key PRNG key; epoch int32 completed epochs; env_steps int32 steps per env since the start.
     """
 
@@ -71,6 +73,8 @@ class Runner:
     loss0: jnp.ndarray
     loss_ema: jnp.ndarray
     pose_sq: jnp.ndarray
+    vnorm_local: ppo.ValueNorm
+    vnorm_global: ppo.ValueNorm
     key: jnp.ndarray
     epoch: jnp.ndarray
     env_steps: jnp.ndarray
@@ -115,6 +119,7 @@ class SegmentMetrics:
     coverage: jnp.ndarray
     successes: jnp.ndarray
     plan_found: jnp.ndarray
+    forward: jnp.ndarray
     lp: ppo.PPOStats
     mapper: MapperStats
     do_map: jnp.ndarray
@@ -127,7 +132,8 @@ class EpochMetrics:
     """Means over the epoch (float32 scalars unless noted). pose_err_odom / pose_err_est: mean xy error (m) of
     the odometry pose increment and of the estimator-corrected one, on fresh frames; pose_gate: whether the agent
     registers with the estimator; successes: short-term goals reached per env step; plan_found: fraction of steps
-    whose long-term goal was reachable on the agent's map (no progress reward otherwise)."""
+    whose long-term goal was reachable on the agent's map (no progress reward otherwise); forward: fraction of
+    FORWARD actions (a local policy that stops driving shows here first)."""
 
     local_reward: jnp.ndarray
     global_reward: jnp.ndarray
@@ -136,6 +142,7 @@ class EpochMetrics:
     collisions: jnp.ndarray
     successes: jnp.ndarray
     plan_found: jnp.ndarray
+    forward: jnp.ndarray
     mapper: MapperStats
     local_ppo: ppo.PPOStats
     global_ppo: ppo.PPOStats
@@ -143,25 +150,6 @@ class EpochMetrics:
     pose_err_est: jnp.ndarray
     pose_gate: jnp.ndarray
     mapper_updates: jnp.ndarray
-
-
-def agent_config(cfg: TrainConfig) -> AgentConfig:
-    return AgentConfig(
-        maps=cfg.maps,
-        nets=cfg.nets,
-        local_steps=cfg.local_steps,
-        planner_downsample=cfg.planner.downsample,
-        planner_iters=cfg.planner.num_iters,
-        step_m=cfg.planner.step_m,
-        robot_radius=cfg.planner.robot_radius,
-        allow_stop=cfg.allow_stop,
-        register_pose=cfg.register_pose,
-        cam_forward=cfg.env.robot.cam_forward,
-        far=cfg.env.far,
-        success_radius=cfg.rewards.success_radius,
-        stg_timeout=cfg.planner.stg_timeout,
-        goal_mask=cfg.goal_mask,
-    )
 
 
 def _seen_area(agent: TVENetState, res: float):
@@ -179,7 +167,7 @@ class Trainer:
     cfg: TrainConfig
     env: JetbotEnv
     nets: Nets
-    acfg: AgentConfig
+    agent_cfg: AgentConfig
     opt_mapper: optax.GradientTransformation
     opt_local: optax.GradientTransformation
     opt_global: optax.GradientTransformation
@@ -206,6 +194,8 @@ class Trainer:
             loss0=jnp.float32(-1.0),
             loss_ema=jnp.float32(-1.0),
             pose_sq=jnp.full((2,), -1.0, jnp.float32),
+            vnorm_local=ppo.value_norm_init(),
+            vnorm_global=ppo.value_norm_init(),
             key=k_run,
             epoch=jnp.int32(0),
             env_steps=jnp.int32(0),
@@ -215,8 +205,8 @@ class Trainer:
         """New episodes whose first observation the agents have already perceived."""
         b = params.spawn_count.shape[0]
         env_state = jax.vmap(self.env.reset)(params, jax.random.split(key, b))
-        agent = jax.vmap(lambda p, s: init_agent_state(self.acfg, p, s))(params, env_state)
-        agent, _ = jax.vmap(lambda p, s, a: perceive(self.acfg, self.nets, variables, p, s, a))(
+        agent = jax.vmap(lambda p, s: init_agent_state(self.agent_cfg, p, s))(params, env_state)
+        agent, _ = jax.vmap(lambda p, s, a: perceive(self.agent_cfg, self.nets, variables, p, s, a))(
             params, env_state, agent
         )
         true_pose = jax.vmap(base.to_map_frame)(env_state.pose, params)
@@ -232,16 +222,16 @@ class Trainer:
     def _step(self, params, carry, key):
         """Plan and act on the perceived observation, step the envs, perceive the new observation, reward."""
         env_state, agent, true_pose, variables = carry
-        acfg = self.acfg
+        agent_cfg = self.agent_cfg
         keys = jax.random.split(key, true_pose.shape[0])
-        action, agent, act, plan = jax.vmap(
-            lambda s, a, k: plan_and_act(acfg, self.nets, variables, s, a, k)
-        )(env_state, agent, keys)
+        action, agent, act, plan = jax.vmap(lambda s, a, k: plan_and_act(agent_cfg, self.nets, variables, s, a, k))(
+            env_state, agent, keys
+        )
         env_next = jax.vmap(self.env.step)(params, env_state, action)
-        origin, cell_m = acfg.maps.mapg.origin, acfg.maps.res * acfg.planner_downsample
+        origin, cell_m = agent_cfg.maps.mapg.origin, agent_cfg.maps.res * agent_cfg.planner_downsample
         at = jax.vmap(lambda f, xy: distance_at(f, xy, origin, cell_m))
         dist_before = at(plan.field, agent.maps.pose[:, :2])
-        agent, percept = jax.vmap(lambda p, s, a: perceive(acfg, self.nets, variables, p, s, a))(
+        agent, percept = jax.vmap(lambda p, s, a: perceive(agent_cfg, self.nets, variables, p, s, a))(
             params, env_next, agent
         )
         dist_after = at(plan.field, agent.maps.pose[:, :2])
@@ -253,8 +243,15 @@ class Trainer:
         reward = local_reward(
             self.cfg.rewards, dist_before, dist_after, plan.found, percept.reached, percept.spl, env_next.collided
         )
-        out = StepOut(act=act, percept=percept, rgb=env_next.obs.rgb, pose_target=pose_target, reward=reward,
-                      collided=env_next.collided, plan_found=plan.found)
+        out = StepOut(
+            act=act,
+            percept=percept,
+            rgb=env_next.obs.rgb,
+            pose_target=pose_target,
+            reward=reward,
+            collided=env_next.collided,
+            plan_found=plan.found,
+        )
         return (env_next, agent, true_next, variables), out
 
     # -- local segment: rollout + LP PPO ------------------------------------------------------------------
@@ -263,7 +260,7 @@ class Trainer:
         key, k_roll, k_ppo, k_map, k_goal, k_boot = jax.random.split(runner.key, 6)
         cov_start = _seen_area(runner.agent, cfg.maps.res)
         h0 = runner.agent.h
-        agent, goal = decide_goals(self.acfg, self.nets, runner.variables, runner.agent, k_goal)
+        agent, goal = decide_goals(self.agent_cfg, self.nets, runner.variables, runner.agent, k_goal)
         carry = (runner.env, agent, runner.true_pose, runner.variables)
         carry, out = jax.lax.scan(
             lambda c, k: self._step(params, c, k), carry, jax.random.split(k_roll, cfg.local_steps)
@@ -276,8 +273,8 @@ class Trainer:
         # value is that of the state reached, still driving to this segment's goal.
         last_value = self._local_value(variables, env_state, agent, k_boot)
         dones = jnp.zeros_like(reward).at[-1].set(episode_end.astype(jnp.float32))
-        adv, ret = ppo.gae(
-            reward, rec.value, dones, jnp.where(episode_end, 0.0, last_value), cfg.ppo_local.gamma, cfg.ppo_local.lam
+        adv, ret, vnorm_local = ppo.value_targets(
+            cfg.ppo_local, runner.vnorm_local, reward, rec.value, dones, last_value
         )
         swap = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
         inputs = {"rgb": swap(rec.rgb), "rho": swap(rec.rho), "phi": swap(rec.phi), "t": swap(rec.t), "h0": h0}
@@ -327,6 +324,7 @@ class Trainer:
             opt_local=opt_local,
             replay=rep,
             pose_sq=pose_sq,
+            vnorm_local=vnorm_local,
             key=key,
             env_steps=runner.env_steps + cfg.local_steps,
         )
@@ -338,7 +336,11 @@ class Trainer:
         )
 
         gp = GlobalStep(
-            input=goal.input, mask=goal.mask, action=goal.action, logp=goal.logp, value=goal.value,
+            input=goal.input,
+            mask=goal.mask,
+            action=goal.action,
+            logp=goal.logp,
+            value=goal.value,
             reward=global_reward(cfg.rewards, cov_start, cov_end),
         )
         xy_err = lambda e: jnp.mean(jnp.linalg.norm(e[..., :2], axis=-1))  # noqa: E731
@@ -348,6 +350,7 @@ class Trainer:
             coverage=cov_end.mean(),
             successes=pc.reached.mean(),
             plan_found=out.plan_found.mean(),
+            forward=(rec.action == FORWARD).mean(),
             lp=lp_stats,
             mapper=mstats,
             do_map=do_map,
@@ -368,7 +371,7 @@ class Trainer:
 
     def _local_value(self, variables, env_state: EnvState, agent: TVENetState, key):
         keys = jax.random.split(key, agent.t.shape[0])
-        _, _, rec, _ = jax.vmap(lambda s, a, k: plan_and_act(self.acfg, self.nets, variables, s, a, k))(
+        _, _, rec, _ = jax.vmap(lambda s, a, k: plan_and_act(self.agent_cfg, self.nets, variables, s, a, k))(
             env_state, agent, keys
         )
         return rec.value
@@ -392,19 +395,14 @@ class Trainer:
             end = episode_end_epoch & (i == cfg.global_segments - 1)
             return self._segment(params, r, i, end)
 
-        runner, (gp, segm) = jax.lax.scan(seg, runner, jnp.arange(cfg.global_segments))
+        runner, (gp, segments) = jax.lax.scan(seg, runner, jnp.arange(cfg.global_segments))
         key, k_ppo = jax.random.split(runner.key)
         variables = runner.variables
-        gp_in = jax.vmap(lambda m: global_input(self.acfg, m))(runner.agent.maps)
+        gp_in = jax.vmap(lambda m: global_input(self.agent_cfg, m))(runner.agent.maps)
         _, last_v = self.nets.global_policy.apply(variables["global_policy"], gp_in)
         dones = jnp.zeros_like(gp.reward).at[-1].set(episode_end_epoch.astype(jnp.float32))
-        adv, ret = ppo.gae(
-            gp.reward,
-            gp.value,
-            dones,
-            jnp.where(episode_end_epoch, 0.0, last_v),
-            cfg.ppo_global.gamma,
-            cfg.ppo_global.lam,
+        adv, ret, vnorm_global = ppo.value_targets(
+            cfg.ppo_global, runner.vnorm_global, gp.reward, gp.value, dones, last_v
         )
         flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
         batch = ppo.PPOBatch(
@@ -421,30 +419,38 @@ class Trainer:
             return masked_logits(logits, x["mask"]), value
 
         gp_params, opt_global, gp_stats = ppo.ppo_update(
-            variables["global_policy"]["params"], runner.opt_global, batch, k_ppo, gp_evaluate, self.opt_global,
+            variables["global_policy"]["params"],
+            runner.opt_global,
+            batch,
+            k_ppo,
+            gp_evaluate,
+            self.opt_global,
             cfg.ppo_global,
         )
         variables = {**variables, "global_policy": {**variables["global_policy"], "params": gp_params}}
-        runner = runner.replace(variables=variables, opt_global=opt_global, key=key, epoch=runner.epoch + 1)
+        runner = runner.replace(
+            variables=variables, opt_global=opt_global, vnorm_global=vnorm_global, key=key, epoch=runner.epoch + 1
+        )
 
-        w = segm.do_map.astype(jnp.float32)
+        w = segments.do_map.astype(jnp.float32)
         wsum = jnp.maximum(w.sum(), 1.0)
-        mstats = jax.tree_util.tree_map(lambda x: (x * w).sum() / wsum, segm.mapper)
+        mstats = jax.tree_util.tree_map(lambda x: (x * w).sum() / wsum, segments.mapper)
         metrics = EpochMetrics(
-            local_reward=segm.local_reward.mean(),
+            local_reward=segments.local_reward.mean(),
             global_reward=gp.reward.mean(),
             global_return=gp.reward.sum(0).mean(),
-            coverage_m2=segm.coverage[-1],
-            collisions=segm.collisions.mean(),
-            successes=segm.successes.mean(),
-            plan_found=segm.plan_found.mean(),
+            coverage_m2=segments.coverage[-1],
+            collisions=segments.collisions.mean(),
+            successes=segments.successes.mean(),
+            plan_found=segments.plan_found.mean(),
+            forward=segments.forward.mean(),
             mapper=mstats,
-            local_ppo=jax.tree_util.tree_map(jnp.mean, segm.lp),
+            local_ppo=jax.tree_util.tree_map(jnp.mean, segments.lp),
             global_ppo=gp_stats,
-            pose_err_odom=segm.pose_err_odom.mean(),
-            pose_err_est=segm.pose_err_est.mean(),
+            pose_err_odom=segments.pose_err_odom.mean(),
+            pose_err_est=segments.pose_err_est.mean(),
             pose_gate=variables["pose_gate"],
-            mapper_updates=(segm.mapper.updates * w).sum(),
+            mapper_updates=(segments.mapper.updates * w).sum(),
         )
         return runner, metrics
 
@@ -460,7 +466,7 @@ def make_trainer(cfg: TrainConfig, env: JetbotEnv) -> Trainer:
         cfg=cfg,
         env=env,
         nets=Nets(cfg.nets),
-        acfg=agent_config(cfg),
+        agent_cfg=agent_config(cfg),
         opt_mapper=make_mapper_optimizer(cfg.mapper),
         opt_local=ppo.make_optimizer(cfg.ppo_local),
         opt_global=ppo.make_optimizer(cfg.ppo_global),

@@ -26,6 +26,52 @@ class PPOConfig:
     value_coef: float = 0.5
     entropy_coef: float = 1e-3
     max_grad_norm: float = 0.5
+    # Value head predicts returns standardised by running statistics (`ValueNorm`): with the paper's slack of
+    # -0.3 per step local returns sit near -30, and an unscaled value loss would dominate the shared trunk's
+    # clipped gradient, leaving the policy almost no update.
+    normalize_value: bool = True
+    value_norm_decay: float = 0.95  # EMA decay of the return statistics per update
+
+
+@flax.struct.dataclass
+class ValueNorm:
+    """Running mean and variance of the value targets (float32 scalars); count = updates seen (0: none yet)."""
+
+    mean: jnp.ndarray
+    var: jnp.ndarray
+    count: jnp.ndarray
+
+
+def value_norm_init() -> ValueNorm:
+    return ValueNorm(mean=jnp.float32(0.0), var=jnp.float32(1.0), count=jnp.int32(0))
+
+
+def value_norm_update(vn: ValueNorm, x, decay: float) -> ValueNorm:
+    """Fold the moments of the batch `x` (any shape) in: the first batch sets them, later ones by EMA."""
+    m, v = jnp.mean(x), jnp.var(x)
+    first = vn.count == 0
+    mean = jnp.where(first, m, decay * vn.mean + (1.0 - decay) * m)
+    # Mixture variance: the batch's spread plus the shift of its mean from the running one.
+    var = jnp.where(first, v, decay * vn.var + (1.0 - decay) * (v + decay * (m - vn.mean) ** 2))
+    return ValueNorm(mean=mean, var=var, count=vn.count + 1)
+
+
+def normalize(vn: ValueNorm, x, enabled: bool = True):
+    return (x - vn.mean) / jnp.sqrt(vn.var + 1e-6) if enabled else x
+
+
+def denormalize(vn: ValueNorm, x, enabled: bool = True):
+    return x * jnp.sqrt(vn.var + 1e-6) + vn.mean if enabled else x
+
+
+def value_targets(cfg: PPOConfig, vn: ValueNorm, rewards, values, dones, last_value):
+    """GAE with a value head that predicts normalised returns: `values` [T, B] and `last_value` [B] are the head's
+    outputs (normalised by `vn` when cfg.normalize_value). Returns (advantages, returns for the value loss in the
+    head's units, updated ValueNorm); advantages are in reward units."""
+    on = cfg.normalize_value
+    adv, ret = gae(rewards, denormalize(vn, values, on), dones, denormalize(vn, last_value, on), cfg.gamma, cfg.lam)
+    vn = value_norm_update(vn, ret, cfg.value_norm_decay)
+    return adv, normalize(vn, ret, on), vn
 
 
 def gae(rewards, values, dones, last_value, gamma: float, lam: float):
@@ -71,10 +117,6 @@ class PPOStats:
     entropy: jnp.ndarray
     approx_kl: jnp.ndarray
     clip_frac: jnp.ndarray
-
-
-def masked_logits(logits, action_mask=None):
-    return logits if action_mask is None else jnp.where(action_mask, logits, -1e9)
 
 
 def ppo_loss(logits, values, batch: PPOBatch, cfg: PPOConfig, normalize_adv: bool = True):

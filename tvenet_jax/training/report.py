@@ -46,9 +46,9 @@ def evaluate_and_report(session) -> dict:
     _, eval_params = session._scene_params(split, cfg.eval.scenes, randomize=False)
     params = _cycled(eval_params, n)
     keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), n)
-    acfg, nets = session.trainer.acfg, session.trainer.nets  # the ones the training program used
+    agent_cfg, nets = session.trainer.agent_cfg, session.trainer.nets  # the ones the training program used
     trained = jax.tree_util.tree_map(np.asarray, session.runner.variables)
-    main = TVENetAgent(acfg, nets, trained, name="tvenet (trained)")
+    main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
     agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
     agents["frontier (GT depth)"] = FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
     rows, curves = {}, {}
@@ -64,19 +64,31 @@ def evaluate_and_report(session) -> dict:
     )
     write_json(
         session.workdir / "eval.json",
-        {"split": split, "scenes": cfg.eval.scenes, "episodes": n, "steps": steps,
-         "results": {name: {k: {"mean": m, "ci95": c} for k, (m, c) in t.items()} for name, t in table.items()},
-         "per_episode": rows, "curve_iou_mean": curves, "curve_steps": list(range(EVERY, steps + 1, EVERY)),
-         "trained_minus_untrained_iou": {"mean": gain[0], "ci95": gain[1]}, "mapper_frames": frames},
+        {
+            "split": split,
+            "scenes": cfg.eval.scenes,
+            "episodes": n,
+            "steps": steps,
+            "results": {name: {k: {"mean": m, "ci95": c} for k, (m, c) in t.items()} for name, t in table.items()},
+            "per_episode": rows,
+            "curve_iou_mean": curves,
+            "curve_steps": list(range(EVERY, steps + 1, EVERY)),
+            "trained_minus_untrained_iou": {"mean": gain[0], "ci95": gain[1]},
+            "mapper_frames": frames,
+        },
     )
-    print(f"\nEvaluation on {n} held-out {split} episodes ({cfg.eval.scenes} apartments) x {steps} steps "
-          f"({time.time() - t0:.0f} s); mean +- 95 % CI over episodes:")
+    print(
+        f"\nEvaluation on {n} held-out {split} episodes ({cfg.eval.scenes} apartments) x {steps} steps "
+        f"({time.time() - t0:.0f} s); mean +- 95 % CI over episodes:"
+    )
     print(f"{'agent':22s} " + " ".join(f"{k:>15s}" for k in METRICS))
     for name, t in table.items():
         print(f"{name:22s} " + " ".join(f"{m:7.3f} +-{c:5.3f}" for m, c in (t[k] for k in METRICS)))
     print(f"trained - untrained mean IoU (paired, same episodes): {gain[0]:+.3f} +- {gain[1]:.3f}")
-    print(f"mapper alone on {FRAMES} held-out {split} views (egocentric IoU vs the smoothed depth ground truth, "
-          "cells it knows):")
+    print(
+        f"mapper alone on {FRAMES} held-out {split} views (egocentric IoU vs the smoothed depth ground truth, "
+        "cells it knows):"
+    )
     for name, r in frames.items():
         print(f"  {name + ' mapper':18s} free {r['ego_iou_free']:.3f}  occupied {r['ego_iou_occ']:.3f}")
     if cfg.video:
@@ -115,31 +127,33 @@ def write_episode_video(session, params_np, variables, path, steps: int | None =
 
     cfg = session.cfg
     steps = steps or min(cfg.eval.steps, 100)
-    acfg, nets = session.trainer.acfg, session.trainer.nets  # the ones the training program used
+    agent_cfg, nets = session.trainer.agent_cfg, session.trainer.nets  # the ones the training program used
     env = session.env
     params = jax.tree_util.tree_map(jnp.asarray, params_np)
 
     @jax.jit
-    def step(variables, state, ast, key):  # weights as arguments: not folded into the program
+    def step(variables, state, agent_state, key):  # weights as arguments: not folded into the program
         k_goal, k_act = jax.random.split(key)
-        ast, _ = perceive(acfg, nets, variables, params, state, ast)
-        decided, _ = decide_goals(acfg, nets, variables, jax.tree_util.tree_map(lambda x: x[None], ast), k_goal)
-        now = (ast.t % acfg.local_steps) == 0
-        ast = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, ast)
-        action, ast, _, _ = plan_and_act(acfg, nets, variables, state, ast, k_act)
-        return env.step(params, state, action), ast
+        agent_state, _ = perceive(agent_cfg, nets, variables, params, state, agent_state)
+        batched = jax.tree_util.tree_map(lambda x: x[None], agent_state)
+        decided, _ = decide_goals(agent_cfg, nets, variables, batched, k_goal)
+        now = (agent_state.t % agent_cfg.local_steps) == 0
+        agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, agent_state)
+        action, agent_state, _, _ = plan_and_act(agent_cfg, nets, variables, state, agent_state, k_act)
+        return env.step(params, state, action), agent_state
 
     state = env.reset(params, jax.random.PRNGKey(7))
-    ast = init_state(acfg, params, state)
+    agent_state = init_state(agent_cfg, params, state)
     frames, traj = [], []
     size = 256
     for t in range(steps):
-        state, ast = step(variables, state, ast, jax.random.PRNGKey(t))
-        traj.append(np.asarray(ast.maps.pose[:2]))
+        state, agent_state = step(variables, state, agent_state, jax.random.PRNGKey(t))
+        traj.append(np.asarray(agent_state.maps.pose[:2]))
         if t % 2 == 0 or t == steps - 1:
             rgb = cv2.resize(np.asarray(state.obs.rgb), (size, size), interpolation=cv2.INTER_NEAREST)
-            ego = cv2.resize(ego_to_rgb(np.asarray(ast.prev_ego)), (size, size), interpolation=cv2.INTER_NEAREST)
-            gmap = map_to_rgb(np.asarray(ast.maps.global_map), trajectory=_cells(cfg, traj))
+            ego = ego_to_rgb(np.asarray(agent_state.prev_ego))
+            ego = cv2.resize(ego, (size, size), interpolation=cv2.INTER_NEAREST)
+            gmap = map_to_rgb(np.asarray(agent_state.maps.global_map), trajectory=_cells(cfg, traj))
             gmap = cv2.resize(gmap, (size, size), interpolation=cv2.INTER_NEAREST)
             frames.append(np.concatenate([rgb, ego, gmap], axis=1))
     out = write_video(np.stack(frames), path, fps=10)

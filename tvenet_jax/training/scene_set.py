@@ -1,4 +1,5 @@
-"""Generated scene sets for training and evaluation, cached on disk by split and index."""
+"""Scene sets for training and evaluation: generated ones, cached on disk by split and index, or a folder of your own
+MJCF scenes (`scenes.dir`)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,61 @@ from pathlib import Path
 from tvenet_jax.training.config import SceneSetConfig
 
 
+def scene_files(folder: str | Path) -> list[Path]:
+    """The scene files of a folder: its .xml files whose root element is <mujoco> (not <mujocoinclude> parts)."""
+    import xml.etree.ElementTree as ET
+
+    out = []
+    for path in sorted(Path(folder).glob("*.xml")):
+        try:
+            root = next(ET.iterparse(path, events=("start",)))[1].tag
+        except (ET.ParseError, StopIteration):
+            root = "mujoco"  # broken XML: let the loader report it
+        if root != "mujocoinclude":
+            out.append(path)
+    return out
+
+
+def user_scenes(folder: str | Path, split: str, max_geoms: int) -> list[Path]:
+    """Every .xml of `folder` (of `folder/<split>` when that sub-folder exists), after checking that each loads and
+    fits a geom table of `max_geoms`: the scenes that do not are reported together, with the capacity that holds
+    them all (nothing is skipped silently)."""
+    import mujoco
+
+    from tvenet_jax.sim.scene_loader import SceneError, check_static, convert
+
+    root = Path(folder)
+    if not root.is_dir():
+        raise SceneError(f"scenes.dir={folder}: not a folder; give a folder of MJCF scene files (.xml)")
+    where = root / split if (root / split).is_dir() else root
+    paths = scene_files(where)
+    if not paths:
+        raise SceneError(f"scenes.dir={folder}: no .xml scenes in {where} (write some: python -m scenes.generate)")
+    need = {}
+    for path in paths:
+        try:
+            model = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as e:
+            raise SceneError(f"{path}: MuJoCo could not load the scene: {' '.join(str(e).split())}") from e
+        check_static(model, str(path))
+        need[path] = convert(model, None, str(path))[0].capacity
+    over = {p: n for p, n in need.items() if n > max_geoms}
+    if over:
+        worst = max(need.values())
+        listed = "; ".join(f"{p.name} needs {n}" for p, n in sorted(over.items(), key=lambda kv: -kv[1])[:8])
+        raise SceneError(
+            f"scenes.dir={folder}: {len(over)} of {len(paths)} scenes do not fit the geom table of env.max_geoms="
+            f"{max_geoms} ({listed}); {len(paths) - len(over)} fit. Pass --set env.max_geoms={worst} (it holds all of "
+            "them; raise env.physics.*_slots likewise if the physics asks), or simplify those scenes"
+        )
+    return paths
+
+
 def ensure_scenes(cfg: SceneSetConfig, split: str, count: int, cache_dir: str | Path, max_geoms: int) -> list[Path]:
-    """Paths of scenes 0..count-1 of `split`, generating (deterministically) any that are missing."""
+    """Paths of scenes 0..count-1 of `split`, generating (deterministically) any that are missing; with
+    `cfg.dir`, every scene of that folder instead (`user_scenes`: `dir/<split>/` when present; count is ignored)."""
+    if getattr(cfg, "dir", ""):
+        return user_scenes(cfg.dir, split, max_geoms)
     from scenes.config import GenConfig
     from scenes.generate import sample_spec, scene_seed
     from scenes.mjcf import write_scene

@@ -1,26 +1,35 @@
-"""PyTorch mirrors of the Flax networks, for export (torch is imported only inside `tvenet_jax.export`).
+"""PyTorch mirrors of the Flax networks: what the robot runs, and what the export converts the Flax variables into.
 
-Every module attribute is named like the Flax submodule it mirrors, so `convert.flax_to_state_dict` maps
-parameters by path. Inputs and outputs are NCHW float32 (images in [0, 1], maps in [0, 1]); scalars and
-vectors as in Flax. Bilinear resizing uses `F.interpolate(mode='bilinear', align_corners=False)`, which is
-what `tvenet_jax.networks.layers.resize_bilinear` computes.
+Built from the plain configs of `tvenet_jax.core.config` (never from Flax), so the runtime loads the exported
+`<name>.pt` state dicts into them with jax, flax and mujoco unavailable (`build_torch`, `load_state_dict_file`).
+Every module attribute is named like the Flax submodule it mirrors, so `tvenet_jax.export.convert` maps parameters
+by path. Inputs and outputs are NCHW float32 (images in [0, 1], maps in [0, 1]); scalars and vectors as in Flax.
+Bilinear resizing uses `F.interpolate(mode='bilinear', align_corners=False)`, which is what
+`tvenet_jax.networks.layers.resize_bilinear` computes.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from tvenet_jax.networks.global_policy import GlobalPolicyConfig
-from tvenet_jax.networks.layers import IMAGE_MEAN, IMAGE_STD, NORM_EPS
-from tvenet_jax.networks.local_policy import Buckets, LocalPolicyConfig
-from tvenet_jax.networks.pose import PoseConfig
-from tvenet_jax.networks.resnet import ResNetMapperConfig
-from tvenet_jax.networks.rest import ResTConfig
-from tvenet_jax.networks.tfpm import TFPMConfig
+from tvenet_jax.core.config import (
+    IMAGE_MEAN,
+    IMAGE_STD,
+    NORM_EPS,
+    Buckets,
+    GlobalPolicyConfig,
+    LocalPolicyConfig,
+    PoseConfig,
+    ResNetMapperConfig,
+    ResTConfig,
+    TFPMConfig,
+    config_for,
+)
 
 
 def _resize(x: torch.Tensor, size) -> torch.Tensor:
@@ -143,8 +152,12 @@ class ResT(nn.Module):
             if i > 0:
                 self.add_module(f"patch_embed{i + 1}", PatchEmbed(cfg.dims[i - 1], cfg.dims[i]))
             for j in range(cfg.depths[i]):
-                self.add_module(f"stage{i + 1}_block{j}", Block(cfg.dims[i], cfg.heads[i], cfg.sr_ratios[i],
-                                                               cfg.mlp_ratio, cfg.qkv_bias, cfg.apply_transform))
+                self.add_module(
+                    f"stage{i + 1}_block{j}",
+                    Block(
+                        cfg.dims[i], cfg.heads[i], cfg.sr_ratios[i], cfg.mlp_ratio, cfg.qkv_bias, cfg.apply_transform
+                    ),
+                )
             self.add_module(f"norm{i + 1}", nn.LayerNorm(cfg.dims[i], eps=NORM_EPS))
 
     def forward(self, x):
@@ -303,8 +316,7 @@ class PoseTorch(nn.Module):
         x = F.relu(self.conv3(F.relu(self.conv2(F.relu(self.conv1(x))))))
         x = x.permute(0, 2, 3, 1).flatten(1)  # channels-last flatten order, as Flax
         x = self.dropout(F.relu(self.fc(x)))
-        outs = [getattr(self, f"head_{a}_fc2")(F.relu(getattr(self, f"head_{a}_fc1")(x)))
-                for a in ("x", "y", "theta")]
+        outs = [getattr(self, f"head_{a}_fc2")(F.relu(getattr(self, f"head_{a}_fc1")(x))) for a in ("x", "y", "theta")]
         return torch.cat(outs, dim=1)
 
 
@@ -377,10 +389,15 @@ class LocalPolicyTorch(nn.Module):
 
     def forward(self, rgb, rho, phi, t, h):
         cfg = self.cfg
-        x = torch.cat([self.encoder(self.image_norm(rgb)),
-                       self.rho_embed(_bucket(rho, cfg.rho_buckets)),
-                       self.phi_embed(_bucket(phi, cfg.phi_buckets)),
-                       self.t_embed(_bucket(t, cfg.t_buckets))], dim=1)
+        x = torch.cat(
+            [
+                self.encoder(self.image_norm(rgb)),
+                self.rho_embed(_bucket(rho, cfg.rho_buckets)),
+                self.phi_embed(_bucket(phi, cfg.phi_buckets)),
+                self.t_embed(_bucket(t, cfg.t_buckets)),
+            ],
+            dim=1,
+        )
         _, h_new = self.gru(x.unsqueeze(0), h.unsqueeze(0))
         h_new = h_new[0]
         return self.actor(h_new), self.critic(h_new)[:, 0], h_new
@@ -393,3 +410,27 @@ TORCH_MODULES = {
     "global_policy": GlobalPolicyTorch,
     "local_policy": LocalPolicyTorch,
 }
+
+
+def build_torch(name: str, cfg) -> nn.Module:
+    """The PyTorch mirror of network `name` (`cfg`: a `core.config.NetworksConfig` or that network's config), in eval
+    mode with torch's random init."""
+    if name not in TORCH_MODULES:
+        raise ValueError(f"no torch mirror for network {name!r}; expected one of {sorted(TORCH_MODULES)}")
+    return TORCH_MODULES[name](config_for(name, cfg)).eval()
+
+
+def load_state_dict_file(name: str, cfg, path: str | Path) -> nn.Module:
+    """`build_torch` + the exported state dict `<name>.pt` (strict) -> eval-mode module. A file that does not fit
+    the config raises ValueError naming it."""
+    path = Path(path)
+    module = build_torch(name, cfg)
+    try:
+        state = torch.load(str(path), map_location="cpu", weights_only=True)
+        module.load_state_dict(state, strict=True)
+    except (RuntimeError, OSError, EOFError, ValueError) as e:  # torch raises RuntimeError for both damage and misfit
+        raise ValueError(
+            f"{path}: cannot load the state dict of {name!r} ({type(e).__name__}: {str(e).splitlines()[0][:160]}); "
+            "re-export with `python -m tvenet_jax.export`"
+        ) from None
+    return module.eval()

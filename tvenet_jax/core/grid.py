@@ -1,8 +1,9 @@
-"""Grid rules shared by the host A* and the JAX distance-field planner (so both plan on the same graph).
+"""The planning grid shared by the JAX distance-field planner, the host A*, the frontier agent and the robot runtime.
 
 Graph: 8-connected cells; straight moves cost 1, diagonal moves sqrt(2) and are allowed only if both cells
-they cut past are free (no corner cutting). Obstacles are inflated by a disk of `radius` cells: a cell is
-blocked if its centre is within `radius` of an obstacle cell centre.
+they cut past are free (no corner cutting). Obstacles (explored > 0.5 and occupied > 0.5; unexplored counts as
+free) are max-pooled by the integer `downsample` and inflated by a disk of `radius` cells: a cell is blocked if
+its centre is within `radius` of an obstacle cell centre. Numpy only; `clear_around` also takes jax arrays.
 """
 
 from __future__ import annotations
@@ -13,9 +14,7 @@ import numpy as np
 
 SQRT2 = math.sqrt(2.0)
 # (di, dj, cost) of the 8 moves
-MOVES = tuple(
-    (di, dj, SQRT2 if di and dj else 1.0) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)
-)
+MOVES = tuple((di, dj, SQRT2 if di and dj else 1.0) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0))
 
 
 def disk_offsets(radius: float) -> np.ndarray:
@@ -57,6 +56,26 @@ def inflate_np(obstacle: np.ndarray, radius: float) -> np.ndarray:
     return out
 
 
+def map_obstacles(global_map: np.ndarray) -> np.ndarray:
+    """bool[M, M] obstacle cells of a map float[M, M, 2] (explored > 0.5 and occupied > 0.5)."""
+    return (global_map[..., 1] > 0.5) & (global_map[..., 0] > 0.5)
+
+
+def pool_obstacles(obstacle: np.ndarray, downsample: int) -> np.ndarray:
+    """bool[P, P] (P = ceil(M / downsample)): a planning cell is an obstacle if any of its map cells is."""
+    m, k = obstacle.shape[0], int(downsample)
+    p = -(-m // k)
+    padded = np.pad(obstacle, ((0, p * k - m), (0, p * k - m)))
+    return padded.reshape(p, k, p, k).any(axis=(1, 3))
+
+
+def planning_grid(global_map: np.ndarray, downsample: int, robot_radius: float, res: float) -> np.ndarray:
+    """free bool[P, P] of the planning grid of a map float[M, M, 2] (before the robot's surroundings are freed)."""
+    k = int(downsample)
+    obstacle = pool_obstacles(map_obstacles(np.asarray(global_map)), k)
+    return ~inflate_np(obstacle, inflation_cells(robot_radius, res * k))
+
+
 def nearest_free_np(free: np.ndarray, cell) -> tuple[int, int]:
     """The free cell nearest (Euclidean) to `cell`, ties to the first in raster order; `cell` itself if it is
     free or if no cell is."""
@@ -67,9 +86,3 @@ def nearest_free_np(free: np.ndarray, cell) -> tuple[int, int]:
     d2 = np.where(free, (ii - i) ** 2 + (jj - j) ** 2, np.iinfo(np.int64).max)
     k = int(np.argmin(d2))
     return k // free.shape[1], k % free.shape[1]
-
-
-def octile(di: float, dj: float) -> float:
-    """Octile distance: the exact path length on an empty 8-connected grid."""
-    a, b = abs(di), abs(dj)
-    return max(a, b) + (SQRT2 - 1.0) * min(a, b)
