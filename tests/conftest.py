@@ -27,3 +27,32 @@ def small_env():
         physics=PhysicsConfig(box_slots=24, cylinder_slots=8, sphere_slots=4),
     )
     return JetbotEnv(cfg)
+
+
+@pytest.fixture(scope="session")
+def generated_apartments(tmp_path_factory):
+    """`get(count, capacity)`: the first `count` generated train apartments that load into `capacity` geom slots
+    (LoadedScene list), written once per session."""
+    cache = {}
+
+    def get(count: int, capacity: int):
+        if (count, capacity) not in cache:
+            gen = pytest.importorskip("scenes.generate")
+            from scenes.config import GenConfig
+            from scenes.mjcf import write_scene
+            from tvenet_jax.sim.scene_loader import SceneError, load_scene
+
+            tmp = tmp_path_factory.mktemp(f"apartments_{count}_{capacity}")
+            out, index = [], 0
+            while len(out) < count and index < 12:
+                spec = gen.sample_spec(gen.scene_seed("train", index), "train", GenConfig(max_geoms=capacity))
+                index += 1
+                try:
+                    out.append(load_scene(write_scene(spec, tmp), capacity=capacity))
+                except SceneError:
+                    continue
+            assert len(out) == count
+            cache[(count, capacity)] = out
+        return cache[(count, capacity)]
+
+    return get

@@ -218,23 +218,8 @@ def _net_cams():
 
 
 @pytest.fixture(scope="module")
-def apartments(tmp_path_factory):
-    gen = pytest.importorskip("scenes.generate")
-    from scenes.config import GenConfig
-    from scenes.mjcf import write_scene
-    from tvenet_jax.sim.scene_loader import SceneError, load_scene
-
-    tmp = tmp_path_factory.mktemp("camera_scenes")
-    out, index = [], 0
-    while len(out) < 2 and index < 12:
-        spec = gen.sample_spec(gen.scene_seed("train", index), "train", GenConfig(max_geoms=CAP))
-        index += 1
-        try:
-            out.append(load_scene(write_scene(spec, tmp), capacity=CAP))
-        except SceneError:
-            continue
-    assert len(out) == 2
-    return out
+def apartments(generated_apartments):
+    return generated_apartments(2, CAP)
 
 
 def _views(scene, n, seed):

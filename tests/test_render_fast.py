@@ -55,23 +55,8 @@ def _agree(ref, fast, rgb=True, seg=True):
 
 
 @pytest.fixture(scope="module")
-def apartments(tmp_path_factory):
-    gen = pytest.importorskip("scenes.generate")
-    from scenes.config import GenConfig
-    from scenes.mjcf import write_scene
-    from tvenet_jax.sim.scene_loader import SceneError
-
-    tmp = tmp_path_factory.mktemp("fast_scenes")
-    out, index = [], 0
-    while len(out) < 3 and index < 12:
-        spec = gen.sample_spec(gen.scene_seed("train", index), "train", GenConfig(max_geoms=CAP))
-        index += 1
-        try:
-            out.append(load_scene(write_scene(spec, tmp), capacity=CAP))
-        except SceneError:
-            continue
-    assert len(out) == 3
-    return out
+def apartments(generated_apartments):
+    return generated_apartments(3, CAP)
 
 
 def test_fast_matches_reference_on_generated_apartments(apartments):

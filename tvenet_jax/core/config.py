@@ -27,6 +27,10 @@ NORM_EPS = 1e-5
 REGISTER_MODES = ("max", "avg")
 
 
+class ConfigError(ValueError):
+    """A config (file, dotted override or JSON tree) that cannot be used; the message names the key and the fix."""
+
+
 def require(cond: bool, msg: str) -> None:
     """Config validation: raise a ValueError with `msg` (which names the field and the fix) unless `cond`."""
     if not cond:
@@ -549,21 +553,21 @@ def to_dict(cfg) -> dict:
 
 def from_dict(cls, data: dict, where: str = "config"):
     """Rebuild a dataclass tree from `to_dict` output (lists back to tuples); unknown or missing required keys
-    raise ValueError naming the key."""
+    raise ConfigError naming the key."""
     if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected an object for {cls.__name__}, got {type(data).__name__}")
+        raise ConfigError(f"{where}: expected an object for {cls.__name__}, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ValueError(f"{where}: unknown keys {unknown} (written by another version?)")
+        raise ConfigError(f"{where}: unknown keys {unknown} (written by another version?)")
     missing = sorted(
         n
         for n, f in fields.items()
         if n not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
     )
     if missing:
-        raise ValueError(f"{where}: missing keys {missing}")
+        raise ConfigError(f"{where}: missing keys {missing}")
     kwargs = {}
     for name, value in data.items():
         typ = hints[name]

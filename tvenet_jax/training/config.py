@@ -12,11 +12,11 @@ import difflib
 import fnmatch
 import json
 import math
-import typing
 from pathlib import Path
 
-from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig, re-exported)
+from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig and the JSON round trip, re-exported)
     AuxTrainConfig,
+    ConfigError,
     EvalConfig,
     MapConfig,
     MapperTrainConfig,
@@ -25,6 +25,8 @@ from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig
     RewardConfig,
     SceneSetConfig,
     TMFConfig,
+    from_dict,
+    to_dict,
 )
 from tvenet_jax.core.modes import GOAL_MASKS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
@@ -32,10 +34,6 @@ from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
 
 EVAL_EVERY = 25  # steps between map measurements in evaluation rollouts
-
-
-class ConfigError(ValueError):
-    pass
 
 
 @dataclasses.dataclass(frozen=True)
@@ -365,35 +363,6 @@ def apply_overrides(cfg, items: list[str]):
 
 
 # ---------------------------------------------------------------------------------------------- JSON
-
-
-def to_dict(cfg) -> dict:
-    return dataclasses.asdict(cfg)
-
-
-def from_dict(cls, data: dict, where: str = "config"):
-    """Rebuild a dataclass tree from `to_dict` output; unknown or missing keys are errors."""
-    hints = typing.get_type_hints(cls)
-    fields = _fields(cls)
-    unknown = set(data) - set(fields)
-    if unknown:
-        raise ConfigError(f"{where}: unknown keys {sorted(unknown)} (written by another version?)")
-    kwargs = {}
-    for name in fields:
-        if name not in data:
-            continue
-        value, typ = data[name], hints[name]
-        if dataclasses.is_dataclass(typ):
-            kwargs[name] = from_dict(typ, value, f"{where}.{name}")
-        elif isinstance(value, list):
-            kwargs[name] = _to_tuple(value)
-        else:
-            kwargs[name] = value
-    return cls(**kwargs)
-
-
-def _to_tuple(v):
-    return tuple(_to_tuple(x) for x in v) if isinstance(v, list) else v
 
 
 def save_json(cfg, path: str | Path) -> None:
