@@ -159,3 +159,55 @@ def test_normalised_value_lets_a_shared_trunk_learn_under_slack_dominated_return
     p_good = float(jnp.mean(jax.nn.softmax(logits)[jnp.arange(n), good]))
     assert p_good > 0.85, p_good  # unnormalised (normalize_value=False): ~0.80, value loss ~300
     assert float(value_loss[-1]) < 2.0
+
+
+def test_imitation_term_is_the_cross_entropy_on_labelled_samples():
+    logits = jnp.log(jnp.array([[0.5, 0.3, 0.2], [0.1, 0.6, 0.3], [0.2, 0.2, 0.6]]))
+    base = dict(inputs=None, actions=jnp.array([0, 1, 2]), old_logp=jnp.log(jnp.array([0.5, 0.6, 0.6])),
+                advantages=jnp.zeros(3), returns=jnp.zeros(3), mask=jnp.array([1.0, 1.0, 0.0]))
+    cfg = ppo.PPOConfig(entropy_coef=0.0, value_coef=0.0)
+    plain, _ = ppo.ppo_loss(logits, jnp.zeros(3), ppo.PPOBatch(**base), cfg, normalize_adv=False)
+    # sample 0 labelled 2, sample 1 unlabelled (-1), sample 2 labelled but masked out
+    batch = ppo.PPOBatch(**base, expert=jnp.array([2, -1, 0]))
+    loss, stats = ppo.ppo_loss(logits, jnp.zeros(3), batch, cfg, normalize_adv=False, imitation_coef=0.5)
+    np.testing.assert_allclose(stats.imitation, -np.log(0.2), rtol=1e-5)
+    np.testing.assert_allclose(loss, plain + 0.5 * -np.log(0.2), rtol=1e-5)
+
+
+def test_imitation_teaches_a_conditional_policy_that_rl_on_flat_advantages_does_not():
+    """A policy over 4 contexts with zero advantages: only the imitation term moves it, to the teacher's action."""
+    ctx = jnp.arange(64) % 4
+    teacher = jnp.array([0, 1, 2, 1])[ctx]
+    params = {"w": jnp.zeros((4, 4))}
+    opt = optax.adam(0.05)
+    cfg = ppo.PPOConfig(epochs=4, minibatches=2, entropy_coef=0.0, value_coef=0.0)
+    batch = ppo.PPOBatch(inputs=ctx, actions=jnp.zeros(64, jnp.int32), old_logp=jnp.full(64, -np.log(4.0)),
+                         advantages=jnp.zeros(64), returns=jnp.zeros(64), mask=jnp.ones(64), expert=teacher)
+    evaluate = lambda p, x: (p["w"][x], jnp.zeros(x.shape[0]))  # noqa: E731
+    update = jax.jit(lambda p, o, k, c: ppo.ppo_update(p, o, batch, k, evaluate, opt, cfg, imitation_coef=c))
+    probs = {}
+    for coef in (0.0, 1.0):
+        p, o = params, opt.init(params)
+        for i in range(10):
+            p, o, stats = update(p, o, jax.random.PRNGKey(i), coef)
+        probs[coef] = jax.nn.softmax(p["w"])[jnp.arange(4), jnp.array([0, 1, 2, 1])]
+    np.testing.assert_allclose(probs[0.0], 0.25, atol=1e-3)
+    assert float(probs[1.0].min()) > 0.9 and float(stats.imitation) < 0.2
+
+
+def test_imitation_weight_decays_linearly_and_constant_without_decay():
+    from tvenet_jax.core.config import ImitationConfig
+
+    c = ImitationConfig(coef=2.0, decay_steps=100)
+    np.testing.assert_allclose([c.weight(np.float32(s)) for s in (0, 50, 100, 400)], [2.0, 1.0, 0.0, 0.0])
+    assert ImitationConfig(coef=0.5, decay_steps=0).weight(np.float32(1e6)) == 0.5
+
+
+def test_steer_turns_towards_the_target_outside_the_cone():
+    from tvenet_jax.agents.frontier import steer
+    from tvenet_jax.constants import FORWARD, TURN_LEFT, TURN_RIGHT
+
+    bearings = jnp.array([0.0, 0.2, -0.2, 1.0, -3.0, 0.3])
+    np.testing.assert_array_equal(
+        steer(bearings, 0.25), [FORWARD, FORWARD, FORWARD, TURN_LEFT, TURN_RIGHT, TURN_LEFT]
+    )

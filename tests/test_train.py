@@ -13,6 +13,7 @@ from tvenet_jax.training.checkpoint import Checkpointer, load_variables
 from tvenet_jax.training.config import ConfigError, TMFConfig
 from tvenet_jax.training.logger import Logger
 from tvenet_jax.training.mapper import tmf_updates
+from tvenet_jax.training.sharding import shard_runner
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +40,7 @@ def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     assert all(np.isfinite(r["local_ppo/loss"]) for r in rows)
     final_a = jax.device_get(s.runner)
     # Same seed, but killed after one epoch and resumed from the checkpoint.
-    s.runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
+    s.runner = shard_runner(jax.tree_util.tree_map(jnp.asarray, s.initial_runner))
     s.ckpt = Checkpointer(tmp_path)
     s.logger = Logger(tmp_path, tensorboard=False)
     s.train(stop_after=1)
@@ -48,6 +49,7 @@ def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     s.runner = s.ckpt.restore_runner(jax.tree_util.tree_map(jnp.asarray, s.initial_runner), s.cfg)
     assert int(s.runner.epoch) == 1
     s.train()
+    assert s.epoch_fn._cache_size() == 1  # the resumed runner reuses the compiled epoch
     final_b = jax.device_get(s.runner)
     for a, b in zip(
         jax.tree_util.tree_leaves(final_a.variables), jax.tree_util.tree_leaves(final_b.variables), strict=True
@@ -71,11 +73,18 @@ def test_checkpoint_of_another_architecture_is_a_clear_error(session, tmp_path):
         ck.restore_runner(s.initial_runner, other)
 
 
+def test_local_warm_start_ran_before_training(session):
+    rows = [r for r in _rows(session.workdir / "metrics.jsonl") if "imitation/warmup_acc_last" in r]
+    assert rows and rows[0]["imitation/warmup_acc_last"] > 0.9
+    row = [r for r in _rows(session.workdir / "metrics.jsonl") if "expert_agree" in r][0]
+    assert 0.0 <= row["expert_agree"] <= 1.0 and row["imitation_coef"] > 0.0 and row["local_ppo/imitation"] > 0.0
+
+
 def test_aux_stage_runs_and_transfers_the_encoder(session):
     s = session
     runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
     before = jax.tree_util.tree_leaves(runner.variables["mapper"]["params"]["encoder"])
-    after_runner = s._aux_stage(runner, s.params_for_epoch(0))
+    after_runner = s._aux_stage(runner, *s._pretrain_frames(s.params_for_epoch(0)))
     after = jax.tree_util.tree_leaves(after_runner.variables["mapper"]["params"]["encoder"])
     assert any(not np.array_equal(a, b) for a, b in zip(before, after, strict=True))
     rows = _rows(s.logger.path)

@@ -48,13 +48,17 @@ def observe_gt_depth(cfg: base.MapConfig, cam_forward: float, far: float, params
     return base.update_ground_truth(cfg, maps, params, state, ego_gt)
 
 
+def steer(bearing, turn_rad: float):
+    """TURN_LEFT / TURN_RIGHT towards a target at `bearing` (rad, relative to the heading, any shape) while
+    |bearing| exceeds turn_rad, else FORWARD. Returns int32 of bearing's shape."""
+    turn = jnp.where(bearing > 0, TURN_LEFT, TURN_RIGHT)
+    return jnp.where(jnp.abs(bearing) > turn_rad, turn, FORWARD).astype(jnp.int32)
+
+
 def heading_controller(pose, target_xy, turn_rad: float):
-    """Deterministic local controller: TURN_LEFT / TURN_RIGHT towards target_xy float[2] while the heading
-    error from pose (x, y, yaw) exceeds turn_rad, else FORWARD. Returns int32[]."""
+    """Deterministic local controller: `steer` towards target_xy float[2] from pose (x, y, yaw). Returns int32[]."""
     d = target_xy - pose[:2]
-    err = wrap_angle(jnp.arctan2(d[1], d[0]) - pose[2])
-    turn = jnp.where(err > 0, TURN_LEFT, TURN_RIGHT)
-    return jnp.where(jnp.abs(err) > turn_rad, turn, FORWARD).astype(jnp.int32)
+    return steer(wrap_angle(jnp.arctan2(d[1], d[0]) - pose[2]), turn_rad)
 
 
 @dataclasses.dataclass(frozen=True)

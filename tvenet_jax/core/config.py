@@ -392,6 +392,32 @@ class RewardConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ImitationConfig:
+    """Local Policy warm start from the planner's direction. On the policy's own rollouts, each step whose
+    long-term goal was reachable is labelled with the planner's action (turn towards the short-term goal while
+    its bearing exceeds `cone_deg`, else FORWARD), and the local PPO loss adds `coef` x the cross-entropy to it,
+    decaying linearly to 0 over `decay_steps` env steps per env (0: constant). RL alone first learns "don't
+    drive" (docs/RESULTS.md); ANS trains its local policy by imitation only; this starts like ANS and hands over
+    to eq. 13. coef 0 and warmup_steps 0 are the paper's pure RL."""
+
+    coef: float = 1.0
+    decay_steps: int = 25_000
+    cone_deg: float = 15.0
+    # Warm start before the first rollout (`training.imitation.warm_start_local`; 0 steps: none) on the frames
+    # the Aux stage renders: cheap, the encoder's features are computed once.
+    warmup_steps: int = 300
+    warmup_batch: int = 16
+    warmup_seq: int = 8
+    warmup_lr: float = 1e-3
+
+    def weight(self, env_steps):
+        """The coefficient after `env_steps` steps per env (jax or numpy scalar)."""
+        if self.decay_steps <= 0:
+            return self.coef
+        return self.coef * array_namespace(env_steps).clip(1.0 - env_steps / self.decay_steps, 0.0, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     downsample: int = 4
     num_iters: int = 0  # 0: enough sweeps for an exact field

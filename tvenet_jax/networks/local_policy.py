@@ -41,12 +41,19 @@ class LocalPolicy(nn.Module):
 
     def features(self, rgb, rho, phi, t, train: bool = False) -> jax.Array:
         """GRU input float32[B, feature_dim + 3 * embed_dim]."""
-        cfg = self.cfg
-        s = cfg.image_size
+        return self.goal_features(self.encode(rgb, train), rho, phi, t)
+
+    def encode(self, rgb, train: bool = False) -> jax.Array:
+        """Image features float32[B, feature_dim]."""
+        s = self.cfg.image_size
         check_input("local_policy", "rgb", rgb, (s, s, 3), "float32 RGB in [0, 1]")
+        return self.encoder(normalize_image(rgb), train)
+
+    def goal_features(self, f, rho, phi, t) -> jax.Array:
+        """Image features f float32[B, feature_dim] joined with the goal and time embeddings."""
+        cfg = self.cfg
         for name, x in (("rho", rho), ("phi", phi), ("t", t)):
             check_input("local_policy", name, x, (), "one value per env")
-        f = self.encoder(normalize_image(rgb), train)
         return jnp.concatenate([f, self.rho_embed(cfg.rho_buckets.index(rho)),
                                 self.phi_embed(cfg.phi_buckets.index(phi)),
                                 self.t_embed(cfg.t_buckets.index(t))], axis=-1)

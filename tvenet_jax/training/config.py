@@ -18,6 +18,7 @@ from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig
     AuxTrainConfig,
     ConfigError,
     EvalConfig,
+    ImitationConfig,
     MapConfig,
     MapperTrainConfig,
     NetworksConfig,
@@ -59,6 +60,7 @@ class TrainConfig:
     rewards: RewardConfig = RewardConfig()
     planner: PlannerConfig = PlannerConfig()
     ppo_local: PPOConfig = PPOConfig(entropy_coef=1e-2)
+    imitation: ImitationConfig = ImitationConfig()  # local-policy warm start from the planner's direction
     ppo_global: PPOConfig = PPOConfig(entropy_coef=1e-3)
     mapper: MapperTrainConfig = MapperTrainConfig()
     aux: AuxTrainConfig = AuxTrainConfig()
@@ -150,6 +152,12 @@ RULES: tuple[tuple[str, tuple], ...] = (
     ("env.physics.*_slots", _GE0),
     ("nets.*neck_convs", _GE0),
     ("*_coef", _GE0),
+    ("imitation.coef", _GE0),
+    ("imitation.decay_steps", (0, None, False, "must be >= 0 env steps per env (0 = constant)")),
+    ("imitation.cone_deg", (0, 180, True, "must be in (0, 180) degrees")),
+    ("imitation.warmup_steps", (0, None, False, "must be >= 0 (0 = no warm start)")),
+    ("imitation.warmup_batch", _GE1),
+    ("imitation.warmup_seq", _GE1),
     ("noise_scale", (0, None, False, "must be >= 0 (0 = no actuation/odometry noise)")),
     ("mapper.tmf.power", _GE0),
     ("env.robot.contact_margin", _GE0),

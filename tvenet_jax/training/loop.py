@@ -42,6 +42,7 @@ from tvenet_jax.planning.distance_field import distance_at
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 from tvenet_jax.training import ppo, replay
 from tvenet_jax.training.config import TrainConfig
+from tvenet_jax.training.imitation import teacher_actions
 from tvenet_jax.training.mapper import MapperStats, make_mapper_optimizer, tmf_updates, train_mapper
 from tvenet_jax.training.rewards import global_reward, local_reward
 
@@ -112,7 +113,8 @@ class GlobalStep:
 
 @flax.struct.dataclass
 class SegmentMetrics:
-    """Per-segment scalars (stacked over the epoch's segments)."""
+    """Per-segment scalars (stacked over the epoch's segments): means over steps and envs, except expert_hits
+    (the number of steps whose action was the teacher's label)."""
 
     local_reward: jnp.ndarray
     collisions: jnp.ndarray
@@ -120,6 +122,8 @@ class SegmentMetrics:
     successes: jnp.ndarray
     plan_found: jnp.ndarray
     forward: jnp.ndarray
+    expert_hits: jnp.ndarray
+    imitation_coef: jnp.ndarray
     lp: ppo.PPOStats
     mapper: MapperStats
     do_map: jnp.ndarray
@@ -133,7 +137,9 @@ class EpochMetrics:
     the odometry pose increment and of the estimator-corrected one, on fresh frames; pose_gate: whether the agent
     registers with the estimator; successes: short-term goals reached per env step; plan_found: fraction of steps
     whose long-term goal was reachable on the agent's map (no progress reward otherwise); forward: fraction of
-    FORWARD actions (a local policy that stops driving shows here first)."""
+    FORWARD actions (a local policy that stops driving shows here first); expert_agree: fraction of those steps
+    whose action is the planner's direction (the imitation teacher, `ImitationConfig`); imitation_coef: its
+    weight in the local PPO loss this epoch."""
 
     local_reward: jnp.ndarray
     global_reward: jnp.ndarray
@@ -143,6 +149,8 @@ class EpochMetrics:
     successes: jnp.ndarray
     plan_found: jnp.ndarray
     forward: jnp.ndarray
+    expert_agree: jnp.ndarray
+    imitation_coef: jnp.ndarray
     mapper: MapperStats
     local_ppo: ppo.PPOStats
     global_ppo: ppo.PPOStats
@@ -276,6 +284,8 @@ class Trainer:
         adv, ret, vnorm_local = ppo.value_targets(
             cfg.ppo_local, runner.vnorm_local, reward, rec.value, dones, last_value
         )
+        # Imitation labels: the planner's direction on the steps whose long-term goal was reachable.
+        expert = teacher_actions(cfg.imitation, rec.phi, out.plan_found)
         swap = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
         inputs = {"rgb": swap(rec.rgb), "rho": swap(rec.rho), "phi": swap(rec.phi), "t": swap(rec.t), "h0": h0}
         batch = ppo.PPOBatch(
@@ -285,7 +295,9 @@ class Trainer:
             advantages=swap(adv),
             returns=swap(ret),
             mask=jnp.ones_like(swap(reward)),
+            expert=swap(expert),
         )
+        imitation_coef = jnp.float32(cfg.imitation.weight(runner.env_steps.astype(jnp.float32)))
         lp_params, opt_local, lp_stats = ppo.ppo_update(
             variables["local_policy"]["params"],
             runner.opt_local,
@@ -294,6 +306,7 @@ class Trainer:
             lambda p, x: self._local_evaluate(variables, p, x),
             self.opt_local,
             cfg.ppo_local,
+            imitation_coef,
         )
         variables = {**variables, "local_policy": {**variables["local_policy"], "params": lp_params}}
 
@@ -351,6 +364,8 @@ class Trainer:
             successes=pc.reached.mean(),
             plan_found=out.plan_found.mean(),
             forward=(rec.action == FORWARD).mean(),
+            expert_hits=((rec.action == expert) & out.plan_found).sum().astype(jnp.float32),
+            imitation_coef=imitation_coef,
             lp=lp_stats,
             mapper=mstats,
             do_map=do_map,
@@ -444,6 +459,10 @@ class Trainer:
             successes=segments.successes.mean(),
             plan_found=segments.plan_found.mean(),
             forward=segments.forward.mean(),
+            # over all labelled steps of the epoch (a segment without a plan labels none)
+            expert_agree=segments.expert_hits.sum()
+            / jnp.maximum(segments.plan_found.sum() * cfg.local_steps * self.cfg.num_envs, 1.0),
+            imitation_coef=segments.imitation_coef.mean(),
             mapper=mstats,
             local_ppo=jax.tree_util.tree_map(jnp.mean, segments.lp),
             global_ppo=gp_stats,

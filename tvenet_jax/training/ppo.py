@@ -98,7 +98,8 @@ def gae(rewards, values, dones, last_value, gamma: float, lam: float):
 @flax.struct.dataclass
 class PPOBatch:
     """N units (samples, or whole sequences for a recurrent policy): inputs any pytree with leading N; actions
-    int32[N, ...], old_logp, advantages, returns, mask (1 = sample counts) float32[N, ...] of the same shape.
+    int32[N, ...], old_logp, advantages, returns, mask (1 = sample counts) float32[N, ...] of the same shape;
+    expert int32[N, ...] an optional teacher's action per sample (-1: none) for the imitation term.
     Minibatches split the leading axis, so a sequence stays whole."""
 
     inputs: object
@@ -107,6 +108,7 @@ class PPOBatch:
     advantages: jnp.ndarray
     returns: jnp.ndarray
     mask: jnp.ndarray
+    expert: jnp.ndarray | None = None
 
 
 @flax.struct.dataclass
@@ -117,10 +119,13 @@ class PPOStats:
     entropy: jnp.ndarray
     approx_kl: jnp.ndarray
     clip_frac: jnp.ndarray
+    imitation: jnp.ndarray  # cross-entropy to the expert's actions on the labelled samples (0 without labels)
 
 
-def ppo_loss(logits, values, batch: PPOBatch, cfg: PPOConfig, normalize_adv: bool = True):
-    """Eq. (20): L = L_clip + c1 L_VF - c2 H over all samples (any leading shape). Returns (loss, PPOStats)."""
+def ppo_loss(logits, values, batch: PPOBatch, cfg: PPOConfig, normalize_adv: bool = True, imitation_coef=0.0):
+    """Eq. (20): L = L_clip + c1 L_VF - c2 H over all samples (any leading shape), plus imitation_coef x the
+    cross-entropy to `batch.expert` on the samples it labels (on-policy states, teacher's actions: DAgger-style).
+    Returns (loss, PPOStats)."""
     logits = logits.reshape(-1, logits.shape[-1])
     values = values.reshape(-1)
     batch = jax.tree_util.tree_map(lambda x: x.reshape(-1), batch.replace(inputs=None))
@@ -142,7 +147,14 @@ def ppo_loss(logits, values, batch: PPOBatch, cfg: PPOConfig, normalize_adv: boo
     loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
     kl = ((batch.old_logp - logp) * w).sum() / n
     clip_frac = ((jnp.abs(ratio - 1.0) > cfg.clip) * w).sum() / n
-    return loss, PPOStats(loss, policy_loss, value_loss, entropy, kl, clip_frac)
+    if batch.expert is None:
+        imitation = jnp.float32(0.0)
+    else:
+        we = w * (batch.expert >= 0)
+        logp_expert = jnp.take_along_axis(logp_all, jnp.maximum(batch.expert, 0)[:, None], axis=-1)[:, 0]
+        imitation = -(logp_expert * we).sum() / jnp.maximum(we.sum(), 1.0)
+        loss = loss + imitation_coef * imitation
+    return loss, PPOStats(loss, policy_loss, value_loss, entropy, kl, clip_frac, imitation)
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
@@ -157,9 +169,11 @@ def ppo_update(
     evaluate: Callable,
     optimizer: optax.GradientTransformation,
     cfg: PPOConfig,
+    imitation_coef=0.0,
 ):
-    """cfg.epochs passes over `batch` in cfg.minibatches shuffled minibatches. Returns (params, opt_state, stats
-    averaged over all minibatch updates)."""
+    """cfg.epochs passes over `batch` in cfg.minibatches shuffled minibatches (`imitation_coef`, traced, weighs
+    the cross-entropy to `batch.expert`). Returns (params, opt_state, stats averaged over all minibatch
+    updates)."""
     n = batch.actions.shape[0]
     mb = n // cfg.minibatches
     if mb == 0:
@@ -167,7 +181,7 @@ def ppo_update(
 
     def loss_fn(p, mbatch):
         logits, values = evaluate(p, mbatch.inputs)
-        return ppo_loss(logits, values, mbatch, cfg)
+        return ppo_loss(logits, values, mbatch, cfg, imitation_coef=imitation_coef)
 
     def minibatch_step(carry, idx):
         p, o = carry

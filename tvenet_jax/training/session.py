@@ -144,19 +144,18 @@ class TrainingSession:
             self.logger.truncate_after(env_step)
         else:
             self.logger = Logger(self.workdir)
-            if cfg.aux.enabled:
-                runner = self._aux_stage(runner, params)
+            if cfg.aux.enabled or cfg.imitation.warmup_steps:
+                rgb, seg = self._pretrain_frames(params)
+                if cfg.aux.enabled:
+                    runner = self._aux_stage(runner, rgb, seg)
+                if cfg.imitation.warmup_steps:
+                    runner = self._local_warm_start(runner, rgb)
         self.runner = shard_runner(runner)
 
-    def _aux_stage(self, runner, params):
-        """Aux: pretrain the mapper's visual encoder on classification + segmentation of rendered frames."""
-        from tvenet_jax.networks.aux import make_aux_model, transfer_encoder
-        from tvenet_jax.training.mapper import train_aux
-
+    def _pretrain_frames(self, params):
+        """`aux.frames` frames (rgb uint8[N, S, S, 3], seg int32[N, S, S]) from random poses in the train scenes."""
         cfg = self.cfg
-        t = time.time()
-        n = cfg.aux.frames
-        b = cfg.num_envs
+        n, b = cfg.aux.frames, cfg.num_envs
         keys = jax.random.split(jax.random.PRNGKey(cfg.seed + 1), -(-n // b))
         reset = jax.jit(jax.vmap(self.env.reset))
         rgb, seg = [], []
@@ -164,7 +163,44 @@ class TrainingSession:
             s = reset(params, jax.random.split(k, b))
             rgb.append(np.asarray(s.obs.rgb))
             seg.append(np.asarray(s.obs.seg))
-        rgb, seg = jnp.asarray(np.concatenate(rgb)[:n]), jnp.asarray(np.concatenate(seg)[:n])
+        return jnp.asarray(np.concatenate(rgb)[:n]), jnp.asarray(np.concatenate(seg)[:n])
+
+    def _local_warm_start(self, runner, rgb):
+        """Imitation warm start of the Local Policy: the planner's direction, taught on random goals."""
+        from tvenet_jax.training.imitation import warm_start_local
+
+        cfg, t = self.cfg, time.time()
+        run = jax.jit(
+            functools.partial(
+                warm_start_local, self.trainer.nets.local_policy, cfg=cfg.imitation,
+                max_rho=2.0 * cfg.planner.step_m, max_t=cfg.episode_steps,
+            )
+        )
+        local, losses, accs = run(runner.variables["local_policy"], rgb, jax.random.PRNGKey(cfg.seed + 4))
+        losses, accs = np.asarray(losses), np.asarray(accs)
+        if not np.isfinite(losses).all():
+            raise NonFiniteError(
+                f"local warm start: loss is not finite; nothing was saved: lower imitation.warmup_lr (now "
+                f"{cfg.imitation.warmup_lr:g}) or skip it (--set imitation.warmup_steps=0)"
+            )
+        k = max(1, len(losses) // 10)
+        print(
+            f"local warm start: {cfg.imitation.warmup_steps} steps, loss {losses[:k].mean():.3f} -> "
+            f"{losses[-k:].mean():.3f}, teacher agreement {accs[:k].mean():.3f} -> {accs[-k:].mean():.3f} "
+            f"({time.time() - t:.0f} s)"
+        )
+        self.logger.write(0, {"imitation/warmup_loss_last": float(losses[-k:].mean()),
+                              "imitation/warmup_acc_last": float(accs[-k:].mean())})
+        return runner.replace(variables={**runner.variables, "local_policy": local})
+
+    def _aux_stage(self, runner, rgb, seg):
+        """Aux: pretrain the mapper's visual encoder on classification + segmentation of rendered frames."""
+        from tvenet_jax.networks.aux import make_aux_model, transfer_encoder
+        from tvenet_jax.training.mapper import train_aux
+
+        cfg = self.cfg
+        t = time.time()
+        n = cfg.aux.frames
         aux_net = make_aux_model(cfg.nets.mapper, cfg.nets.aux)
         aux_vars = aux_net.init(jax.random.PRNGKey(cfg.seed + 2))
         aux_vars = transfer_encoder(runner.variables["mapper"], aux_vars)  # start from the mapper's encoder

@@ -1,6 +1,7 @@
 """Data-parallel placement: the env axis shards over every visible device, everything else is replicated.
 
-With one device these are no-ops, so the same command runs unchanged on a laptop, one GPU or a multi-GPU host.
+With one device they only commit the arrays to it, so the same command runs unchanged on a laptop, one GPU or a
+multi-GPU host.
 XLA's SPMD partitioner then splits the vmapped env work and inserts the gradient all-reduces of the updates.
 """
 
@@ -17,7 +18,9 @@ def env_mesh() -> Mesh:
 
 def _put(tree, spec):
     if jax.device_count() == 1:
-        return tree
+        # Committed to the device, as a restored checkpoint's arrays are: jit compiles committed and uncommitted
+        # inputs separately, so a resumed run would otherwise compile its epoch twice.
+        return jax.device_put(tree, jax.devices()[0])
     sharding = NamedSharding(env_mesh(), spec)
     return jax.tree_util.tree_map(lambda x: jax.device_put(x, sharding), tree)
 
@@ -36,7 +39,7 @@ def shard_params(params):
 def shard_runner(runner):
     """Env/agent states split over devices along B; networks, optimisers, replay and counters replicated."""
     if jax.device_count() == 1:
-        return runner
+        return _put(runner, None)
     check_divisible(runner.true_pose.shape[0])
     batched = {"env": runner.env, "agent": runner.agent, "true_pose": runner.true_pose}
     batched = _put(batched, PartitionSpec("envs"))
