@@ -102,13 +102,14 @@ def test_scaling_cropping_and_the_runtime_crop():
 
 
 def test_pixels_without_a_ray_are_an_error():
+    # A quarter-size 640 x 480 calibration (the same normalised image, so the same verdicts, 16x fewer pixels).
     folds = CameraModel(
-        "pinhole", (640, 480), 420.0, 421.0, 318.2, 243.7, (-0.32, 0.14, 0.0012, -0.0008, -0.03, 0.05, 0.01, 0.002)
+        "pinhole", (160, 120), 105.0, 105.25, 79.55, 60.925, (-0.32, 0.14, 0.0012, -0.0008, -0.03, 0.05, 0.01, 0.002)
     )
     with pytest.raises(CameraError, match="no ray"):
         folds.ray_table()  # r_d(r) peaks below the corners' radius: no inverse there
-    folds.cropped(140, 220, 200, 200).ray_table()  # the centre is fine
-    wide = CameraModel("fisheye", (1000, 1000), 150.0, 150.0, 499.5, 499.5, (0.0, 0.0, 0.0, 0.0))
+    folds.cropped(35, 55, 50, 50).ray_table()  # the centre is fine
+    wide = CameraModel("fisheye", (100, 100), 15.0, 15.0, 49.5, 49.5, (0.0, 0.0, 0.0, 0.0))
     with pytest.raises(CameraError, match="89"):
         wide.ray_table()  # corners are > 90 deg off the axis: no planar depth
     with pytest.raises(CameraError):
