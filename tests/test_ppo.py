@@ -7,6 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from tvenet_jax.agents.frontier import steer
+from tvenet_jax.constants import FORWARD, TURN_LEFT, TURN_RIGHT
+from tvenet_jax.core.config import ImitationConfig
 from tvenet_jax.training import ppo
 
 
@@ -196,17 +199,12 @@ def test_imitation_teaches_a_conditional_policy_that_rl_on_flat_advantages_does_
 
 
 def test_imitation_weight_decays_linearly_and_constant_without_decay():
-    from tvenet_jax.core.config import ImitationConfig
-
     c = ImitationConfig(coef=2.0, decay_steps=100)
     np.testing.assert_allclose([c.weight(np.float32(s)) for s in (0, 50, 100, 400)], [2.0, 1.0, 0.0, 0.0])
     assert ImitationConfig(coef=0.5, decay_steps=0).weight(np.float32(1e6)) == 0.5
 
 
 def test_steer_turns_towards_the_target_outside_the_cone():
-    from tvenet_jax.agents.frontier import steer
-    from tvenet_jax.constants import FORWARD, TURN_LEFT, TURN_RIGHT
-
     bearings = jnp.array([0.0, 0.2, -0.2, 1.0, -3.0, 0.3])
     np.testing.assert_array_equal(
         steer(bearings, 0.25), [FORWARD, FORWARD, FORWARD, TURN_LEFT, TURN_RIGHT, TURN_LEFT]

@@ -39,7 +39,7 @@ def shard_params(params):
 def shard_runner(runner):
     """Env/agent states split over devices along B; networks, optimisers, replay and counters replicated."""
     if jax.device_count() == 1:
-        return _put(runner, None)
+        return _put(runner, PartitionSpec())
     check_divisible(runner.true_pose.shape[0])
     batched = {"env": runner.env, "agent": runner.agent, "true_pose": runner.true_pose}
     batched = _put(batched, PartitionSpec("envs"))
