@@ -1,5 +1,6 @@
 """The training program: a tiny run lowers the mapper loss; kill-and-resume equals an uninterrupted run; TMF; Aux."""
 
+import dataclasses
 import json
 
 import jax
@@ -20,7 +21,8 @@ from tvenet_jax.training.sharding import shard_runner
 def session(tmp_path_factory):
     from tvenet_jax.training.session import TrainingSession
 
-    cfg = tiny_config(aux=tiny_config().aux.__class__(enabled=False))
+    base = tiny_config()
+    cfg = tiny_config(aux=base.aux.__class__(enabled=False), mapper=dataclasses.replace(base.mapper, seed_views=True))
     s = TrainingSession(cfg, tmp_path_factory.mktemp("run_a"))
     s.prepare()
     s.initial_runner = jax.device_get(s.runner)
@@ -80,11 +82,24 @@ def test_local_warm_start_ran_before_training(session):
     assert 0.0 <= row["expert_agree"] <= 1.0 and row["imitation_coef"] > 0.0 and row["local_ppo/imitation"] > 0.0
 
 
+def test_seeded_views_fill_the_replay_before_training(session):
+    rep = session.initial_runner.replay
+    n = session.cfg.aux.frames
+    rgb, _, ego = session._pretrain_frames(session.params_for_epoch(0))
+    assert int(rep.size) == n and ego.shape == (n, *rep.data.ego_gt.shape[1:])
+    np.testing.assert_array_equal(rep.data.rgb[:n], rgb)
+    np.testing.assert_array_equal(rep.data.ego_gt[:n], ego)
+    np.testing.assert_array_equal(rep.data.pose_weight[:n], 0.0)
+    free, occ = (ego[..., 1] > 0.5) & (ego[..., 0] < 0.5), ego[..., 0] > 0.5
+    assert free.mean() > 0.02 and occ.mean() > 0.005  # real views, not empty maps
+
+
 def test_aux_stage_runs_and_transfers_the_encoder(session):
     s = session
     runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
     before = jax.tree_util.tree_leaves(runner.variables["mapper"]["params"]["encoder"])
-    after_runner = s._aux_stage(runner, *s._pretrain_frames(s.params_for_epoch(0)))
+    rgb, seg, _ = s._pretrain_frames(s.params_for_epoch(0))
+    after_runner = s._aux_stage(runner, rgb, seg)
     after = jax.tree_util.tree_leaves(after_runner.variables["mapper"]["params"]["encoder"])
     assert any(not np.array_equal(a, b) for a, b in zip(before, after, strict=True))
     rows = _rows(s.logger.path)

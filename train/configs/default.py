@@ -1,5 +1,7 @@
 """The embedded default: a small TVENet that trains on a 2-core CPU in about 10 minutes."""
 
+import dataclasses
+
 from tvenet_jax.agents.base import MapConfig
 from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.sim.env import EnvConfig
@@ -14,6 +16,11 @@ from tvenet_jax.training.config import (
     TrainConfig,
 )
 from tvenet_jax.training.ppo import PPOConfig
+
+
+def _networks() -> NetworksConfig:
+    nets = NetworksConfig.small(ego_size=64)
+    return dataclasses.replace(nets, local_policy=dataclasses.replace(nets.local_policy, widths=(16, 32, 64, 128)))
 
 
 def get_config() -> TrainConfig:
@@ -32,13 +39,18 @@ def get_config() -> TrainConfig:
             physics=PhysicsConfig.for_capacity(96),
         ),
         maps=MapConfig(map_size=192, ego_size=64),
-        nets=NetworksConfig.small(ego_size=64),
+        # The Local Policy's ResNet at half the small widths: the policies explore as well on ground-truth maps
+        # (docs/RESULTS.md) and an epoch costs a third less; the mapper keeps the small widths (halved, it learns
+        # almost nothing in 2,400 frames).
+        nets=_networks(),
         scenes=SceneSetConfig(train_count=8, val_count=2, min_rooms=1, max_rooms=2, min_area=15.0, max_area=35.0),
         planner=PlannerConfig(downsample=2),  # 0.1 m planning cells: 0.8 m doorways stay open after inflation
         # Occupied cells are a few percent of an ego map: with this little data plain BCE predicts none of them, so
         # their positives weigh 8x; TMF starts at 48 mapper updates per phase (docs/RESULTS.md).
+        # seed_views: the Aux stage's 512 random views also enter the mapper replay (free IoU 0.19 -> 0.30 alone).
         mapper=MapperTrainConfig(
-            replay_size=2000, batch_size=32, occupied_pos_weight=8.0, tmf=TMFConfig(start_updates=48, min_updates=8)
+            replay_size=3000, batch_size=32, occupied_pos_weight=8.0, tmf=TMFConfig(start_updates=48, min_updates=8),
+            seed_views=True,
         ),
         aux=AuxTrainConfig(frames=512, steps=100, batch_size=16),
         # Value heads learn normalised returns (ppo.PPOConfig.normalize_value), so the policy gets its share of

@@ -446,6 +446,10 @@ class MapperTrainConfig:
     max_grad_norm: float = 1.0
     occupied_pos_weight: float = 1.0  # weight of occupied-cell positives in the BCE; 1.0 = the paper's plain BCE
     tmf: TMFConfig = TMFConfig()
+    # Put the `aux.frames` random views of the training apartments (rendered for the Aux stage anyway) with their
+    # smoothed ground-truth ego maps into the replay before the first rollout: the first TMF phases then see
+    # varied views instead of a few hundred frames of one start. Not in the paper (False = the paper).
+    seed_views: bool = False
 
 
 @dataclasses.dataclass(frozen=True)

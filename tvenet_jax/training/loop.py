@@ -327,6 +327,7 @@ class Trainer:
                 ego_pred=flat(pc.ego_pred),
                 prev_warped=flat(pc.prev_warped),
                 pose_target=flat(out.pose_target),
+                pose_weight=jnp.ones(out.pose_target.shape[:2], jnp.float32).reshape(-1),
             ),
         )
         runner = runner.replace(

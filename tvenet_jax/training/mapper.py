@@ -49,7 +49,8 @@ def mapper_loss(nets, variables, batch: MapperSample, key, pose_coef: float, occ
         rngs={"dropout": jax.random.fold_in(key, 1)},
     )
     pred = bounded_correction(pred)
-    pose_mse = jnp.mean((pred - batch.pose_target) ** 2)
+    w = batch.pose_weight
+    pose_mse = jnp.sum(w * jnp.mean((pred - batch.pose_target) ** 2, axis=-1)) / jnp.maximum(jnp.sum(w), 1.0)
     return bce + pose_coef * pose_mse, (bce, pose_mse, mapper_updates)
 
 

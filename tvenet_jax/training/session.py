@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tvenet_jax.agents.base import gt_ego_map
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.batch import make_params, stack_params
 from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomization
@@ -24,6 +25,7 @@ from tvenet_jax.training import config as C
 from tvenet_jax.training.checkpoint import Checkpointer
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
+from tvenet_jax.training.replay import seed_views
 from tvenet_jax.training.scene_set import ensure_scenes
 from tvenet_jax.training.sharding import shard_params, shard_runner
 
@@ -144,8 +146,10 @@ class TrainingSession:
             self.logger.truncate_after(env_step)
         else:
             self.logger = Logger(self.workdir)
-            if cfg.aux.enabled or cfg.imitation.warmup_steps:
-                rgb, seg = self._pretrain_frames(params)
+            if cfg.aux.enabled or cfg.imitation.warmup_steps or cfg.mapper.seed_views:
+                rgb, seg, ego = self._pretrain_frames(params)
+                if cfg.mapper.seed_views:
+                    runner = runner.replace(replay=seed_views(runner.replay, rgb, ego))
                 if cfg.aux.enabled:
                     runner = self._aux_stage(runner, rgb, seg)
                 if cfg.imitation.warmup_steps:
@@ -153,17 +157,20 @@ class TrainingSession:
         self.runner = shard_runner(runner)
 
     def _pretrain_frames(self, params):
-        """`aux.frames` frames (rgb uint8[N, S, S, 3], seg int32[N, S, S]) from random poses in the train scenes."""
+        """`aux.frames` views from random poses in the train scenes: rgb uint8[N, S, S, 3], seg int32[N, S, S] and
+        the smoothed ground-truth ego maps float32[N, V, V, 2] (the mapper's targets)."""
         cfg = self.cfg
         n, b = cfg.aux.frames, cfg.num_envs
         keys = jax.random.split(jax.random.PRNGKey(cfg.seed + 1), -(-n // b))
-        reset = jax.jit(jax.vmap(self.env.reset))
-        rgb, seg = [], []
-        for k in keys:
-            s = reset(params, jax.random.split(k, b))
-            rgb.append(np.asarray(s.obs.rgb))
-            seg.append(np.asarray(s.obs.seg))
-        return jnp.asarray(np.concatenate(rgb)[:n]), jnp.asarray(np.concatenate(seg)[:n])
+
+        @jax.jit
+        def views(k):
+            s = jax.vmap(self.env.reset)(params, jax.random.split(k, b))
+            ego = jax.vmap(lambda st: gt_ego_map(cfg.maps, st, cfg.env.robot.cam_forward, cfg.env.far, True))(s)
+            return s.obs.rgb, s.obs.seg, ego
+
+        out = [jax.device_get(views(k)) for k in keys]
+        return tuple(jnp.asarray(np.concatenate([o[i] for o in out])[:n]) for i in range(3))
 
     def _local_warm_start(self, runner, rgb):
         """Imitation warm start of the Local Policy: the planner's direction, taught on random goals."""
