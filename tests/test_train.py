@@ -22,7 +22,8 @@ def session(tmp_path_factory):
     from tvenet_jax.training.session import TrainingSession
 
     base = tiny_config()
-    cfg = tiny_config(aux=base.aux.__class__(enabled=False), mapper=dataclasses.replace(base.mapper, seed_views=True))
+    aux, mapper = dataclasses.replace(base.aux, enabled=False), dataclasses.replace(base.mapper, seed_views=True)
+    cfg = tiny_config(aux=aux, mapper=mapper)
     s = TrainingSession(cfg, tmp_path_factory.mktemp("run_a"))
     s.prepare()
     s.initial_runner = jax.device_get(s.runner)
