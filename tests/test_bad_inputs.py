@@ -588,3 +588,21 @@ def test_resume_falls_back_past_a_damaged_checkpoint(checkpoints, tmp_path, caps
     _flip(_biggest(run / "checkpoints" / "1" / "runner"))
     with pytest.raises(CorruptedCheckpoint, match="no intact checkpoint left"):
         Checkpointer(run).restore_runner(template, cfg)
+
+
+@pytest.mark.parametrize("case", ["no_folder", "too_big"])
+def test_train_run_on_user_scenes_that_cannot_be_used(case, tmp_path, capsys):
+    """A scenes.dir that is missing, or whose apartment the map cannot hold: one line naming the scene and the
+    map size that holds it (agents would otherwise drive off their map)."""
+    from train.run import main
+
+    folder = tmp_path / "flats"
+    if case == "too_big":
+        folder.mkdir()
+        shutil.copy(os.path.join(os.path.dirname(STUDIO), "flat_a.xml"), folder / "flat_a.xml")  # 9.1 x 7.1 m
+    argv = ["--config", "debug", "--set", f"scenes.dir={folder}", "--workdir", str(tmp_path / "w")]
+    code, err = run_cli(main, argv, capsys)
+    if case == "no_folder":
+        check_error(code, err, "scenes.dir", "not a folder")
+    else:
+        check_error(code, err, "flat_a.xml", "maps.map_size=128", "--set maps.map_size=")

@@ -20,6 +20,7 @@ from pathlib import Path  # noqa: E402
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tvenet_jax.sim.scene_loader import SceneError  # noqa: E402
 from tvenet_jax.training import config as C  # noqa: E402
 
 PRESETS = ("default", "debug", "paper")
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
     session = TrainingSession(cfg, workdir)
     try:
         session.prepare(resume=args.resume, overwrite=args.overwrite)
-    except C.ConfigError as e:
+    except (C.ConfigError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except NonFiniteError as e:

@@ -85,3 +85,22 @@ def ensure_scenes(cfg: SceneSetConfig, split: str, count: int, cache_dir: str | 
             path = write_scene(spec, out)
         paths.append(path)
     return paths
+
+
+def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str = "maps.map_size") -> None:
+    """Raise SceneError naming the first apartment (of loaded scenes) that the allocentric map of `map_size`
+    cells cannot hold with MAP_MARGIN_M of room, and the smallest `what` (a multiple of `multiple`) that holds
+    them all: agents would otherwise drive off their map."""
+    from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, SceneError
+
+    need = {s.path: s.map_cells(res, MAP_MARGIN_M, multiple) for s in scenes}
+    too_big = [p for p, n in need.items() if n > map_size]
+    if too_big:
+        x0, y0, x1, y1 = next(s.bounds for s in scenes if s.path == too_big[0])
+        raise SceneError(
+            f"{too_big[0]}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m, but {what}={map_size} cells of "
+            f"{res:g} m cover {map_size * res:.1f} m with {MAP_MARGIN_M:g} m of margin needed on each side "
+            f"({len(too_big)} of {len(scenes)} scenes do not fit); pass --set {what}={max(need.values())} "
+            "(it holds all of them), or use smaller apartments"
+        )
+

@@ -8,6 +8,7 @@ is a pure function of the epoch, so a resumed run sees exactly what an uninterru
 from __future__ import annotations
 
 import functools
+import math
 import shutil
 import time
 from pathlib import Path
@@ -26,7 +27,7 @@ from tvenet_jax.training.checkpoint import Checkpointer
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
 from tvenet_jax.training.replay import seed_views
-from tvenet_jax.training.scene_set import ensure_scenes
+from tvenet_jax.training.scene_set import check_map_holds, ensure_scenes
 from tvenet_jax.training.sharding import shard_params, shard_runner
 
 
@@ -95,6 +96,8 @@ class TrainingSession:
         noise = actuation.locobot_noise(cfg.noise_scale)
         dr = default_randomization() if randomize else no_randomization()
         scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot) for p in paths]
+        multiple = math.lcm(16, cfg.nets.global_policy.map_size)  # the Global Policy's grid divides the map
+        check_map_holds(scenes, cfg.maps.map_size, cfg.maps.res, multiple)
         params = [make_params(s, cfg.env, noise, dr, seed=i) for i, s in enumerate(scenes)]
         return scenes, params
 
