@@ -1,8 +1,9 @@
-"""The mapper replay: agent steps and seeded views, and the pose loss that skips views without a previous frame."""
+"""The mapper replay (agent steps and seeded views) and the mapper's losses (pose term weights, weighted BCE)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from tvenet_jax.agents.tvenet import Nets
 from tvenet_jax.core.config import NetworksConfig
@@ -49,3 +50,19 @@ def test_pose_loss_ignores_samples_of_weight_zero_and_is_the_plain_mse_otherwise
     masked = pose_mse(batch.replace(pose_weight=w))
     assert masked == pose_mse(batch.replace(pose_weight=w, pose_target=far))  # weight 0: not in the loss
     assert pose_mse(batch.replace(pose_target=far)) > 1e4 * masked  # weight 1: in the loss
+
+
+def test_bce_is_plain_at_weight_one_and_weights_occupied_cells_in_both_channels():
+    from tvenet_jax.training.mapper import bce_with_logits
+
+    rng = np.random.default_rng(0)
+    logits = jnp.asarray(rng.normal(size=(3, 5, 5, 2)), jnp.float32)
+    targets = jnp.asarray(rng.random((3, 5, 5, 2)) > 0.5, jnp.float32)
+    plain = np.mean(np.asarray(optax.sigmoid_binary_cross_entropy(logits, targets)))
+    np.testing.assert_allclose(float(bce_with_logits(logits, targets)), plain, rtol=1e-6)
+    # one occupied-and-explored cell and one free-explored cell, by hand: ln 2 per term at logit 0
+    z = jnp.zeros((2, 2))
+    t = jnp.asarray([[1.0, 1.0], [0.0, 1.0]])
+    ln2 = np.log(2.0)
+    expect = (8 * ln2 + 8 * ln2 + ln2 + ln2) / 4  # occupied cell: both channels x8; free cell: plain
+    np.testing.assert_allclose(float(bce_with_logits(z, t, occupied_pos_weight=8.0)), expect, rtol=1e-6)

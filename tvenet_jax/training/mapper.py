@@ -22,9 +22,16 @@ class MapperStats:
 
 
 def bce_with_logits(logits, targets, occupied_pos_weight: float = 1.0):
-    """Mean binary cross-entropy (paper IV.C.2) on logits [..., 2], numerically stable. `occupied_pos_weight`
-    scales the positive term of channel 0 (occupied cells are a few percent of an ego map); 1.0 is plain BCE."""
-    pos_w = jnp.asarray([occupied_pos_weight, 1.0], logits.dtype)
+    """Mean binary cross-entropy (paper IV.C.2) on logits [..., 2] (occupied, explored), numerically stable.
+
+    `occupied_pos_weight` w scales the positive terms of occupied cells in both channels: "occupied" and
+    "explored where occupied". Occupied cells are a few percent of an ego map; weighting only their occupied
+    channel leaves the mapper calling walls unexplored (P(explored) 0.29 on occupied cells in the CPU default),
+    and a cell counts as occupied only if it is also explored. 1.0 is plain BCE.
+    """
+    w = jnp.asarray(occupied_pos_weight, logits.dtype)
+    occ = targets[..., :1]
+    pos_w = jnp.concatenate([jnp.broadcast_to(w, occ.shape), 1.0 + (w - 1.0) * occ], axis=-1)
     nll = -(pos_w * targets * jax.nn.log_sigmoid(logits) + (1.0 - targets) * jax.nn.log_sigmoid(-logits))
     return jnp.mean(nll)
 
