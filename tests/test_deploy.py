@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -558,3 +559,15 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
         np.testing.assert_allclose(agent.pose, poses[-2], atol=0.03)
     assert len(list((tmp_path / "run" / "frames").glob("*.png"))) == 6
     assert len((tmp_path / "run" / "trajectory.jsonl").read_text().splitlines()) == 6
+
+
+def test_virtual_robot_in_a_flat_bigger_than_the_exported_map_is_a_clear_error(tiny_export, capsys):
+    from tvenet_jax.deploy.__main__ import main
+
+    flat = Path(__file__).resolve().parents[1] / "scenes" / "examples" / "flat_a.xml"  # 9.1 x 7.1 m
+    code = main(["--backend", "virtual", "--scene", str(flat), "--export", str(tiny_export[1]), "--steps", "1",
+                 "--threads", "1"])
+    err = capsys.readouterr().err
+    m = tiny_export[0].maps.map_size
+    assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert "flat_a.xml" in err and f"the export's map_size={m}" in err and "--set maps.map_size=208" in err, err

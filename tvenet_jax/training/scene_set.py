@@ -87,10 +87,14 @@ def ensure_scenes(cfg: SceneSetConfig, split: str, count: int, cache_dir: str | 
     return paths
 
 
-def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str = "maps.map_size") -> None:
+_FIX = "pass --set maps.map_size={n} (it holds all of them), or use smaller apartments"
+
+
+def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str = "maps.map_size",
+                    fix: str = _FIX) -> None:
     """Raise SceneError naming the first apartment (of loaded scenes) that the allocentric map of `map_size`
-    cells cannot hold with MAP_MARGIN_M of room, and the smallest `what` (a multiple of `multiple`) that holds
-    them all: agents would otherwise drive off their map."""
+    cells cannot hold with MAP_MARGIN_M of room, and the smallest map side n (a multiple of `multiple`) that
+    holds them all (`fix` formats it): agents would otherwise drive off their map."""
     from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, SceneError
 
     need = {s.path: s.map_cells(res, MAP_MARGIN_M, multiple) for s in scenes}
@@ -100,7 +104,6 @@ def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str 
         raise SceneError(
             f"{too_big[0]}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m, but {what}={map_size} cells of "
             f"{res:g} m cover {map_size * res:.1f} m with {MAP_MARGIN_M:g} m of margin needed on each side "
-            f"({len(too_big)} of {len(scenes)} scenes do not fit); pass --set {what}={max(need.values())} "
-            "(it holds all of them), or use smaller apartments"
+            f"({len(too_big)} of {len(scenes)} scenes do not fit); {fix.format(n=max(need.values()))}"
         )
 
