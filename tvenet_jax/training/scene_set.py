@@ -106,4 +106,3 @@ def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str 
             f"{res:g} m cover {map_size * res:.1f} m with {MAP_MARGIN_M:g} m of margin needed on each side "
             f"({len(too_big)} of {len(scenes)} scenes do not fit); {fix.format(n=max(need.values()))}"
         )
-

@@ -167,12 +167,12 @@ class TrainingSession:
         keys = jax.random.split(jax.random.PRNGKey(cfg.seed + 1), -(-n // b))
 
         @jax.jit
-        def views(k):
-            s = jax.vmap(self.env.reset)(params, jax.random.split(k, b))
+        def views(p, k):  # the scenes as an argument, not as constants folded into the program
+            s = jax.vmap(self.env.reset)(p, jax.random.split(k, b))
             ego = jax.vmap(lambda st: gt_ego_map(cfg.maps, st, cfg.env.robot.cam_forward, cfg.env.far, True))(s)
             return s.obs.rgb, s.obs.seg, ego
 
-        out = [jax.device_get(views(k)) for k in keys]
+        out = [jax.device_get(views(params, k)) for k in keys]
         return tuple(jnp.asarray(np.concatenate([o[i] for o in out])[:n]) for i in range(3))
 
     def _local_warm_start(self, runner, rgb):
