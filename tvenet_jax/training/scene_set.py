@@ -90,19 +90,30 @@ def ensure_scenes(cfg: SceneSetConfig, split: str, count: int, cache_dir: str | 
 _FIX = "pass --set maps.map_size={n} (it holds all of them), or use smaller apartments"
 
 
-def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str = "maps.map_size",
-                    fix: str = _FIX) -> None:
-    """Raise SceneError naming the first apartment (of loaded scenes) that the allocentric map of `map_size`
-    cells cannot hold with MAP_MARGIN_M of room, and the smallest map side n (a multiple of `multiple`) that
-    holds them all (`fix` formats it): agents would otherwise drive off their map."""
-    from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, SceneError
+def map_fit_problem(scenes, map_size: int, res: float, multiple: int, what: str = "maps.map_size",
+                    fix: str = _FIX) -> str | None:
+    """None if the allocentric map of `map_size` cells holds every apartment (loaded scenes) with MAP_MARGIN_M of
+    room, else a message naming the first that it does not and the smallest map side n (a multiple of
+    `multiple`) that holds them all (`fix` formats it): agents would drive off their map."""
+    from tvenet_jax.sim.scene_loader import MAP_MARGIN_M
 
     need = {s.path: s.map_cells(res, MAP_MARGIN_M, multiple) for s in scenes}
     too_big = [p for p, n in need.items() if n > map_size]
-    if too_big:
-        x0, y0, x1, y1 = next(s.bounds for s in scenes if s.path == too_big[0])
-        raise SceneError(
-            f"{too_big[0]}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m, but {what}={map_size} cells of "
-            f"{res:g} m cover {map_size * res:.1f} m with {MAP_MARGIN_M:g} m of margin needed on each side "
-            f"({len(too_big)} of {len(scenes)} scenes do not fit); {fix.format(n=max(need.values()))}"
-        )
+    if not too_big:
+        return None
+    x0, y0, x1, y1 = next(s.bounds for s in scenes if s.path == too_big[0])
+    return (
+        f"{too_big[0]}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m, but {what}={map_size} cells of "
+        f"{res:g} m cover {map_size * res:.1f} m with {MAP_MARGIN_M:g} m of margin needed on each side "
+        f"({len(too_big)} of {len(scenes)} scenes do not fit); {fix.format(n=max(need.values()))}"
+    )
+
+
+def check_map_holds(scenes, map_size: int, res: float, multiple: int, what: str = "maps.map_size",
+                    fix: str = _FIX) -> None:
+    """Raise SceneError with `map_fit_problem`'s message when there is one."""
+    from tvenet_jax.sim.scene_loader import SceneError
+
+    problem = map_fit_problem(scenes, map_size, res, multiple, what, fix)
+    if problem:
+        raise SceneError(problem)

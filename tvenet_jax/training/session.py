@@ -21,13 +21,13 @@ from tvenet_jax.agents.base import gt_ego_map
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.batch import make_params, stack_params
 from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomization
-from tvenet_jax.sim.scene_loader import load_scene
+from tvenet_jax.sim.scene_loader import SceneError, load_scene
 from tvenet_jax.training import config as C
 from tvenet_jax.training.checkpoint import Checkpointer
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
 from tvenet_jax.training.replay import seed_views
-from tvenet_jax.training.scene_set import check_map_holds, ensure_scenes
+from tvenet_jax.training.scene_set import ensure_scenes, map_fit_problem
 from tvenet_jax.training.sharding import shard_params, shard_runner
 
 
@@ -96,8 +96,14 @@ class TrainingSession:
         noise = actuation.locobot_noise(cfg.noise_scale)
         dr = default_randomization() if randomize else no_randomization()
         scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot) for p in paths]
+        # A user's apartments must fit the map; generated ones are sized by the config (the test configs use maps
+        # smaller than their apartments on purpose, to stay fast), so those only warn.
         multiple = math.lcm(16, cfg.nets.global_policy.map_size)  # the Global Policy's grid divides the map
-        check_map_holds(scenes, cfg.maps.map_size, cfg.maps.res, multiple)
+        problem = map_fit_problem(scenes, cfg.maps.map_size, cfg.maps.res, multiple)
+        if problem and cfg.scenes.dir:
+            raise SceneError(problem)
+        if problem:
+            print(f"warning: {problem}")
         params = [make_params(s, cfg.env, noise, dr, seed=i) for i, s in enumerate(scenes)]
         return scenes, params
 
