@@ -44,6 +44,7 @@ from tvenet_jax.sim.batch import make_params, stack_params  # noqa: E402
 from tvenet_jax.sim.env import EnvConfig, JetbotEnv  # noqa: E402
 from tvenet_jax.sim.physics import PhysicsConfig  # noqa: E402
 from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, LoadedScene, SceneError, load_scene  # noqa: E402
+from tvenet_jax.training.scene_set import map_fit_problem  # noqa: E402
 
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
 DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": MapConfig().register_mode}
@@ -230,16 +231,10 @@ def derived_map_size(scenes: list[LoadedScene], res: float, at_least: int) -> in
 
 
 def check_map_fits(scenes: list[LoadedScene], map_cfg: MapConfig) -> None:
-    extent = map_cfg.map_size * map_cfg.res
-    for s in scenes:
-        x0, y0, x1, y1 = s.bounds
-        need = max(x1 - x0, y1 - y0) + 2 * MAP_MARGIN_M
-        if need > extent:
-            cells = s.map_cells(map_cfg.res, MAP_MARGIN_M)
-            raise ValueError(
-                f"{s.path}: the apartment spans {x1 - x0:.1f} x {y1 - y0:.1f} m but the map covers only "
-                f"{extent:.1f} m; pass --map-size {cells} or more"
-            )
+    problem = map_fit_problem(scenes, map_cfg.map_size, map_cfg.res, 16, what="--map-size",
+                              fix="pass --map-size {n} or more")
+    if problem:
+        raise ValueError(problem)
     if map_cfg.ego.window > map_cfg.map_size:
         raise ValueError(f"--map-size {map_cfg.map_size} is too small for --ego-size {map_cfg.ego_size}; "
                          f"use at least {map_cfg.ego.window}")

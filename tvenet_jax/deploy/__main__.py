@@ -89,12 +89,6 @@ def _parse(argv):
 def _devices(args, agent: RobotAgent):
     if args.backend == "virtual":
         from tvenet_jax.deploy.virtual import VirtualJetbot, frames_camera
-        from tvenet_jax.sim.scene_loader import load_scene
-        from tvenet_jax.training.scene_set import check_map_holds
-
-        maps = agent.config.maps  # the map the exported agent was trained with: the scene must fit in it
-        check_map_holds([load_scene(args.scene)], maps.map_size, maps.res, 16, what="the export's map_size",
-                        fix="train and export with --set maps.map_size={n} for this scene, or use a smaller one")
         camera = None if args.camera == "sim" else frames_camera(args.camera, args.frame_size)
         bot = VirtualJetbot(
             args.scene,
@@ -104,6 +98,7 @@ def _devices(args, agent: RobotAgent):
             image_size=agent.config.image_size,
             camera=camera,
             latency_frames=args.latency_frames,
+            maps=agent.config.maps,  # the map the exported agent was trained with: the scene must fit in it
         )
         return bot.camera, bot.motors, bot
     source = (

@@ -89,7 +89,8 @@ class VirtualJetbot:
     noise; seed picks the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn;
     camera: the model of the robot camera's frames (`frames_camera`), replacing the sim config's camera;
     latency_frames: the camera delivers the frame of that many actions ago (`sim.sensor.delay`: a lagging
-    camera pipeline); the sim config's `sensor` settings apply to the frames as in training.
+    camera pipeline); the sim config's `sensor` settings apply to the frames as in training; maps: the exported
+    agent's MapConfig, which must hold the scene (checked before anything compiles).
     """
 
     def __init__(
@@ -102,6 +103,7 @@ class VirtualJetbot:
         image_size: int | None = None,
         camera: CameraModel | None = None,
         latency_frames: int = 0,
+        maps=None,
     ):
         import dataclasses
 
@@ -126,6 +128,11 @@ class VirtualJetbot:
             cfg = dataclasses.replace(cfg, camera=camera)
         self.cfg = cfg
         loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)  # a bad scene fails before any compile
+        if maps is not None:
+            from tvenet_jax.training.scene_set import check_map_holds
+
+            check_map_holds([loaded], maps.map_size, maps.res, 16, what="the export's map_size",
+                            fix="train and export with --set maps.map_size={n} for this scene, or use a smaller one")
         self.env = JetbotEnv(cfg)
         self.params = make_params(loaded, cfg, noise=actuation.locobot_noise(noise_scale), seed=seed)
         self._jax = jax
