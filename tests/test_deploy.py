@@ -568,6 +568,8 @@ def test_virtual_robot_in_a_flat_bigger_than_the_exported_map_is_a_clear_error(t
     code = main(["--backend", "virtual", "--scene", str(flat), "--export", str(tiny_export[1]), "--steps", "1",
                  "--threads", "1"])
     err = capsys.readouterr().err
-    m = tiny_export[0].maps.map_size
+    cfg = tiny_export[0]
     assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    assert "flat_a.xml" in err and f"the export's map_size={m}" in err and "--set maps.map_size=208" in err, err
+    assert "flat_a.xml" in err and f"the export's map_size={cfg.maps.map_size}" in err, err
+    # 208 cells hold the flat; the next size that training accepts with G = 32 is 224
+    assert cfg.nets.global_policy.map_size == 32 and "--set maps.map_size=224" in err, err

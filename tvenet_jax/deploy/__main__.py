@@ -98,7 +98,7 @@ def _devices(args, agent: RobotAgent):
             image_size=agent.config.image_size,
             camera=camera,
             latency_frames=args.latency_frames,
-            maps=agent.config.maps,  # the map the exported agent was trained with: the scene must fit in it
+            agent=agent.config,  # the map the exported agent was trained with must hold the scene
         )
         return bot.camera, bot.motors, bot
     source = (

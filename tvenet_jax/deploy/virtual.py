@@ -89,8 +89,8 @@ class VirtualJetbot:
     noise; seed picks the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn;
     camera: the model of the robot camera's frames (`frames_camera`), replacing the sim config's camera;
     latency_frames: the camera delivers the frame of that many actions ago (`sim.sensor.delay`: a lagging
-    camera pipeline); the sim config's `sensor` settings apply to the frames as in training; maps: the exported
-    agent's MapConfig, which must hold the scene (checked before anything compiles).
+    camera pipeline); the sim config's `sensor` settings apply to the frames as in training; agent: the exported
+    agent's settings (`RobotAgent.config`), whose map must hold the scene (checked before anything compiles).
     """
 
     def __init__(
@@ -103,7 +103,7 @@ class VirtualJetbot:
         image_size: int | None = None,
         camera: CameraModel | None = None,
         latency_frames: int = 0,
-        maps=None,
+        agent=None,
     ):
         import dataclasses
 
@@ -128,10 +128,11 @@ class VirtualJetbot:
             cfg = dataclasses.replace(cfg, camera=camera)
         self.cfg = cfg
         loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)  # a bad scene fails before any compile
-        if maps is not None:
-            from tvenet_jax.training.scene_set import check_map_holds
+        if agent is not None:
+            from tvenet_jax.training.scene_set import check_map_holds, map_multiple
 
-            check_map_holds([loaded], maps.map_size, maps.res, 16, what="the export's map_size",
+            check_map_holds([loaded], agent.maps.map_size, agent.maps.res, map_multiple(agent.global_map_size),
+                            what="the export's map_size",
                             fix="train and export with --set maps.map_size={n} for this scene, or use a smaller one")
         self.env = JetbotEnv(cfg)
         self.params = make_params(loaded, cfg, noise=actuation.locobot_noise(noise_scale), seed=seed)

@@ -3,6 +3,7 @@ MJCF scenes (`scenes.dir`)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from tvenet_jax.training.config import SceneSetConfig
@@ -85,6 +86,11 @@ def ensure_scenes(cfg: SceneSetConfig, split: str, count: int, cache_dir: str | 
             path = write_scene(spec, out)
         paths.append(path)
     return paths
+
+
+def map_multiple(global_map_size: int) -> int:
+    """Map sides that training accepts are multiples of this: 16 cells and the Global Policy's input side G."""
+    return math.lcm(16, global_map_size)
 
 
 _FIX = "pass --set maps.map_size={n} (it holds all of them), or use smaller apartments"

@@ -8,7 +8,6 @@ is a pure function of the epoch, so a resumed run sees exactly what an uninterru
 from __future__ import annotations
 
 import functools
-import math
 import shutil
 import time
 from pathlib import Path
@@ -27,7 +26,7 @@ from tvenet_jax.training.checkpoint import Checkpointer
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
 from tvenet_jax.training.replay import seed_views
-from tvenet_jax.training.scene_set import ensure_scenes, map_fit_problem
+from tvenet_jax.training.scene_set import ensure_scenes, map_fit_problem, map_multiple
 from tvenet_jax.training.sharding import shard_params, shard_runner
 
 
@@ -98,7 +97,7 @@ class TrainingSession:
         scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot) for p in paths]
         # A user's apartments must fit the map; generated ones are sized by the config (the test configs use maps
         # smaller than their apartments on purpose, to stay fast), so those only warn.
-        multiple = math.lcm(16, cfg.nets.global_policy.map_size)  # the Global Policy's grid divides the map
+        multiple = map_multiple(cfg.nets.global_policy.map_size)
         problem = map_fit_problem(scenes, cfg.maps.map_size, cfg.maps.res, multiple)
         if problem and cfg.scenes.dir:
             raise SceneError(problem)
