@@ -3,6 +3,7 @@
 import dataclasses
 import json
 
+import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -164,3 +165,41 @@ def test_global_policy_ppo_learns_a_synthetic_coverage_bandit():
             params, opt_state, batch, k2, lambda p, x: net.apply({"params": p}, x), opt, cfg
         )
     assert expected_return(params) > start + 0.1
+
+
+
+
+def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
+    """The end-of-run report compiles one rollout for the four TVENet agents (which also record the episode video)
+    and one for the two frontier agents; the 'frontier (GT depth)' row, a switch of the frontier-learned program,
+    equals the plain frontier baseline on the same episodes."""
+    from tvenet_jax.agents.frontier import FrontierAgent
+    from tvenet_jax.agents.rollout import make_rollout
+    from tvenet_jax.training import report
+
+    s, cfg = session, session.cfg
+    compiled = []
+
+    def listen(event, duration, **kw):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiled.append(kw.get("fun_name", "?"))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    s.cfg = dataclasses.replace(cfg, video=True)
+    try:
+        table = s.evaluate_and_report()
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+        s.cfg = cfg
+    assert compiled.count("jit(_run)") == 2, compiled
+    assert list(table) == ["tvenet (trained)", "gtmap", "randomgoal", "untrained", "frontier-learned",
+                           "frontier (GT depth)"]
+    rows = json.loads((s.workdir / "eval.json").read_text())["per_episode"]
+    assert len(rows["gtmap"]["iou_mean"]) == cfg.eval.episodes
+    video = s.workdir / "episode.png"
+    assert video.exists() and cv2.imread(str(video)).shape == (256, 3 * 256, 3)
+    _, params, keys = report._inputs(s)
+    plain = FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
+    out = make_rollout(s.env, plain, cfg.maps, cfg.eval.steps, every=report.EVERY)(params, keys)
+    np.testing.assert_allclose(report._rows(out.metrics)["iou_mean"], rows["frontier (GT depth)"]["iou_mean"],
+                               atol=1e-6)

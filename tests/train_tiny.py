@@ -43,8 +43,8 @@ def tiny_config(**kw) -> TrainConfig:
     cfg = TrainConfig(
         seed=0,
         num_envs=2,
-        total_steps=60,
-        episode_steps=40,
+        total_steps=40,  # 2 epochs of 20 steps, an episode each: the resumed epoch starts with a reset
+        episode_steps=20,
         local_steps=5,
         mapper_every=2,
         global_segments=4,

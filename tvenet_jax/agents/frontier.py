@@ -148,15 +148,18 @@ def planning_free(pmap, start, downsample: int, inflate_cells: int):
 
 @dataclasses.dataclass(frozen=True)
 class FrontierAgent:
-    """Frontier exploration behind the `Agent` protocol (hashable: static config only)."""
+    """Frontier exploration behind the `Agent` protocol (hashable: static config only; the name is a label and
+    does not split compiled programs)."""
 
     map_cfg: base.MapConfig
     cam_forward: float
     far: float
     cfg: FrontierConfig = FrontierConfig()
-    name: str = "frontier"
+    name: str = dataclasses.field(default="frontier", compare=False)
     mapper: Any = None  # a mapper Network: map from its RGB predictions instead of ground-truth depth
-    variables: Any = None  # the mapper's weights (traced through rollouts)
+    # With a mapper: {"mapper": its weights, "gt_depth": float32 switch} (traced through rollouts; see
+    # `mapper_variables`); the switch on maps from ground-truth depth, as without a mapper, in the same program.
+    variables: Any = None
 
     @property
     def plan_size(self) -> int:
@@ -190,7 +193,10 @@ class FrontierAgent:
         p = self.plan_size
         ego = None
         if self.mapper is not None:
-            ego = self.mapper.apply(self.variables, state.obs.rgb.astype(jnp.float32)[None] / 255.0).probs[0]
+            rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
+            ego = self.mapper.apply(self.variables["mapper"], rgb).probs[0]
+            gt = base.gt_ego_map(mc, state, self.cam_forward, self.far)  # the same projection observe_gt_depth makes
+            ego = jnp.where(self.variables["gt_depth"] > 0.5, gt, ego)
         maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, agent_state.maps, ego)
         pose = maps.pose
         hit = state.collided & (agent_state.last_action == FORWARD)
@@ -251,6 +257,12 @@ class FrontierAgent:
             steps_on_goal=jnp.where(keep, agent_state.steps_on_goal + 1, 0),
             collisions=jnp.where(keep, collisions, 0), idle=idle, stg_xy=plan.stg_xy, last_action=action,
         )
+
+
+def mapper_variables(mapper_weights, gt_depth: bool = False) -> dict:
+    """`FrontierAgent.variables` for a mapper-driven agent: `gt_depth` maps from ground-truth depth instead (the
+    frontier baseline), so that the baseline and its learned-map peer share one compiled rollout."""
+    return {"mapper": mapper_weights, "gt_depth": jnp.float32(gt_depth)}
 
 
 def make_frontier_agent(env: JetbotEnv, map_cfg: base.MapConfig, cfg: FrontierConfig = FrontierConfig()):

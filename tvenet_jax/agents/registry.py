@@ -13,7 +13,7 @@ from pathlib import Path
 import jax
 
 from tvenet_jax.agents.base import Agent, MapConfig
-from tvenet_jax.agents.frontier import FrontierAgent, FrontierConfig, make_frontier_agent
+from tvenet_jax.agents.frontier import FrontierAgent, FrontierConfig, make_frontier_agent, mapper_variables
 from tvenet_jax.agents.random_agent import make_random_agent
 from tvenet_jax.agents.tvenet import Nets, TVENetAgent, with_diagnostics
 from tvenet_jax.core.config import agent_config
@@ -48,16 +48,25 @@ def describe() -> str:
 
 
 def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: float, far: float) -> dict:
-    """The learned agent and its diagnostics, by name: `agent` a TVENetAgent with trained variables."""
-    v = agent.variables
+    """The learned agent and its diagnostics, by name: `agent` a TVENetAgent with trained variables. Every TVENet
+    member carries the same variables layout (switches included), so all four share one compiled rollout."""
+    v = {k: x for k, x in agent.variables.items() if k != "diagnostics"}
     return {
-        agent.name: agent,
+        agent.name: dataclasses.replace(agent, variables=with_diagnostics(v)),
         "gtmap": dataclasses.replace(agent, variables=with_diagnostics(v, gt_map=True), name="gtmap"),
         "randomgoal": dataclasses.replace(agent, variables=with_diagnostics(v, random_goal=True), name="randomgoal"),
-        "untrained": dataclasses.replace(agent, variables=untrained_variables, name="untrained"),
+        "untrained": dataclasses.replace(agent, variables=with_diagnostics(untrained_variables), name="untrained"),
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
-                                          mapper=agent.nets.mapper, variables=v["mapper"]),
+                                          mapper=agent.nets.mapper, variables=mapper_variables(v["mapper"])),
     }
+
+
+def frontier_on_gt_depth(family: dict) -> FrontierAgent:
+    """The frontier baseline on ground-truth depth as a variant of the family's frontier-learned agent (the same
+    compiled rollout; it equals `FrontierAgent` without a mapper)."""
+    peer = family["frontier-learned"]
+    return dataclasses.replace(peer, variables=mapper_variables(peer.variables["mapper"], gt_depth=True),
+                               name="frontier (GT depth)")
 
 
 def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str | None) -> TVENetAgent:

@@ -21,6 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.agents import base
+from tvenet_jax.maps.ground_truth import FREE, OCCUPIED
+from tvenet_jax.maps.metrics import classify
 from tvenet_jax.sim.env import EnvParams, JetbotEnv
 
 
@@ -32,7 +34,8 @@ class RolloutResult:
     trajectory: float32[T, B, 3] true world poses at which observations 0..T-1 were made; final_pose
     float32[B, 3]; odom_trajectory float32[T, B, 3] odometry poses (world frame); actions int32[T, B];
     collided bool[T, B] (the step's action hit something); first_rgb, last_rgb uint8[B, S, S, 3] the first
-    and final observations; labels uint8[B, M, M] ground-truth map labels (map frame).
+    and final observations; labels uint8[B, M, M] ground-truth map labels (map frame); frames: `Frames` of a
+    rollout made with `frames=F > 0`, else None.
     """
 
     metrics: base.StepMetrics
@@ -45,6 +48,39 @@ class RolloutResult:
     first_rgb: jnp.ndarray
     last_rgb: jnp.ndarray
     labels: jnp.ndarray
+    frames: Any = None
+
+
+@flax.struct.dataclass
+class Frames:
+    """What an episode video shows, every `stride`-th step (the last step of each window of `stride` steps, so
+    frame f is step (f + 1) * stride - 1): rgb uint8[F, B, S, S, 3] the observation; ego uint8[F, B, V, V] the
+    agent's newest ego map as labels (`maps.ground_truth` UNKNOWN / FREE / OCCUPIED; UNKNOWN for agents without
+    one); global_map uint8[F, B, M, M] its map as labels, after that observation; pose float32[F, B, 3] its pose
+    estimate (map frame)."""
+
+    rgb: jnp.ndarray
+    ego: jnp.ndarray
+    global_map: jnp.ndarray
+    pose: jnp.ndarray
+
+
+def _labels(m):
+    """float[..., 2] (occupied, explored) probabilities -> uint8 labels, thresholded as the metrics do."""
+    free, occ = classify(m)
+    return (free.astype(jnp.uint8) * FREE + occ.astype(jnp.uint8) * OCCUPIED).astype(jnp.uint8)
+
+
+def _frame(map_cfg: base.MapConfig, state, agent_state):
+    maps = agent_maps(agent_state)
+    ego = getattr(agent_state, "prev_ego", None)
+    v = map_cfg.ego_size
+    return Frames(
+        rgb=state.obs.rgb,
+        ego=_labels(ego) if ego is not None else jnp.zeros((v, v), jnp.uint8),
+        global_map=_labels(maps.global_map),
+        pose=maps.pose,
+    )
 
 
 def agent_maps(agent_state) -> base.MapState:
@@ -66,34 +102,43 @@ def _check(steps: int, every: int) -> None:
         raise ValueError(f"every={every!r} must be a positive divisor of steps={steps} (e.g. 25 of 500)")
 
 
-def _episode(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int, params: EnvParams, key):
-    """One env's episode (time-major outputs without the batch axis)."""
+def _episode(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int, frames: int,
+             params: EnvParams, key):
+    """One env's episode (time-major outputs without the batch axis); `frames` > 0 also records that many video
+    frames (`Frames`, stride ceil(steps / frames)) in a buffer carried through the scan."""
     k_reset, k_init, k_act = jax.random.split(key, 3)
     state = env.reset(params, k_reset)
     ast = agent.init(params, state, k_init)
     labels = base.gt_labels(map_cfg, params)
+    stride = -(-steps // frames) if frames else 1
+    buf = None
+    if frames:
+        one = _frame(map_cfg, state, ast)
+        buf = jax.tree_util.tree_map(lambda x: jnp.zeros((-(-steps // stride),) + x.shape, x.dtype), one)
 
     def step(carry, t):
-        state, ast = carry
+        state, ast, buf = carry
         action, ast = agent.act(params, state, ast, jax.random.fold_in(k_act, t))
+        if buf is not None:  # in place: the window's slot holds its latest step
+            buf = jax.tree_util.tree_map(lambda b, x: b.at[t // stride].set(x), buf, _frame(map_cfg, state, ast))
         nxt = env.step(params, state, action)
-        return (nxt, ast), (state.pose, state.odom_pose, action, nxt.collided)
+        return (nxt, ast, buf), (state.pose, state.odom_pose, action, nxt.collided)
 
     def chunk(carry, r):
         carry, rec = jax.lax.scan(step, carry, r * every + jnp.arange(every))
         return carry, (base.measure(map_cfg, agent_maps(carry[1]), labels), rec)
 
     rows = jnp.arange(steps // every)
-    (last, ast), (metrics, (poses, odom, actions, hits)) = jax.lax.scan(chunk, (state, ast), rows)
+    (last, ast, buf), (metrics, (poses, odom, actions, hits)) = jax.lax.scan(chunk, (state, ast, buf), rows)
     flat = lambda x: x.reshape((steps,) + x.shape[2:])  # noqa: E731
     return RolloutResult(
         metrics=metrics, agent_state=ast, trajectory=flat(poses), final_pose=last.pose,
         odom_trajectory=flat(odom), actions=flat(actions), collided=flat(hits), first_rgb=state.obs.rgb,
-        last_rgb=last.obs.rgb, labels=labels,
+        last_rgb=last.obs.rgb, labels=labels, frames=buf,
     )
 
 
-class _EnvKey:
+class EnvKey:
     """A JetbotEnv hashed by what its programs depend on (class, config, calibration), so equal envs built
     separately (e.g. by the CLI and by a test) share compiled rollouts."""
 
@@ -107,24 +152,24 @@ class _EnvKey:
         return hash(self._key)
 
     def __eq__(self, other):
-        return isinstance(other, _EnvKey) and self._key == other._key
+        return isinstance(other, EnvKey) and self._key == other._key
 
 
-def _run(env_key: _EnvKey, agent, map_cfg, steps, every, variables, params: EnvParams, keys) -> RolloutResult:
+def _run(env_key: EnvKey, agent, map_cfg, steps, every, frames, variables, params: EnvParams, keys) -> RolloutResult:
     env = env_key.env
     if variables is not None:  # network weights travel as traced arguments, not as baked-in constants
         agent = dataclasses.replace(agent, variables=variables)
-    out = jax.vmap(lambda p, k: _episode(env, agent, map_cfg, steps, every, p, k))(params, keys)
+    out = jax.vmap(lambda p, k: _episode(env, agent, map_cfg, steps, every, frames, p, k))(params, keys)
     time_major = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731
     return out.replace(
         metrics=jax.tree_util.tree_map(time_major, out.metrics), trajectory=time_major(out.trajectory),
         odom_trajectory=time_major(out.odom_trajectory), actions=time_major(out.actions),
-        collided=time_major(out.collided),
+        collided=time_major(out.collided), frames=jax.tree_util.tree_map(time_major, out.frames),
     )
 
 
 # Hashable agents share compiled programs through jit's cache on the static arguments.
-_run_static = jax.jit(_run, static_argnums=(0, 1, 2, 3, 4))
+_run_static = jax.jit(_run, static_argnums=(0, 1, 2, 3, 4, 5))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,8 +193,10 @@ class Rollout:
         return lambda p, k: compiled(self.variables, p, k)
 
 
-def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int = 25) -> Rollout:
-    """A jitted rollout of `steps` env steps for batches of envs.
+def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: int = 25,
+                 frames: int = 0) -> Rollout:
+    """A jitted rollout of `steps` env steps for batches of envs (`frames` > 0: also `RolloutResult.frames`, that
+    many video frames per episode, at most one per step).
 
     The agent follows `base.Agent` (for one env); everything is vmapped over the batch. Each episode starts
     with `env.reset(params, key)` from the episode's key, so episodes are reproducible from their keys.
@@ -158,10 +205,12 @@ def make_rollout(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, eve
     programs between calls and between envs of equal config; an unhashable agent gets a new program per call.
     """
     _check(steps, every)
+    if int(frames) != frames or not 0 <= frames <= steps:
+        raise ValueError(f"frames={frames!r} must be an int in 0..steps={steps} (0: no video frames)")
     variables = None
     if dataclasses.is_dataclass(agent) and any(f.name == "variables" for f in dataclasses.fields(agent)):
         agent, variables = dataclasses.replace(agent, variables=None), agent.variables
-    static = (_EnvKey(env), agent, map_cfg, int(steps), int(every))
+    static = (EnvKey(env), agent, map_cfg, int(steps), int(every), int(frames))
     try:
         hash(static)
     except TypeError:

@@ -308,7 +308,7 @@ class TVENetAgent:
     cfg: AgentConfig
     nets: Nets
     variables: Any
-    name: str = "tvenet"
+    name: str = dataclasses.field(default="tvenet", compare=False)  # a label: equal agents share programs
 
     def init(self, params: EnvParams, state: EnvState, key) -> TVENetState:
         del key

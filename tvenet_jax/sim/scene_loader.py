@@ -478,7 +478,7 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
 
     The raster covers every finite geom plus `margin` cells, so that its border is outside the apartment (a plane
     floor's navigable area is what obstacles enclose); its origin is a multiple of `res` (cell centres at
-    (k + 0.5) res) and its size a multiple of 16 cells (the geoms are shifted, not the map: few compilations)."""
+    (k + 0.5) res) and its size a multiple of 64 cells (the geoms are shifted, not the map: few compilations)."""
     import jax
 
     from tvenet_jax.maps.frames import MapGeometry
@@ -493,7 +493,7 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
         hi = (pos[valid, :2] + half[valid, :2]).max(0)
     origin = np.floor(lo / res) * res - margin * res
     size = int(math.ceil(float(np.max(hi - origin)) / res)) + margin
-    size = -(-size // 16) * 16
+    size = -(-size // 64) * 64
     shifted = table.replace(pos=(pos - np.array([origin[0], origin[1], 0.0])).astype(np.float32))
     floor, occ = _floor_fn(size, res)(jax.tree_util.tree_map(np.asarray, shifted))
     return np.asarray(floor), np.asarray(occ), MapGeometry(size, res, (float(origin[0]), float(origin[1])))

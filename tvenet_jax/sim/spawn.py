@@ -18,19 +18,39 @@ SPAWN_RES = 0.05
 _CLEARANCE_EXTRA = 0.05  # beyond the collision radius
 
 
+_RASTER_FNS: dict = {}
+
+
+def _raster_fn(size: int, res: float):
+    """allocentric_gt on a `size`-cell map centred at the origin, compiled once per size (scenes are shifted to it)."""
+    if (size, res) not in _RASTER_FNS:
+        mapg = MapGeometry.centered(size, res, (0.0, 0.0))
+        _RASTER_FNS[size, res] = jax.jit(
+            lambda table: allocentric_gt(table, mapg, low=0.005, high=ROBOT_TOP_M)
+        )
+    return _RASTER_FNS[size, res]
+
+
+def _padded_size(size: int) -> int:
+    """The smallest of 64k, 64k + 1 that is >= size and has its parity, so that padding adds whole cells on each
+    side (the cell centres of a centred map stay where they were) and few sizes, hence compilations, occur."""
+    return size if size % 64 in (0, 1) else -(-size // 64) * 64 + size % 2
+
+
 def _collision_raster(table: SceneGeoms, bounds, res: float) -> tuple[np.ndarray, MapGeometry]:
     """Free cells bool[M, M] where the robot body fits (robot-height obstacles removed), and the map layout."""
     x0, y0, x1, y1 = bounds
-    size = int(math.ceil(max(x1 - x0, y1 - y0) / res)) + 8
-    mapg = MapGeometry.centered(size, res, (0.5 * (x0 + x1), 0.5 * (y0 + y1)))
+    size = _padded_size(int(math.ceil(max(x1 - x0, y1 - y0) / res)) + 8)
+    center = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+    mapg = MapGeometry.centered(size, res, center)
     floor = np.asarray(table.seg) == CLASS_ID["floor"]
     keep = np.asarray(table.valid) & (np.asarray(table.collide) | floor)
     # Grow obstacles by half a cell diagonal so thin ones (table legs) cover at least one cell centre.
     grow = np.where(floor[:, None], 0.0, np.array([res * 0.71, res * 0.71, 0.0], np.float32))
     grow[np.asarray(table.type) == BOX, 2] = 0.0
-    labels = jax.jit(allocentric_gt, static_argnames=("mapg", "low", "high"))(
-        table.replace(valid=keep, size=np.asarray(table.size) + grow), mapg=mapg, low=0.005, high=ROBOT_TOP_M
-    )
+    pos = np.asarray(table.pos) - np.array([center[0], center[1], 0.0], np.float32)
+    shifted = table.replace(valid=keep, size=np.asarray(table.size) + grow, pos=pos.astype(np.float32))
+    labels = _raster_fn(size, res)(jax.tree_util.tree_map(np.asarray, shifted))
     return np.asarray(labels) == FREE, mapg
 
 

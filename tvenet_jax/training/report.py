@@ -4,6 +4,7 @@ global map with trajectory) with a top-down PNG."""
 
 from __future__ import annotations
 
+import functools
 import time
 
 import cv2
@@ -12,10 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.agents.base import gt_ego_map
-from tvenet_jax.agents.frontier import FrontierAgent
-from tvenet_jax.agents.registry import learned_family
-from tvenet_jax.agents.rollout import make_rollout
-from tvenet_jax.agents.tvenet import TVENetAgent, decide_goals, init_state, perceive, plan_and_act
+from tvenet_jax.agents.registry import frontier_on_gt_depth, learned_family
+from tvenet_jax.agents.rollout import EnvKey, make_rollout
+from tvenet_jax.agents.tvenet import TVENetAgent
 from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95
 from tvenet_jax.maps.metrics import classify, iou
 from tvenet_jax.sim.batch import stack_params
@@ -36,6 +36,30 @@ def _rows(metrics) -> dict[str, list[float]]:
     return {k: np.asarray(getattr(metrics, k))[-1].astype(float).tolist() for k in METRICS}
 
 
+def _inputs(session):
+    """The held-out episodes of the table (cached on the session): (eval scene params list, stacked params [n],
+    keys [n])."""
+    if getattr(session, "_report_inputs", None) is None:
+        cfg = session.cfg
+        _, eval_params = session._scene_params(cfg.eval.split, cfg.eval.scenes, randomize=False)
+        params = _cycled(eval_params, cfg.eval.episodes)
+        keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), cfg.eval.episodes)
+        session._report_inputs = (eval_params, params, keys)
+    return session._report_inputs
+
+
+def report_agents(session, trained) -> dict:
+    """The table's agents by name for trained variables `trained`: the trained agent, its diagnostics (ground-truth
+    maps, random global policy, untrained, frontier on its map) and the frontier baseline on ground-truth depth. They
+    run in two compiled programs: one for the four TVENet agents, one for the two frontier agents."""
+    cfg = session.cfg
+    agent_cfg, nets = session.trainer.agent_cfg, session.trainer.nets  # the ones the training program used
+    main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
+    agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
+    agents["frontier (GT depth)"] = frontier_on_gt_depth(agents)  # FrontierAgent on depth, in the same program
+    return agents
+
+
 def evaluate_and_report(session) -> dict:
     """Every agent of the table on the same held-out episodes (same scenes, starts and noise): the trained
     agent, its diagnostics (ground-truth maps, random global policy, frontier on its map, fully untrained) and
@@ -43,23 +67,25 @@ def evaluate_and_report(session) -> dict:
     cfg = session.cfg
     t0 = time.time()
     split, n, steps = cfg.eval.split, cfg.eval.episodes, cfg.eval.steps
-    _, eval_params = session._scene_params(split, cfg.eval.scenes, randomize=False)
-    params = _cycled(eval_params, n)
-    keys = jax.random.split(jax.random.PRNGKey(10_000 + cfg.seed), n)
-    agent_cfg, nets = session.trainer.agent_cfg, session.trainer.nets  # the ones the training program used
+    eval_params, params, keys = _inputs(session)
     trained = jax.tree_util.tree_map(np.asarray, session.runner.variables)
-    main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
-    agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
-    agents["frontier (GT depth)"] = FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
-    rows, curves = {}, {}
+    agents = report_agents(session, trained)
+    rows, curves, video = {}, {}, None
+    frames = video_frames(cfg) if cfg.video else 0
     for name, agent in agents.items():
-        run = make_rollout(session.env, agent, cfg.maps, steps, every=EVERY)
+        # The TVENet agents record video frames (one program for all four); the trained one's first episode is
+        # the episode video.
+        run = make_rollout(session.env, agent, cfg.maps, steps, every=EVERY,
+                           frames=frames if isinstance(agent, TVENetAgent) else 0)
         out = run(params, keys)
         rows[name] = _rows(out.metrics)
         curves[name] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
+        if name == "tvenet (trained)" and out.frames is not None:
+            video = jax.tree_util.tree_map(lambda x: np.asarray(x[:, 0]), out.frames)
+        del out
     table = {name: {k: mean_ci95(v) for k, v in r.items()} for name, r in rows.items()}
     gain = paired_diff_ci95(rows["tvenet (trained)"]["iou_mean"], rows["untrained"]["iou_mean"])
-    frames = ego_map_scores(
+    mapper_scores = ego_map_scores(
         session, eval_params, {"trained": trained["mapper"], "untrained": session.untrained_variables["mapper"]}
     )
     write_json(
@@ -74,7 +100,7 @@ def evaluate_and_report(session) -> dict:
             "curve_iou_mean": curves,
             "curve_steps": list(range(EVERY, steps + 1, EVERY)),
             "trained_minus_untrained_iou": {"mean": gain[0], "ci95": gain[1]},
-            "mapper_frames": frames,
+            "mapper_frames": mapper_scores,
         },
     )
     print(
@@ -89,15 +115,58 @@ def evaluate_and_report(session) -> dict:
         f"mapper alone on {FRAMES} held-out {split} views (egocentric IoU vs the smoothed depth ground truth, "
         "cells it knows):"
     )
-    for name, r in frames.items():
+    for name, r in mapper_scores.items():
         print(f"  {name + ' mapper':18s} free {r['ego_iou_free']:.3f}  occupied {r['ego_iou_occ']:.3f}")
-    if cfg.video:
-        path = write_episode_video(session, eval_params[0], trained, session.workdir / "episode.mp4")
-        print(f"episode video: {path}")
+    if video is not None:
+        path = write_episode_video(cfg, video, session.workdir / "episode.mp4")
+        print(f"episode video (test episode 0 of the trained agent): {path}")
+    elif cfg.video:
+        print(f"no episode video: {n} episodes x {steps} steps of frames exceed {VIDEO_BYTES >> 20} MB")
     return table
 
 
+VIDEO_FRAMES = 50  # per episode (every other step of the default's 100)
+VIDEO_BYTES = 256 << 20  # frames of all recorded episodes of one rollout
+
+
+def video_frames(cfg) -> int:
+    """How many frames the report's TVENet rollouts record per episode: VIDEO_FRAMES, fewer where the frames of
+    all its episodes would exceed VIDEO_BYTES (0: too many even at one frame; then no video)."""
+    s, v, m = cfg.env.image_size, cfg.maps.ego_size, cfg.maps.map_size
+    per_frame = cfg.eval.episodes * (3 * s * s + v * v + m * m + 12)
+    return int(min(VIDEO_FRAMES, cfg.eval.steps, VIDEO_BYTES // per_frame))
+
+
 FRAMES = 64
+
+
+def _mapper_views(session, eval_params, frames: int = FRAMES):
+    """(rgb float32[F, S, S, 3], gt float32[F, V, V, 2]) of `frames` random views of the held-out scenes."""
+    cfg = session.cfg
+    params = _cycled(eval_params, frames)
+    keys = jax.random.split(jax.random.PRNGKey(20_000 + cfg.seed), frames)
+    return _views_fn(EnvKey(session.env), cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)(params, keys)
+
+
+@functools.cache
+def _views_fn(env_key, map_cfg, cam_forward: float, far: float):
+    def views(params, keys):
+        states = jax.vmap(env_key.env.reset)(params, keys)
+        gt = jax.vmap(lambda s: gt_ego_map(map_cfg, s, cam_forward, far, smooth=True))(states)
+        return states.obs.rgb.astype(jnp.float32) / 255.0, gt
+
+    return jax.jit(views)
+
+
+@functools.cache
+def _score_fn(mapper):
+    def score(variables, rgb, gt):
+        gt_free, gt_occ = classify(gt)
+        known = gt_free | gt_occ
+        free, occ = classify(mapper.apply(variables, rgb).probs)
+        return {"ego_iou_free": iou(jnp, free & known, gt_free), "ego_iou_occ": iou(jnp, occ & known, gt_occ)}
+
+    return jax.jit(score)
 
 
 def ego_map_scores(session, eval_params, mappers: dict, frames: int = FRAMES) -> dict[str, dict[str, float]]:
@@ -105,59 +174,26 @@ def ego_map_scores(session, eval_params, mappers: dict, frames: int = FRAMES) ->
     (the mapper's training target) on the same `frames` views (random spawns and headings in held-out scenes),
     over the cells the ground truth knows, as the allocentric IoU leaves unknown cells out: the mapper alone,
     no policy involved."""
-    cfg, env, nets = session.cfg, session.env, session.trainer.nets
-    params = _cycled(eval_params, frames)
-    states = jax.jit(jax.vmap(env.reset))(params, jax.random.split(jax.random.PRNGKey(20_000 + cfg.seed), frames))
-    gt = jax.vmap(lambda s: gt_ego_map(cfg.maps, s, cfg.env.robot.cam_forward, cfg.env.far, smooth=True))(states)
-    rgb = states.obs.rgb.astype(jnp.float32) / 255.0
-    gt_free, gt_occ = classify(gt)
-    known = gt_free | gt_occ
-
-    @jax.jit
-    def score(variables):
-        free, occ = classify(nets.mapper.apply(variables, rgb).probs)
-        return {"ego_iou_free": iou(jnp, free & known, gt_free), "ego_iou_occ": iou(jnp, occ & known, gt_occ)}
-
-    return {name: {k: float(x) for k, x in score(mv).items()} for name, mv in mappers.items()}
+    rgb, gt = _mapper_views(session, eval_params, frames)
+    score = _score_fn(session.trainer.nets.mapper)
+    return {name: {k: float(x) for k, x in score(mv, rgb, gt).items()} for name, mv in mappers.items()}
 
 
-def write_episode_video(session, params_np, variables, path, steps: int | None = None):
-    """Roll out the trained agent in one held-out scene and write RGB | ego map | global map frames + a PNG."""
+def write_episode_video(cfg, frames, path):
+    """RGB | ego map | global map with the trajectory so far, one picture per recorded frame (`rollout.Frames` of
+    one episode, leaves [F, ...]), as an mp4 and its last picture as a PNG."""
     from tvenet_jax.render.video import ego_to_rgb, map_to_rgb, write_video
 
-    cfg = session.cfg
-    steps = steps or min(cfg.eval.steps, 100)
-    agent_cfg, nets = session.trainer.agent_cfg, session.trainer.nets  # the ones the training program used
-    env = session.env
-    params = jax.tree_util.tree_map(jnp.asarray, params_np)
-
-    @jax.jit
-    def step(variables, state, agent_state, key):  # weights as arguments: not folded into the program
-        k_goal, k_act = jax.random.split(key)
-        agent_state, _ = perceive(agent_cfg, nets, variables, params, state, agent_state)
-        batched = jax.tree_util.tree_map(lambda x: x[None], agent_state)
-        decided, _ = decide_goals(agent_cfg, nets, variables, batched, k_goal)
-        now = (agent_state.t % agent_cfg.local_steps) == 0
-        agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, agent_state)
-        action, agent_state, _, _ = plan_and_act(agent_cfg, nets, variables, state, agent_state, k_act)
-        return env.step(params, state, action), agent_state
-
-    state = env.reset(params, jax.random.PRNGKey(7))
-    agent_state = init_state(agent_cfg, params, state)
-    frames, traj = [], []
     size = 256
-    for t in range(steps):
-        state, agent_state = step(variables, state, agent_state, jax.random.PRNGKey(t))
-        traj.append(np.asarray(agent_state.maps.pose[:2]))
-        if t % 2 == 0 or t == steps - 1:
-            rgb = cv2.resize(np.asarray(state.obs.rgb), (size, size), interpolation=cv2.INTER_NEAREST)
-            ego = ego_to_rgb(np.asarray(agent_state.prev_ego))
-            ego = cv2.resize(ego, (size, size), interpolation=cv2.INTER_NEAREST)
-            gmap = map_to_rgb(np.asarray(agent_state.maps.global_map), trajectory=_cells(cfg, traj))
-            gmap = cv2.resize(gmap, (size, size), interpolation=cv2.INTER_NEAREST)
-            frames.append(np.concatenate([rgb, ego, gmap], axis=1))
-    out = write_video(np.stack(frames), path, fps=10)
-    cv2.imwrite(str(path.with_suffix(".png")), frames[-1][..., ::-1])
+    pictures = []
+    for f in range(frames.rgb.shape[0]):
+        rgb = cv2.resize(frames.rgb[f], (size, size), interpolation=cv2.INTER_NEAREST)
+        ego = cv2.resize(ego_to_rgb(frames.ego[f]), (size, size), interpolation=cv2.INTER_NEAREST)
+        gmap = map_to_rgb(frames.global_map[f], trajectory=_cells(cfg, frames.pose[: f + 1, :2]))
+        gmap = cv2.resize(gmap, (size, size), interpolation=cv2.INTER_NEAREST)
+        pictures.append(np.concatenate([rgb, ego, gmap], axis=1))
+    out = write_video(np.stack(pictures), path, fps=10)
+    cv2.imwrite(str(path.with_suffix(".png")), pictures[-1][..., ::-1])
     return out
 
 
