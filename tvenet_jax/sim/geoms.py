@@ -4,11 +4,15 @@ One `SceneGeoms` describes one scene with a fixed capacity `G` of geom slots; a 
 pytree with a leading batch axis, so different apartments share one compiled program. Unused slots have
 `valid = False`, sit far below the floor and are never drawn or rasterised. The type ids and slot ranges are
 `tvenet_jax.core.geoms` (re-exported here).
+
+Mesh geoms are not slots: their triangles live in an optional `SceneMeshes` table (`SceneGeoms.mesh`, capacity T,
+None when T = 0, so scenes without meshes keep exactly the pytree they always had).
 """
 
 from __future__ import annotations
 
 import flax.struct
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -30,6 +34,59 @@ GEOM_TYPE_NAMES = {**_CORE_TYPE_NAMES, ELLIPSOID: "ellipsoid"}
 # Texture-coordinate layouts of MuJoCo's builtin shapes (render_context.c, `SceneGeoms.uv[:, 2]`).
 UV_NONE, UV_BOX, UV_PLANE, UV_PLANE_INF, UV_SPHERE, UV_CYLINDER, UV_CAP_TOP, UV_CAP_BOTTOM = range(8)
 MJ_SPECULAR, MJ_SHININESS = 0.5, 0.5  # MuJoCo's material defaults (also for geoms without a material)
+
+
+@flax.struct.dataclass
+class SceneMeshes:
+    """Triangles of a scene's static mesh geoms in the world frame, capacity T (every scene of a batch the same T;
+    unused rows have valid = False, zero area, and sit far below the floor).
+
+    vert:      float32[T, 3, 3] world vertices (triangle, vertex, xyz)
+    normal:    float32[T, 3, 3] world unit normal at each vertex (MuJoCo's renderer: the mesh's vertex normal where
+                                it is within ~37 deg of the face normal, else the face normal)
+    rgb:       float32[T, 3]   material colour of the triangle's geom, in [0, 1] (meshes are drawn untextured)
+    specular:  float32[T]      MuJoCo material specular
+    shininess: float32[T]      MuJoCo material shininess
+    emission:  float32[T]      MuJoCo material emission
+    seg:       int32[T]        semantic class id of the triangle's geom
+    valid:     bool[T]         row in use
+    collide:   bool[T]         its geom is collidable (the robot's spawn raster; the physics uses the geom's hull
+                               box, `LoadedScene.mesh_boxes`)
+    """
+
+    vert: jnp.ndarray
+    normal: jnp.ndarray
+    rgb: jnp.ndarray
+    specular: jnp.ndarray
+    shininess: jnp.ndarray
+    emission: jnp.ndarray
+    seg: jnp.ndarray
+    valid: jnp.ndarray
+    collide: jnp.ndarray
+
+    @property
+    def capacity(self) -> int:
+        return self.valid.shape[-1]
+
+
+def empty_meshes(capacity: int) -> SceneMeshes:
+    """An all-padding triangle table (numpy) of `capacity` rows: degenerate triangles parked at PAD_Z."""
+    t = capacity
+    vert = np.zeros((t, 3, 3), np.float32)
+    vert[..., 2] = PAD_Z
+    normal = np.zeros((t, 3, 3), np.float32)
+    normal[..., 2] = 1.0
+    return SceneMeshes(
+        vert=vert,
+        normal=normal,
+        rgb=np.zeros((t, 3), np.float32),
+        specular=np.full((t,), MJ_SPECULAR, np.float32),
+        shininess=np.full((t,), MJ_SHININESS, np.float32),
+        emission=np.zeros((t,), np.float32),
+        seg=np.zeros((t,), np.int32),
+        valid=np.zeros((t,), bool),
+        collide=np.zeros((t,), bool),
+    )
 
 
 @flax.struct.dataclass
@@ -55,6 +112,7 @@ class SceneGeoms:
     seg:       int32[G]        semantic class id (tvenet_jax.constants.SEMANTIC_CLASSES)
     valid:     bool[G]         slot in use
     collide:   bool[G]         the robot can bump into it (contype/conaffinity set and within the robot's height)
+    mesh:      SceneMeshes | None  the triangles of the mesh geoms (capacity T), None for a triangle capacity of 0
     """
 
     type: jnp.ndarray
@@ -71,10 +129,15 @@ class SceneGeoms:
     seg: jnp.ndarray
     valid: jnp.ndarray
     collide: jnp.ndarray
+    mesh: SceneMeshes | None = None
 
     @property
     def capacity(self) -> int:
         return self.type.shape[-1]
+
+    @property
+    def triangle_capacity(self) -> int:
+        return 0 if self.mesh is None else self.mesh.capacity
 
     def vertical_extent(self):
         """(zmin, zmax) float32[G] of each geom's axis-aligned bounding box."""
@@ -131,4 +194,8 @@ def stack_geoms(tables: list[SceneGeoms]) -> SceneGeoms:
     caps = {t.capacity for t in tables}
     if len(caps) != 1:
         raise ValueError(f"cannot stack scenes of different geom capacity {sorted(caps)}; load them with one capacity")
-    return SceneGeoms(*[np.stack([np.asarray(getattr(t, f)) for t in tables]) for f in SceneGeoms.__dataclass_fields__])
+    tris = {t.triangle_capacity for t in tables}
+    if len(tris) != 1:
+        raise ValueError(f"cannot stack scenes of different triangle capacity {sorted(tris)}; load them with one "
+                         "`triangles` capacity (config env.max_triangles)")
+    return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *tables)

@@ -9,8 +9,8 @@
 MJCF as people write it: static bodies (no joints; their frames are composed into the geoms' world poses),
 `<default>` classes, `<include>`, `rgba` without a material, materials with or without textures. Supported static
 geoms: boxes (any rotation that keeps one box axis vertical), upright cylinders and capsules (a capsule is its
-cylinder plus two spheres, the same solid), spheres, ellipsoids (any rotation) and one horizontal plane at z = 0
-as the floor. Names are optional: floors, walls and the navigable area come from the geometry
+cylinder plus two spheres, the same solid), spheres, ellipsoids (any rotation), meshes (their triangles go to the
+table's `mesh`, `sim.mesh_loader`) and one horizontal plane at z = 0 as the floor. Names are optional: floors, walls and the navigable area come from the geometry
 (`tvenet_jax.sim.structure`); a name whose prefix is a class (`bed_0`) only sets the semantic class. Conventions:
 docs/CONVENTIONS.md.
 """
@@ -28,17 +28,19 @@ import numpy as np
 from tvenet_jax.constants import CLASS_ID, SEMANTIC_CLASSES
 from tvenet_jax.render.raycast import Lights
 from tvenet_jax.sim import geoms as G
+from tvenet_jax.sim import mesh_loader as ML
 from tvenet_jax.sim import structure as S
 from tvenet_jax.sim.jetbot import JetbotConfig, add_jetbot
 
 MAX_LIGHTS = 4  # light slots of the JAX renderer (each costs per pixel)
 GL_MAX_LIGHTS = 8  # OpenGL's fixed-function lights: MuJoCo's GL renderer draws the headlight + the first 7
 ROBOT_TOP_M = 0.2  # geoms starting above this height pass over the robot
+COLLISION_TOP_MARGIN_M = 0.05  # mesh collision boxes reach this far above ROBOT_TOP_M
 MAP_MARGIN_M = 0.5  # free space kept around the apartment inside an allocentric map (odometry drift)
 UPRIGHT_TOL = 1e-4  # |cos| of an axis to world z above 1 - tol: vertical
 SUPPORTED = (
-    "box (any rotation that keeps a box axis vertical), upright cylinder or capsule, sphere, ellipsoid, and one "
-    "horizontal plane at z = 0 as the floor"
+    "box (any rotation that keeps a box axis vertical), upright cylinder or capsule, sphere, ellipsoid, mesh (OBJ/STL "
+    "or inline vertex/face, untextured), and one horizontal plane at z = 0 as the floor"
 )
 _MJ = mujoco.mjtGeom
 _KIND = {
@@ -48,6 +50,7 @@ _KIND = {
     _MJ.mjGEOM_SPHERE: "sphere",
     _MJ.mjGEOM_ELLIPSOID: "ellipsoid",
     _MJ.mjGEOM_PLANE: "plane",
+    _MJ.mjGEOM_MESH: "mesh",
 }
 MAX_PLANE_GRID = 200  # mjMAXPLANEGRID
 
@@ -69,6 +72,9 @@ class LoadedScene:
     structure: tuple = ()  # (Item, Inferred) per static scene geom, for `scenes.validate`
     slot_counts: tuple = ()  # ((type, used slots), ...) of the table
     slot_geom: np.ndarray | None = None  # int32[G] the mj_model geom id of every slot (-1: unused)
+    # the collision shapes of the collidable mesh geoms (`mesh_loader.collision_shape`): ((type, pos, rot, size), ..)
+    mesh_colliders: tuple = ()
+    num_triangles: int = 0  # mesh triangles in geoms.mesh
 
     @property
     def center(self) -> tuple[float, float]:
@@ -98,7 +104,17 @@ def _compile(spec: mujoco.MjSpec, where: str) -> mujoco.MjModel:
     try:
         return spec.compile()
     except Exception as e:  # MuJoCo raises ValueError with its own message
-        raise SceneError(f"{where}: MuJoCo cannot compile the scene: {e}") from e
+        raise SceneError(f"{where}: MuJoCo cannot compile the scene: {e}{_mesh_hint(spec, str(e))}") from e
+
+
+def _mesh_hint(spec: mujoco.MjSpec, message: str) -> str:
+    """' (mesh 'name' is read from FILE: ...)' when MuJoCo's error names a mesh asset that comes from a file."""
+    for mesh in spec.meshes:
+        if mesh.file and f"'{mesh.name}'" in message:
+            folder = Path(spec.modelfiledir or ".") / (spec.meshdir or "")
+            return (f" (mesh {mesh.name!r} is read from {folder / mesh.file}: fix or re-export that OBJ/STL file - "
+                    "it needs at least 4 vertices and triangle faces)")
+    return ""
 
 
 def read_spec(path: str | Path) -> mujoco.MjSpec:
@@ -282,6 +298,50 @@ def _capacity_for(counts: dict[int, int], start: int) -> int:
         cap += 16
 
 
+@dataclasses.dataclass
+class _MeshPart:
+    """A mesh geom's world triangles float64[n, 3, 3] and vertex normals float64[n, 3, 3] (no table slots)."""
+
+    gid: int
+    vert: np.ndarray
+    normal: np.ndarray
+
+
+def _mesh_part(m: mujoco.MjModel, gid: int, pos, rot, appearance, where: str) -> _MeshPart:
+    if appearance[2] is not None:
+        mat = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MATERIAL, int(m.geom_matid[gid])) or "(unnamed)"
+        raise SceneError(
+            f"{where}: mesh geom {_label(m, gid)} (mesh {ML.mesh_name(m, gid)!r}) uses the textured material "
+            f"{mat!r}; meshes are drawn untextured here: colour it with rgba or a material without a texture"
+        )
+    vert, normal = ML.mesh_triangles(m, gid, pos, rot)
+    if len(vert) == 0:
+        raise SceneError(
+            f"{where}: mesh geom {_label(m, gid)} (mesh {ML.mesh_name(m, gid)!r}) has no faces of non-zero area; "
+            "give the mesh faces (an OBJ/STL with triangles, or face=\"...\" with vertex=\"...\")"
+        )
+    return _MeshPart(gid, vert, normal)
+
+
+def mesh_colliders(m: mujoco.MjModel, table: G.SceneGeoms, classes: np.ndarray) -> tuple:
+    """((type, pos, rot, size), ...) the upright box or cylinder bounding the convex hull, up to the robot's
+    height, of every drawn, collidable mesh geom reaching below ROBOT_TOP_M (`mesh_loader.collision_shape`), in
+    geom order."""
+    if table.mesh is None:
+        return ()
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    out = []
+    for gid in range(m.ngeom):
+        if not ML.is_mesh(m, gid) or classes[gid] < 0 or not (m.geom_contype[gid] or m.geom_conaffinity[gid]):
+            continue
+        rot = np.array(d.geom_xmat[gid], np.float64).reshape(3, 3)
+        vert, _ = ML.mesh_triangles(m, gid, np.array(d.geom_xpos[gid], np.float64), rot)
+        if vert[..., 2].min() < ROBOT_TOP_M:
+            out.append(ML.collision_shape(vert.reshape(-1, 3), top=ROBOT_TOP_M + COLLISION_TOP_MARGIN_M))
+    return tuple(out)
+
+
 def slot_type(gtype: int) -> int:
     """The slot range a table row lives in (ellipsoids share the sphere slots)."""
     return G.SPHERE if gtype == G.ELLIPSOID else gtype
@@ -295,10 +355,11 @@ def extract_geoms(
     return table, n
 
 
-def convert(m: mujoco.MjModel, capacity: int | None, where: str):
+def convert(m: mujoco.MjModel, capacity: int | None, where: str, triangles: int | None = None):
     """(table, used slots, per-geom class int32[ngeom] (-1 where not drawn), [(Item, Inferred)], slot_geom
     int32[capacity] the MuJoCo geom of every slot (-1: unused)); capacity None: the smallest (a multiple of 16)
-    that holds the scene."""
+    that holds the scene. Mesh geoms go to `table.mesh` (a triangle table of capacity `triangles`; None: the
+    smallest that holds the scene, `mesh_loader.capacity_for`); they take no slots."""
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     vopt = mujoco.MjvOption()
@@ -309,6 +370,14 @@ def convert(m: mujoco.MjModel, capacity: int | None, where: str):
         appearance = _appearance(m, gid)
         if appearance[0][3] <= 0.0 or not vopt.geomgroup[min(max(int(m.geom_group[gid]), 0), 5)]:
             continue  # not drawn by MuJoCo's viewer (alpha 0 or a hidden group): neither drawn nor mapped here
+        if ML.is_mesh(m, gid):
+            parts = _mesh_part(m, gid, pos, rot, appearance, where)
+            lo, hi = parts.vert.reshape(-1, 3).min(0), parts.vert.reshape(-1, 3).max(0)
+            items.append(S.Item(name=geom_name(m, gid), kind="mesh", upright=False,
+                                half_xy=tuple(0.5 * (hi[:2] - lo[:2])), lo=tuple(lo), hi=tuple(hi)))
+            rows.append((parts, appearance))
+            gids.append(gid)
+            continue
         parts = _parts(m, gid, pos, rot, where)
         if int(m.geom_type[gid]) == _MJ.mjGEOM_PLANE:
             lo, hi = (-np.inf, -np.inf, pos[2]), (np.inf, np.inf, pos[2])
@@ -330,7 +399,8 @@ def convert(m: mujoco.MjModel, capacity: int | None, where: str):
         )
         rows.append((parts, appearance))
         gids.append(gid)
-    planes = [g for g, (parts, _) in zip(gids, rows, strict=True) if parts[0].gtype == G.PLANE]
+    planes = [g for g, (parts, _) in zip(gids, rows, strict=True) if isinstance(parts, list) and
+              parts[0].gtype == G.PLANE]
     if len(planes) > 1:
         raise SceneError(
             f"{where}: {len(planes)} planes ({', '.join(_label(m, g) for g in planes)}); a scene has at most one "
@@ -343,7 +413,7 @@ def convert(m: mujoco.MjModel, capacity: int | None, where: str):
 
     counts: dict[int, int] = {}
     for parts, _ in rows:
-        for p in parts:
+        for p in parts if isinstance(parts, list) else ():
             counts[slot_type(p.gtype)] = counts.get(slot_type(p.gtype), 0) + 1
     if capacity is None:  # the smallest table that holds the scene
         capacity = _capacity_for(counts, 16)
@@ -364,9 +434,14 @@ def convert(m: mujoco.MjModel, capacity: int | None, where: str):
     fill = {t: a for t, (a, _) in ranges.items()}
     classes = np.full(m.ngeom, -1, np.int32)
     slot_geom = np.full(capacity, -1, np.int32)
+    mesh_rows = []
     for (parts, (rgba, tile, scale, spec, shiny, emis)), inf, gid in zip(rows, inferred, gids, strict=True):
         classes[gid] = inf.cls
         collide = bool(m.geom_contype[gid] or m.geom_conaffinity[gid])
+        if isinstance(parts, _MeshPart):
+            collide &= bool(parts.vert[..., 2].min() < ROBOT_TOP_M)
+            mesh_rows.append((parts.vert, parts.normal, rgba[:3], spec, shiny, emis, inf.cls, collide))
+            continue
         for k, p in enumerate(parts):
             slot = fill[slot_type(p.gtype)]
             fill[slot_type(p.gtype)] += 1
@@ -391,6 +466,12 @@ def convert(m: mujoco.MjModel, capacity: int | None, where: str):
     n = sum(counts.values())
     zmin, _ = table.vertical_extent()
     table.collide[:] &= zmin < ROBOT_TOP_M
+    try:
+        mesh = ML.fill_meshes(mesh_rows, triangles, where)
+    except ValueError as e:
+        raise SceneError(str(e)) from None
+    if mesh is not None:
+        table = table.replace(mesh=mesh)
     return table, n, classes, list(zip(items, inferred, strict=True)), slot_geom
 
 
@@ -486,15 +567,23 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
     valid = np.asarray(table.valid) & (np.asarray(table.type) != G.PLANE)
     half = G.aabb_half_extents(np.asarray(table.type), np.asarray(table.rot), np.asarray(table.size))
     pos = np.asarray(table.pos)
-    if not valid.any():
+    lows, highs = [pos[valid, :2] - half[valid, :2]], [pos[valid, :2] + half[valid, :2]]
+    if table.mesh is not None:  # the triangles' extent too
+        tri = np.asarray(table.mesh.vert)[np.asarray(table.mesh.valid)].reshape(-1, 3)[:, :2]
+        lows.append(tri), highs.append(tri)
+    lows, highs = np.concatenate(lows), np.concatenate(highs)
+    if len(lows) == 0:
         lo = hi = np.zeros(2)
     else:
-        lo = (pos[valid, :2] - half[valid, :2]).min(0)
-        hi = (pos[valid, :2] + half[valid, :2]).max(0)
+        lo, hi = lows.min(0), highs.max(0)
     origin = np.floor(lo / res) * res - margin * res
     size = int(math.ceil(float(np.max(hi - origin)) / res)) + margin
     size = -(-size // 16) * 16
-    shifted = table.replace(pos=(pos - np.array([origin[0], origin[1], 0.0])).astype(np.float32))
+    shift = np.array([origin[0], origin[1], 0.0])
+    shifted = table.replace(pos=(pos - shift).astype(np.float32))
+    if table.mesh is not None:
+        vert = (np.asarray(table.mesh.vert) - shift).astype(np.float32)
+        shifted = shifted.replace(mesh=table.mesh.replace(vert=vert))
     floor, occ = _floor_fn(size, res)(jax.tree_util.tree_map(np.asarray, shifted))
     return np.asarray(floor), np.asarray(occ), MapGeometry(size, res, (float(origin[0]), float(origin[1])))
 
@@ -561,9 +650,13 @@ def non_finite_field(model: mujoco.MjModel) -> str | None:
     return None
 
 
-def load_scene(path: str | Path, *, capacity: int | None = 160, robot: JetbotConfig | None = None) -> LoadedScene:
+def load_scene(
+    path: str | Path, *, capacity: int | None = 160, robot: JetbotConfig | None = None, triangles: int | None = None
+) -> LoadedScene:
     """Read, check and convert a scene MJCF. Raises SceneError with the file and the fix on bad input (a scene
-    too big for `capacity` names the capacity that holds it); capacity None: the smallest that holds the scene."""
+    too big for `capacity` names the capacity that holds it); capacity None: the smallest that holds the scene.
+    triangles: the triangle capacity of the mesh table (`geoms.mesh`; scenes batched together need one value);
+    None: the smallest that holds the scene (0, no table, for a scene without meshes)."""
     path = Path(path)
     where = str(path)
     spec = read_spec(path)
@@ -572,7 +665,7 @@ def load_scene(path: str | Path, *, capacity: int | None = 160, robot: JetbotCon
     bad = non_finite_field(scene_model)
     if bad:
         raise SceneError(f"{where}: {bad} is NaN or infinite; give finite numbers in the XML")
-    table, n, classes, structure, slot_geom = convert(scene_model, capacity, where)
+    table, n, classes, structure, slot_geom = convert(scene_model, capacity, where, triangles)
     if not (table.valid & (table.seg == CLASS_ID["floor"])).any():
         raise SceneError(
             f"{where}: no floor: add a plane at z = 0 (inside walls) or thin boxes with their top at z = 0 (one per "
@@ -598,6 +691,8 @@ def load_scene(path: str | Path, *, capacity: int | None = 160, robot: JetbotCon
         structure=tuple(structure),
         slot_counts=slot_counts,
         slot_geom=slot_geom,
+        mesh_colliders=mesh_colliders(scene_model, table, classes),
+        num_triangles=0 if table.mesh is None else int(np.sum(table.mesh.valid)),
     )
 
 
