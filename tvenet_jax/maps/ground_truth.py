@@ -18,6 +18,7 @@ from tvenet_jax.sim.geoms import (
     PLANE,
     SPHERE,
     SceneGeoms,
+    SceneMeshes,
     aabb_half_extents,
     ellipsoid_radii,
 )
@@ -193,6 +194,48 @@ def _flood(seed, passable):
     return out
 
 
+_PROBE = (1.37e-4, 2.71e-4)  # metres: triangle tests probe off the cell centre, so edges on grid lines never tie
+
+
+def mesh_occupancy(mesh: SceneMeshes, px, py, low: float, high: float, chunk: int = 32):
+    """bool[N]: the vertical lines through points (px, py float[N]) meet the triangles' material in (low, high).
+
+    A line meets it when it crosses a triangle at a height in the band, or when the band lies inside a closed mesh:
+    the triangles it crosses above the band wind +1 around it (net exits upwards: faces whose normal points up
+    minus those pointing down, MuJoCo's counter-clockwise faces are outward) and those below the band -1 (net
+    entries), so an open sheet above or below does not fill the band. Triangles are scanned `chunk` at a time:
+    memory O(N * chunk), time O(N * T)."""
+    t = mesh.capacity
+    n_chunks = -(-t // chunk)
+    pad = n_chunks * chunk - t
+    vert = jnp.concatenate([mesh.vert, jnp.zeros((pad, 3, 3), mesh.vert.dtype)]).reshape(n_chunks, chunk, 3, 3)
+    valid = jnp.concatenate([mesh.valid, jnp.zeros((pad,), bool)]).reshape(n_chunks, chunk)
+    qx, qy = px + _PROBE[0], py + _PROBE[1]
+
+    def body(carry, x):
+        band, above, below = carry
+        v, ok = x
+        ax, ay, az = (v[:, 0, k][:, None] for k in range(3))
+        bx, by, bz = (v[:, 1, k][:, None] for k in range(3))
+        cx, cy, cz = (v[:, 2, k][:, None] for k in range(3))
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)  # [C, 1]: twice the signed projected area
+        w0 = (bx - qx[None]) * (cy - qy[None]) - (by - qy[None]) * (cx - qx[None])  # [C, N] weight of a
+        w1 = (cx - qx[None]) * (ay - qy[None]) - (cy - qy[None]) * (ax - qx[None])  # weight of b
+        w2 = area - w0 - w1
+        sgn = jnp.sign(area)
+        inside = ok[:, None] & (jnp.abs(area) > 1e-12) & (w0 * sgn > 0) & (w1 * sgn > 0) & (w2 * sgn > 0)
+        z = (w0 * az + w1 * bz + w2 * cz) / jnp.where(jnp.abs(area) > 1e-12, area, 1.0)
+        band = band | jnp.any(inside & (z > low) & (z < high), axis=0)
+        above = above + jnp.sum(jnp.where(inside & (z >= high), sgn, 0.0), axis=0)
+        below = below - jnp.sum(jnp.where(inside & (z <= low), sgn, 0.0), axis=0)
+        return (band, above, below), None
+
+    n = px.shape[0]
+    init = (jnp.zeros(n, bool), jnp.zeros(n, jnp.float32), jnp.zeros(n, jnp.float32))
+    (band, above, below), _ = jax.lax.scan(body, init, (vert, valid))
+    return band | ((above > 0.5) & (below > 0.5))
+
+
 def floor_and_occupancy(
     geoms: SceneGeoms,
     mapg: MapGeometry,
@@ -238,6 +281,10 @@ def floor_and_occupancy(
     (occ, bar, flo), _ = jax.lax.scan(body, init, xs)
     m = mapg.size
     occ, bar, flo = occ.reshape(m, m), bar.reshape(m, m), flo.reshape(m, m)
+    if geoms.mesh is not None:  # mesh geoms: their triangles in the band; every neighbouring cell counts as touched
+        mocc = mesh_occupancy(geoms.mesh, pts[:, 0], pts[:, 1], low, high).reshape(m, m)
+        occ = occ | mocc
+        bar = bar | (_dilate3(mocc.astype(jnp.float32)) > 0.5)
     # A plane floor: the cells the obstacles enclose (not reachable from the map border around them); the grown
     # footprints close gaps finer than a cell, and the ring they add outside the walls is given back.
     border = jnp.zeros((m, m), bool).at[0].set(True).at[-1].set(True).at[:, 0].set(True).at[:, -1].set(True)
@@ -260,7 +307,8 @@ def allocentric_gt(
     """Ground-truth labels uint8[M, M] (UNKNOWN / FREE / OCCUPIED) of one scene.
 
     Occupied: the cell centre lies in the horizontal footprint of a valid, non-plane geom whose vertical
-    extent overlaps (low, high). Free: not occupied and on the navigable floor: inside a floor box's footprint
+    extent overlaps (low, high), or a mesh has material in (low, high) over it (`mesh_occupancy`).
+    Free: not occupied and on the navigable floor: inside a floor box's footprint
     (class `floor`: `sim.structure`), or, with a plane floor, enclosed by obstacles (not 4-connected to the map's
     border through unoccupied cells; every cell an obstacle touches counts for that, so sub-cell gaps do not leak).
     Geoms are processed `chunk` at a time under `lax.scan`, so memory is O(M^2 * chunk).

@@ -1,11 +1,13 @@
 """Renderers: `render_view` picks the fast column ray caster (`fast.render_fast`, the default) or the reference
-ray caster (`raycast.render`); both take the same arguments and return the same `RenderOut` pictures."""
+ray caster (`raycast.render`); both take the same arguments and return the same `RenderOut` pictures. A table with
+mesh triangles (`SceneGeoms.mesh`) adds their pass (`mesh.render_with_meshes`) to either."""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
 from tvenet_jax.render.fast import OUTPUTS, render_fast
+from tvenet_jax.render.mesh import render_with_meshes
 from tvenet_jax.render.raycast import Lights, RenderOut, render
 from tvenet_jax.sim.geoms import SceneGeoms
 
@@ -36,6 +38,9 @@ def render_view(
         raise ValueError(f"render method {method!r}; use one of {METHODS}")
     if outputs not in OUTPUTS:
         raise ValueError(f"render outputs {outputs!r}; use one of {OUTPUTS}")
+    if geoms.mesh is not None:  # triangles: the primitives by `method`, then the triangle pass
+        return render_with_meshes(geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk,
+                                  rgb_scale=rgb_scale, outputs=outputs, rays=rays, method=method)
     if method == "reference":
         out = render(
             geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk, rgb_scale=rgb_scale, rays=rays

@@ -237,6 +237,9 @@ def render_fast(
     runs per pixel instead of per column (about the cost of one extra pass over all slots).
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
+    if geoms.mesh is not None:
+        raise ValueError("this table has mesh triangles (geoms.mesh), which this ray caster does not draw: render it "
+                         "with tvenet_jax.render.render_view (adds the triangle pass)")
     if outputs not in OUTPUTS:
         raise ValueError(f"outputs={outputs!r}; use one of {OUTPUTS}")
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
@@ -304,7 +307,8 @@ def render_fast(
 
 def supports_fast_path(geoms: SceneGeoms) -> bool:
     """Host-side check that every valid box/cylinder of a table (or a stacked batch) is a vertical extrusion,
-    which `render_fast` requires (spheres and the plane floor are always fine)."""
+    which `render_fast` requires (spheres and the plane floor are always fine; mesh triangles too: `render_view`
+    draws them in their own pass, `render.mesh`, after either ray caster)."""
     typ, rot, valid = (np.asarray(x) for x in (geoms.type, geoms.rot, geoms.valid))
     extr = valid & ((typ == BOX) | (typ == CYLINDER))
     return bool(np.all(np.abs(rot[..., 2, 2])[extr] > _UPRIGHT))

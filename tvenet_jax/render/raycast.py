@@ -225,6 +225,9 @@ def render(
     > 0, any length; a calibrated camera's table from `core.camera.sim_ray_table`) replacing the hfov pinhole;
     depth stays planar. Returns RenderOut with size x size pixels.
     """
+    if geoms.mesh is not None:
+        raise ValueError("this table has mesh triangles (geoms.mesh), which this ray caster does not draw: render it "
+                         "with tvenet_jax.render.render_view (adds the triangle pass)")
     dirs_body = camera_rays(size, hfov) if rays is None else table_rays(size, rays)
     dirs = dirs_body @ cam_rot.T
     t, idx = _nearest_hit(geoms, cam_pos, dirs, chunk)

@@ -1,0 +1,191 @@
+"""Mesh triangles in the ray casters: Möller–Trumbore hits, per-view culling, and MuJoCo's Gouraud shading.
+
+`render_with_meshes(...)` renders the primitives with a ray caster (`method` "fast": `fast.render_fast`, or
+"reference": `raycast.render`, on the table without its triangles), then casts the same pixel rays against the scene's
+triangle table (`SceneGeoms.mesh`) and keeps the nearer hit per pixel: depth, segmentation (the triangle's class) and
+colour. Used by `render.render_view` whenever a table has triangles; a table without them never comes here, so its
+pictures are exactly those of the ray casters.
+
+Culling: triangles are scanned in chunks of `TRI_CHUNK` (the loader orders them along a Morton curve, so a chunk is
+a compact piece of one mesh). Each chunk's bounding box is slab-tested against every ray; chunks are visited nearest
+box entry first, and the scan stops once no pixel's current nearest hit (the primitives' included: furniture behind a
+wall costs nothing) lies beyond the next chunk's nearest entry. The result is exact for any chunk size.
+
+Shading is MuJoCo's fixed-function lighting (`shading.vertex_light`) evaluated at the triangle's three vertices with
+their normals (`SceneMeshes.normal`) and interpolated with the hit's barycentric weights (Gouraud), as OpenGL draws a
+mesh. Meshes are untextured (the loader refuses textured mesh materials) and the per-geom colour randomisation
+`rgb_scale` does not apply to them.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from tvenet_jax.render.fast import render_fast
+from tvenet_jax.render.raycast import RenderOut, camera_rays, exact_float32, render, table_rays
+from tvenet_jax.render.shading import Lights, vertex_light
+from tvenet_jax.sim.geoms import SceneGeoms, SceneMeshes
+
+TRI_CHUNK = 64
+_INF = 1e9
+_OPEN_FAR = 1e8  # the far clip the primitives are rendered with, so their true depth is known before merging
+_EPS = 1e-6
+
+
+def _safe(d):
+    return jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
+
+
+def _chunked(mesh: SceneMeshes, chunk: int):
+    """(vert float[K, C, 3, 3], valid bool[K, C], lo float[K, 3], hi float[K, 3]): the table in K chunks of C
+    triangles (padding invalid) and each chunk's bounding box over its valid triangles (empty: lo > hi)."""
+    t = mesh.capacity
+    c = min(chunk, t)
+    k = -(-t // c)
+    pad = k * c - t
+    vert = jnp.concatenate([mesh.vert, jnp.zeros((pad, 3, 3), mesh.vert.dtype)]).reshape(k, c, 3, 3)
+    valid = jnp.concatenate([mesh.valid, jnp.zeros((pad,), bool)]).reshape(k, c)
+    ok = valid[..., None, None]
+    lo = jnp.min(jnp.where(ok, vert, jnp.inf), axis=(1, 2))
+    hi = jnp.max(jnp.where(ok, vert, -jnp.inf), axis=(1, 2))
+    return vert, valid, lo, hi
+
+
+def _box_entry(o, dirs, lo, hi):
+    """float[R, K]: ray parameter where each ray enters each box (0 when it starts inside; +inf: missed)."""
+    inv = 1.0 / _safe(dirs)[:, None, :]  # [R, 1, 3]
+    t1, t2 = (lo[None] - o) * inv, (hi[None] - o) * inv  # [R, K, 3]
+    tmin = jnp.max(jnp.minimum(t1, t2), axis=-1)
+    tmax = jnp.min(jnp.maximum(t1, t2), axis=-1)
+    enter = jnp.maximum(tmin, 0.0)
+    return jnp.where((tmax >= enter) & (tmax > _EPS), enter, jnp.inf)
+
+
+def _comps(a):
+    return a[..., 0], a[..., 1], a[..., 2]
+
+
+def _dot(a, b):
+    """Dot product of component tuples, written out (XLA:CPU miscompiles some size-3 reductions: `shading._dot`)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def hit_triangles(o, dirs, vert, valid):
+    """Möller–Trumbore. o float[3] ray origin (shared); dirs float[R, 3]; vert float[C, 3, 3]; valid bool[C].
+    Returns (t float[R, C] ray parameter, +_INF where missed; u, v float[R, C] barycentric weights of vertices 1,
+    2). Both faces count; hits on an edge count for both triangles (no cracks)."""
+    v0 = _comps(vert[:, 0])
+    e1 = _comps(vert[:, 1] - vert[:, 0])  # components float[C]
+    e2 = _comps(vert[:, 2] - vert[:, 0])
+    d = tuple(c[:, None] for c in _comps(dirs))  # float[R, 1]
+    pvec = _cross(d, e2)  # float[R, C]
+    det = _dot(e1, pvec)
+    scale = jnp.sqrt(_dot(e1, e1) * _dot(e2, e2) * _dot(d, d))
+    ok = jnp.abs(det) > 1e-7 * scale
+    inv = 1.0 / jnp.where(ok, det, 1.0)
+    tvec = tuple(o[k] - v0[k] for k in range(3))  # float[C]
+    qvec = _cross(tvec, e1)
+    u = _dot(tvec, pvec) * inv
+    v = _dot(d, qvec) * inv
+    t = _dot(e2, qvec) * inv
+    hit = ok & valid[None] & (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0) & (t > _EPS)
+    return jnp.where(hit, t, _INF), u, v
+
+
+def nearest_triangle(mesh: SceneMeshes, o, dirs, best_t, chunk: int = TRI_CHUNK):
+    """(t float[R], tri int32[R]) nearest triangle hit per ray that is nearer than best_t float[R] (the
+    primitives' hits; _INF or more where none), tri = -1 where no triangle is nearer (t is then best_t)."""
+    vert, valid, lo, hi = _chunked(mesh, chunk)
+    k, c = valid.shape
+    key = jnp.min(_box_entry(o, dirs, lo, hi), axis=0)  # [K] nearest entry of any ray
+    order = jnp.argsort(key)
+    keys = jnp.concatenate([key[order], jnp.full((1,), jnp.inf)])
+
+    def cond(carry):
+        i, bt, _ = carry
+        return (i < k) & jnp.any(bt > keys[i])
+
+    def body(carry):
+        i, bt, bi = carry
+        ch = order[i]
+        t, _, _ = hit_triangles(o, dirs, vert[ch], valid[ch])
+        j = jnp.argmin(t, axis=-1)
+        tm = jnp.min(t, axis=-1)
+        better = tm < bt
+        return i + 1, jnp.where(better, tm, bt), jnp.where(better, ch * c + j, bi).astype(jnp.int32)
+
+    bi = jnp.full(best_t.shape, -1, jnp.int32)
+    _, bt, bi = jax.lax.while_loop(cond, body, (jnp.int32(0), best_t, bi))
+    return bt, bi
+
+
+def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forward):
+    """uint8[R, 3] colour of the hits on triangles tri int[R] (>= 0) of rays o + t dirs, as MuJoCo's OpenGL
+    renderer draws a mesh: the fixed-function lighting at the three vertices (their normals), interpolated with
+    the hit's barycentric weights."""
+    vert = mesh.vert[tri]  # [R, 3 vertices, 3]
+    _, u, v = jax.vmap(lambda d, tv: hit_triangles(o, d[None], tv[None], jnp.ones((1,), bool)))(dirs, vert)
+    u, v = jnp.clip(u[:, 0, 0], 0.0, 1.0), jnp.clip(v[:, 0, 0], 0.0, 1.0)
+    w = jnp.stack([1.0 - u - v, u, v])  # [3 vertices, R]
+    vp = jax.lax.optimization_barrier(vert.transpose(2, 1, 0))  # [3 coords, 3 vertices, R]
+    vn = mesh.normal[tri].transpose(2, 1, 0)
+    shin, spec, emis = mesh.shininess[tri], mesh.specular[tri], mesh.emission[tri]
+    amb, spc = vertex_light(lights, vp, vn, eye, forward, shin[None])
+    rgb = mesh.rgb[tri].T  # [3, R]
+    vc = jnp.clip(rgb[:, None] * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, 3 vertices, R]
+    col = w[0] * vc[:, 0] + w[1] * vc[:, 1] + w[2] * vc[:, 2]
+    return jnp.round(jnp.clip(col, 0.0, 1.0) * 255.0).astype(jnp.uint8).T
+
+
+@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "method"))
+@exact_float32
+def render_with_meshes(
+    geoms: SceneGeoms,
+    lights: Lights,
+    cam_pos: jnp.ndarray,
+    cam_rot: jnp.ndarray,
+    hfov: jnp.ndarray,
+    *,
+    size: int,
+    far: float = 10.0,
+    chunk: int = 16,
+    rgb_scale: jnp.ndarray | None = None,
+    outputs: str = "rgb_depth_seg",
+    rays: jnp.ndarray | None = None,
+    method: str = "fast",
+) -> RenderOut:
+    """One view of a table with triangles (arguments as `render.render_view`): the primitives by the `method` ray
+    caster, the triangles here, the nearer per pixel. Fields not in `outputs` are zeros."""
+    prims = geoms.replace(mesh=None)
+    if method == "fast":
+        prim = render_fast(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
+                           rgb_scale=rgb_scale, outputs=outputs, rays=rays)
+    else:
+        prim = render(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
+                      rgb_scale=rgb_scale, rays=rays)
+    dirs = (camera_rays(size, hfov) if rays is None else table_rays(size, rays)) @ cam_rot.T
+    t_prim = prim.depth.reshape(-1)
+    t, tri = nearest_triangle(geoms.mesh, cam_pos, dirs, t_prim)
+    mesh_wins = tri >= 0
+    depth = jnp.where(t < far, t, far).reshape(size, size).astype(jnp.float32)
+    safe = jnp.maximum(tri, 0)
+    win2 = mesh_wins.reshape(size, size)
+    seg = prim.seg
+    if outputs != "rgb_depth":
+        seg = jnp.where(win2, geoms.mesh.seg[safe].reshape(size, size), prim.seg).astype(jnp.int32)
+    if outputs == "rgb_depth":
+        seg = jnp.zeros_like(prim.seg)
+    rgb = prim.rgb
+    if outputs == "depth_seg":
+        rgb = jnp.zeros_like(prim.rgb)
+    else:
+        col = shade_triangles(geoms.mesh, lights, safe, cam_pos, dirs, cam_pos, cam_rot[:, 0]).reshape(size, size, 3)
+        rgb = jnp.where(win2[..., None], col, prim.rgb)
+    return RenderOut(rgb=rgb, depth=depth, seg=seg)
