@@ -47,6 +47,7 @@ class SceneSummary:
     role_counts: dict[str, int] = field(default_factory=dict)
     capacity: int = 16  # smallest geom-table capacity (a multiple of 16) that holds the scene
     slots: dict[str, int] = field(default_factory=dict)  # table slots used per slot type
+    triangles: int = 0  # mesh triangles (the triangle table it needs: env.max_triangles, a multiple of 64)
     inferred: tuple[str, ...] = ()  # what was inferred, and why
     notes: tuple[str, ...] = ()  # what MuJoCo's renderer (and so the JAX one) leaves out
 
@@ -68,6 +69,9 @@ class SceneSummary:
                 f"  by type        {types}",
                 f"  capacity       fits a geom table of {self.capacity} or more (env.max_geoms / --max-geoms); "
                 f"slots {slots}",
+                *([f"  meshes         {self.type_counts.get('mesh', 0)} mesh geoms, {self.triangles} triangles: a "
+                   f"triangle table of {-(-self.triangles // 64) * 64} or more (env.max_triangles / "
+                   "--max-triangles); they collide as the box or cylinder round their hull"] if self.triangles else []),
                 "  inferred from the geometry (names are optional):",
                 *self.inferred,
                 *(f"  note: {n}" for n in self.notes),
@@ -207,7 +211,7 @@ def summarise(model: mujoco.MjModel, source: str) -> SceneSummary:
     classes = [SEMANTIC_CLASSES[inf.cls] for inf in inferred]
     class_counts = {c: classes.count(c) for c in SEMANTIC_CLASSES if c in classes}
     kinds = [it.kind for it in items]
-    type_counts = {k: kinds.count(k) for k in ("box", "cylinder", "capsule", "sphere", "ellipsoid", "plane")
+    type_counts = {k: kinds.count(k) for k in ("box", "cylinder", "capsule", "sphere", "ellipsoid", "mesh", "plane")
                    if k in kinds}
     roles = [inf.role for inf in inferred]
     role_counts = {r: roles.count(r) for r in S.ROLES if r in roles}
@@ -251,6 +255,7 @@ def summarise(model: mujoco.MjModel, source: str) -> SceneSummary:
         role_counts=role_counts,
         capacity=cap,
         slots=slots,
+        triangles=0 if table.mesh is None else int(np.sum(np.asarray(table.mesh.valid))),
         inferred=tuple(S.describe(items, inferred) + [light_line]),
         notes=tuple(notes),
     )

@@ -82,6 +82,8 @@ def _parse(argv):
     p.add_argument("--max-area", type=float, default=35.0)
     p.add_argument("--max-geoms", type=int, help="geom capacity of generated/loaded scenes (default: 96 for "
                                                  "generated ones, the smallest that holds them for --scene/--scenes)")
+    p.add_argument("--max-triangles", type=int, help="triangle capacity of the mesh geoms' table (default: the "
+                                                     "smallest that holds every scene's meshes; 0 without meshes)")
     p.add_argument("--no-png", action="store_true", help="skip the per-episode figures")
     args = p.parse_args(argv)
     if args.scenes is not None:  # --scenes N (generated) or --scenes DIR (a folder of user scenes)
@@ -177,9 +179,9 @@ def scene_paths(args) -> list[Path]:
     return ensure_scenes(cfg, args.split, count, args.out / "scenes", args.max_geoms or DEFAULT_MAX_GEOMS)
 
 
-def _load(path: Path, capacity: int) -> LoadedScene:
+def _load(path: Path, capacity: int, triangles: int | None = None) -> LoadedScene:
     try:
-        return load_scene(path, capacity=capacity)
+        return load_scene(path, capacity=capacity, triangles=triangles)
     except SceneError as e:
         if "max_geoms" in str(e):
             raise SceneError(f"{e} (here: pass a larger --max-geoms)") from e
@@ -212,16 +214,25 @@ def _capacity(scenes: list[LoadedScene], upper: int) -> int:
     return upper
 
 
-def env_config(scenes: list[LoadedScene], image_size: int, max_geoms: int) -> EnvConfig:
+def env_config(
+    scenes: list[LoadedScene], image_size: int, max_geoms: int, max_triangles: int | None = None
+) -> EnvConfig:
     """The smallest env that holds every scene (loaded with capacity `max_geoms`): geom capacity and physics
-    slots rounded up, so similar scene sets share compiled programs."""
+    slots rounded up, so similar scene sets share compiled programs; the triangle capacity `max_triangles`, or
+    (None) the largest the scenes were loaded with. Mesh geoms collide as boxes or cylinders
+    (`LoadedScene.mesh_colliders`)."""
     counts = [_type_counts(s, collidable=True) for s in scenes]
+    for c, s in zip(counts, scenes, strict=True):
+        for gtype, *_ in s.mesh_colliders:
+            c[gtype] += 1
     slots = {t: max(c[t] for c in counts) for t in (G.BOX, G.CYLINDER, G.SPHERE, G.ELLIPSOID)}
     physics = PhysicsConfig(box_slots=_round_up(slots[G.BOX], 8),
                             cylinder_slots=_round_up(slots[G.CYLINDER], 8),
                             sphere_slots=_round_up(slots[G.SPHERE], 4),
                             ellipsoid_slots=-(-slots[G.ELLIPSOID] // 4) * 4)
-    return EnvConfig(image_size=image_size, max_geoms=_capacity(scenes, max_geoms), physics=physics)
+    tris = max(s.geoms.triangle_capacity for s in scenes) if max_triangles is None else max_triangles
+    return EnvConfig(image_size=image_size, max_geoms=_capacity(scenes, max_geoms), physics=physics,
+                     max_triangles=tris)
 
 
 def derived_map_size(scenes: list[LoadedScene], res: float, at_least: int) -> int:
@@ -428,13 +439,14 @@ def main(argv: list[str] | None = None) -> int:
         paths = scene_paths(args)
         user_scenes = args.scene is not None or args.scene_dir is not None
         if args.max_geoms is None and user_scenes:  # sized from the scenes
-            probe = [_load(p, None) for p in paths]
+            probe = [_load(p, None, args.max_triangles) for p in paths]
             upper = max(s.geoms.capacity for s in probe)
         else:
             upper = args.max_geoms or DEFAULT_MAX_GEOMS
-            probe = [_load(p, upper) for p in paths]
-        env_cfg = env_config(probe, settings["image_size"], upper)
-        scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot) for p in paths]
+            probe = [_load(p, upper, args.max_triangles) for p in paths]
+        env_cfg = env_config(probe, settings["image_size"], upper, args.max_triangles)
+        scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot, triangles=env_cfg.max_triangles)
+                  for p in paths]
         if user_scenes and args.map_size is None and "map_size" not in _checkpoint_defaults(
                 args.checkpoint if args.agent in NEEDS_CHECKPOINT else None):  # sized from the scenes
             settings["map_size"] = derived_map_size(scenes, MapConfig().res, DEFAULTS["map_size"])
@@ -469,6 +481,7 @@ def main(argv: list[str] | None = None) -> int:
         "scenes": [s.name for s in scenes], "episodes": args.episodes, "steps": args.steps,
         "every": args.every, "seed": args.seed, "batch": batch,
         "settings": {**settings, "noise_scale": args.noise_scale, "max_geoms": env_cfg.max_geoms,
+                     "max_triangles": env_cfg.max_triangles,
                      "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
                                        env_cfg.physics.sphere_slots]},
         "runtime": {**timing, "env_steps_per_s": args.episodes * args.steps / run_s,

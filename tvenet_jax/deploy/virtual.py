@@ -127,7 +127,8 @@ class VirtualJetbot:
         if camera is not None:
             cfg = dataclasses.replace(cfg, camera=camera)
         self.cfg = cfg
-        loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot)  # a bad scene fails before any compile
+        # a bad scene fails before any compile; one scene: the triangle table that holds its meshes (if any)
+        loaded = load_scene(path, capacity=cfg.max_geoms, robot=cfg.robot, triangles=None)
         if agent is not None:
             from tvenet_jax.training.scene_set import check_map_holds, map_multiple
 

@@ -176,7 +176,8 @@ def render_frames(cfg, count: int, scene: str | None, cache_dir: Path, seed: int
             raise ExportError(f"--scene {path}: file not found")
     env = JetbotEnv(cfg.env)
     params = make_params(
-        load_scene(path, capacity=cfg.env.max_geoms, robot=cfg.env.robot), cfg.env, seed=seed
+        load_scene(path, capacity=cfg.env.max_geoms, robot=cfg.env.robot,
+                   triangles=cfg.env.max_triangles), cfg.env, seed=seed
     )
     reset = jax.jit(jax.vmap(env.reset, in_axes=(None, 0)))
     states = reset(params, jax.random.split(jax.random.key(seed), count))

@@ -26,7 +26,7 @@ def make_params(
     return EnvParams(
         geoms=scene.geoms,
         lights=scene.lights,
-        slots=slot_params(scene.geoms, cfg.physics, scene.path),
+        slots=slot_params(scene.geoms, cfg.physics, scene.path, scene.mesh_colliders),
         spawn_xy=xy,
         spawn_count=np.int32(n),
         noise=actuation.locobot_noise() if noise is None else noise,

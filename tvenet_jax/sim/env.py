@@ -42,6 +42,7 @@ class EnvConfig:
 
     image_size: int = 128
     max_geoms: int = 160
+    max_triangles: int = 0  # triangle capacity of the mesh geoms' table (SceneGeoms.mesh); 0: scenes without meshes
     spawn_points: int = 512
     far: float = 10.0
     render_chunk: int = 32

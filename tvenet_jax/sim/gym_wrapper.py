@@ -91,7 +91,7 @@ def _load_generated(index: int, split: str, cfg: EnvConfig) -> LoadedScene:
     spec = sample_spec(scene_seed(split, index), split, GenConfig(max_geoms=cfg.max_geoms))
     with tempfile.TemporaryDirectory(prefix="tvenet_scene_") as tmp:
         # The compiled model holds the textures, so the files are not needed after loading.
-        return load_scene(write_scene(spec, tmp), capacity=cfg.max_geoms, robot=cfg.robot)
+        return load_scene(write_scene(spec, tmp), capacity=cfg.max_geoms, robot=cfg.robot, triangles=cfg.max_triangles)
 
 
 class SimKey:
@@ -224,7 +224,7 @@ class JetbotGymEnv(gymnasium.Env):
         self.max_episode_steps = int(max_episode_steps)
         self.collision_penalty = float(collision_penalty)
         self.scene = (
-            load_scene(scene, capacity=cfg.max_geoms, robot=cfg.robot)
+            load_scene(scene, capacity=cfg.max_geoms, robot=cfg.robot, triangles=cfg.max_triangles)
             if scene is not None
             else _load_generated(int(scene_index), split, cfg)
         )

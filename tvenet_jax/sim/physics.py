@@ -105,24 +105,31 @@ def _rbound_aabb(gtype: int, size: np.ndarray) -> tuple[float, np.ndarray]:
     return float(np.linalg.norm(half) if gtype != G.SPHERE else size[0]), np.concatenate([np.zeros(3), half])
 
 
-def slot_params(table: G.SceneGeoms, cfg: PhysicsConfig, where: str) -> SlotParams:
-    """Assign a scene's collidable geoms to the template's slots (numpy). Raises SceneError when they don't fit."""
+def slot_params(table: G.SceneGeoms, cfg: PhysicsConfig, where: str, mesh_colliders: tuple = ()) -> SlotParams:
+    """Assign a scene's collidable geoms to the template's slots (numpy). Raises SceneError when they don't fit.
+
+    mesh_colliders: ((type, pos, rot, size), ...) the collision shapes of its mesh geoms
+    (`LoadedScene.mesh_colliders`: the upright box or cylinder bounding each mesh's convex hull up to the robot's
+    height, an approximation of the hull MuJoCo collides), placed in the box / cylinder slots after the table's."""
     pos, quat, size, rbound, aabb = [], [], [], [], []
     for gtype, name, _ in SLOT_TYPES:
         idx = np.flatnonzero(np.asarray(table.valid) & np.asarray(table.collide) & (np.asarray(table.type) == gtype))
+        rows = [(np.asarray(table.pos[i], np.float64), np.asarray(table.rot[i], np.float64),
+                 np.asarray(table.size[i], np.float64)) for i in idx]
+        extra = [tuple(np.asarray(a, np.float64) for a in c[1:]) for c in mesh_colliders if c[0] == gtype]
+        rows += extra
         cap = cfg.slot_counts[gtype]
-        if len(idx) > cap:
+        if len(rows) > cap:
+            meshes = f" ({len(extra)} of them for mesh geoms)" if extra else ""
             raise SceneError(
-                f"{where}: {len(idx)} collidable {name} geoms but the physics template has {cap} {name} slots; "
-                f"raise `env.physics.{name}_slots` in the config or simplify the scene"
+                f"{where}: {len(rows)} collidable {name} geoms{meshes} but the physics template has {cap} {name} "
+                f"slots; raise `env.physics.{name}_slots` in the config to {len(rows)} or simplify the scene"
             )
         for k in range(cap):
-            if k < len(idx):
-                i = idx[k]
+            if k < len(rows):
+                p, r, s = rows[k]
                 q = np.zeros(4)
-                mujoco.mju_mat2Quat(q, np.asarray(table.rot[i], np.float64).reshape(-1))
-                s = np.asarray(table.size[i], np.float64)
-                p = np.asarray(table.pos[i], np.float64)
+                mujoco.mju_mat2Quat(q, r.reshape(-1))
             else:
                 q, s, p = np.array([1.0, 0, 0, 0]), np.full(3, 1e-3), np.array([0.0, 0.0, G.PAD_Z])
             rb, ab = _rbound_aabb(gtype, s)

@@ -11,15 +11,16 @@ import numpy as np
 from tvenet_jax.constants import CLASS_ID
 from tvenet_jax.maps.frames import MapGeometry
 from tvenet_jax.maps.ground_truth import FREE, allocentric_gt
-from tvenet_jax.sim.geoms import BOX, SceneGeoms
+from tvenet_jax.sim.geoms import BOX, CYLINDER, SceneGeoms
 from tvenet_jax.sim.scene_loader import ROBOT_TOP_M, LoadedScene, SceneError
 
 SPAWN_RES = 0.05
 _CLEARANCE_EXTRA = 0.05  # beyond the collision radius
 
 
-def _collision_raster(table: SceneGeoms, bounds, res: float) -> tuple[np.ndarray, MapGeometry]:
-    """Free cells bool[M, M] where the robot body fits (robot-height obstacles removed), and the map layout."""
+def _collision_raster(table: SceneGeoms, bounds, res: float, meshes: tuple = ()) -> tuple[np.ndarray, MapGeometry]:
+    """Free cells bool[M, M] where the robot body fits (robot-height obstacles removed), and the map layout.
+    Mesh geoms block as what the physics collides with: their shapes (`LoadedScene.mesh_colliders`)."""
     x0, y0, x1, y1 = bounds
     size = int(math.ceil(max(x1 - x0, y1 - y0) / res)) + 8
     mapg = MapGeometry.centered(size, res, (0.5 * (x0 + x1), 0.5 * (y0 + y1)))
@@ -29,14 +30,27 @@ def _collision_raster(table: SceneGeoms, bounds, res: float) -> tuple[np.ndarray
     grow = np.where(floor[:, None], 0.0, np.array([res * 0.71, res * 0.71, 0.0], np.float32))
     grow[np.asarray(table.type) == BOX, 2] = 0.0
     labels = jax.jit(allocentric_gt, static_argnames=("mapg", "low", "high"))(
-        table.replace(valid=keep, size=np.asarray(table.size) + grow), mapg=mapg, low=0.005, high=ROBOT_TOP_M
+        table.replace(valid=keep, size=np.asarray(table.size) + grow, mesh=None), mapg=mapg, low=0.005,
+        high=ROBOT_TOP_M
     )
-    return np.asarray(labels) == FREE, mapg
+    free = np.asarray(labels) == FREE
+    for gtype, pos, rot, size in meshes:  # the footprint, grown like the geoms' (half a cell diagonal)
+        mask = np.zeros(free.shape, np.uint8)
+        centre = (np.asarray(pos[:2]) - np.array(mapg.origin)) / res - 0.5  # pixel coordinates of cell centres
+        if gtype == CYLINDER:
+            radius = (float(size[0]) + res * 0.71) / res
+            cv2.circle(mask, tuple(np.round(centre * 16).astype(int)), int(round(radius * 16)), 1, -1, shift=4)
+        else:
+            corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (np.asarray(size[:2]) + res * 0.71)
+            ij = centre + (corners @ np.asarray(rot)[:2, :2].T) / res
+            cv2.fillPoly(mask, [np.round(ij * 16).astype(np.int32)], 1, shift=4)
+        free &= mask == 0
+    return free, mapg
 
 
 def free_space(scene: LoadedScene, radius: float) -> tuple[np.ndarray, MapGeometry]:
     """Cells bool[M, M] where the robot centre can be, restricted to the largest connected region."""
-    free, mapg = _collision_raster(scene.geoms, scene.bounds, SPAWN_RES)
+    free, mapg = _collision_raster(scene.geoms, scene.bounds, SPAWN_RES, scene.mesh_colliders)
     r = int(math.ceil((radius + _CLEARANCE_EXTRA) / SPAWN_RES))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     clear = cv2.erode(free.astype(np.uint8), kernel, borderValue=0).astype(bool)
@@ -74,7 +88,7 @@ def check_pose(scene: LoadedScene, pose, radius: float) -> None:
     i = int(np.floor((pose[1] - mapg.origin[1]) / mapg.res))
     inside = 0 <= i < mapg.size and 0 <= j < mapg.size
     if not inside or not region[i, j]:
-        free, _ = _collision_raster(scene.geoms, scene.bounds, SPAWN_RES)
+        free, _ = _collision_raster(scene.geoms, scene.bounds, SPAWN_RES, scene.mesh_colliders)
         why = "collides with geometry" if inside and not free[i, j] else "is not in the reachable free floor"
         raise SceneError(
             f"{scene.path}: start pose (x={pose[0]:.2f}, y={pose[1]:.2f}) {why}; pick a point on open floor at least "

@@ -150,6 +150,7 @@ RULES: tuple[tuple[str, tuple], ...] = (
     ("planner.num_iters", (0, None, False, "must be >= 0 (0 = enough sweeps for an exact field)")),
     ("nets.global_policy.goal_grid", (0, None, False, "must be >= 0 (0 = map_size / 8)")),
     ("env.physics.*_slots", _GE0),
+    ("env.max_triangles", (0, None, False, "must be >= 0 (0 = scenes without mesh geoms)")),
     ("nets.*neck_convs", _GE0),
     ("*_coef", _GE0),
     ("imitation.coef", _GE0),

@@ -94,7 +94,8 @@ class TrainingSession:
         paths = ensure_scenes(cfg.scenes, split, count, cache, cfg.env.max_geoms)
         noise = actuation.locobot_noise(cfg.noise_scale)
         dr = default_randomization() if randomize else no_randomization()
-        scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot) for p in paths]
+        scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot, triangles=cfg.env.max_triangles)
+                  for p in paths]
         # A user's apartments must fit the map; generated ones are sized by the config (the test configs use maps
         # smaller than their apartments on purpose, to stay fast), so those only warn.
         multiple = map_multiple(cfg.nets.global_policy.map_size)
