@@ -248,12 +248,13 @@ def test_capacity_is_reported_and_derived(tmp_path):
         load_scene(EX / "flat_a.xml", capacity=64)
 
 
-MESH = """<mujoco><asset><mesh name="tri" vertex="0 0 0 1 0 0 0 1 0 0 0 1"/></asset><worldbody>
+MESH = """<mujoco><asset><mesh name="tri" vertex="0 0 0 1 0 0 0 1 0 0 0 1"/>
+<hfield name="hf" nrow="2" ncol="2" size="1 1 0.1 0.1"/></asset><worldbody>
 <geom name="ground" type="plane" size="0 0 1"/>{extra}</worldbody></mujoco>"""
 
 
 @pytest.mark.parametrize("extra,expect", [
-    ('<geom name="chair" type="mesh" mesh="tri"/>', r"'chair' has type 'mesh'.*scenes support box"),
+    ('<geom name="bump" type="hfield" hfield="hf"/>', r"'bump' has type 'hfield' \(use a plane.*scenes support box"),
     ('<body name="shelf" euler="0 30 0"><geom type="box" size="1 0.2 0.5" pos="0 0 1"/></body>',
      r"unnamed, in body 'shelf'\) \(box\) is tilted 30.0 deg.*only turn about the vertical axis"),
     ('<body name="door"><joint type="hinge"/><geom type="box" size="0.5 0.02 1" pos="0 0 1"/></body>',
