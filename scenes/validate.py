@@ -47,7 +47,8 @@ class SceneSummary:
     role_counts: dict[str, int] = field(default_factory=dict)
     capacity: int = 16  # smallest geom-table capacity (a multiple of 16) that holds the scene
     slots: dict[str, int] = field(default_factory=dict)  # table slots used per slot type
-    triangles: int = 0  # mesh triangles (the triangle table it needs: env.max_triangles, a multiple of 64)
+    triangles: int = 0  # mesh triangles
+    triangle_capacity: int = 0  # the smallest triangle table that holds them (env.max_triangles)
     inferred: tuple[str, ...] = ()  # what was inferred, and why
     notes: tuple[str, ...] = ()  # what MuJoCo's renderer (and so the JAX one) leaves out
 
@@ -70,7 +71,7 @@ class SceneSummary:
                 f"  capacity       fits a geom table of {self.capacity} or more (env.max_geoms / --max-geoms); "
                 f"slots {slots}",
                 *([f"  meshes         {self.type_counts.get('mesh', 0)} mesh geoms, {self.triangles} triangles: a "
-                   f"triangle table of {-(-self.triangles // 64) * 64} or more (env.max_triangles / "
+                   f"triangle table of {self.triangle_capacity} or more (env.max_triangles / "
                    "--max-triangles); they collide as the box or cylinder round their hull"] if self.triangles else []),
                 "  inferred from the geometry (names are optional):",
                 *self.inferred,
@@ -256,6 +257,7 @@ def summarise(model: mujoco.MjModel, source: str) -> SceneSummary:
         capacity=cap,
         slots=slots,
         triangles=0 if table.mesh is None else int(np.sum(np.asarray(table.mesh.valid))),
+        triangle_capacity=table.triangle_capacity,
         inferred=tuple(S.describe(items, inferred) + [light_line]),
         notes=tuple(notes),
     )

@@ -74,7 +74,7 @@ def test_triangles_are_mujocos_meshes_where_its_viewer_draws_them(scene):
             np.testing.assert_allclose(np.asarray(mesh.rgb)[valid][k], g.rgba[:3], atol=1e-6)
             assert np.asarray(mesh.seg)[valid][k] == scene.geom_class[g.objid]
     assert total == len(rows) == len(seen) == scene.num_triangles > 1000
-    assert scene.geoms.triangle_capacity == 1088 and scene.num_geoms == 6  # plane, walls, box: no mesh slot
+    assert scene.geoms.triangle_capacity == 1152 and scene.num_geoms == 6  # plane, walls, box: no mesh slot
     roles = {it.name: (inf.role, inf.cls) for it, inf in scene.structure}
     assert roles["table_dining"] == ("obstacle", CLASS_ID["table"]) and roles["chair_2"][1] == CLASS_ID["chair"]
     assert roles[""] == ("obstacle", CLASS_ID["clutter"])  # the unnamed inline stool
@@ -270,10 +270,16 @@ def test_bad_mesh_input_names_the_file_or_geom(tmp_path, asset, body, expect):
 
 
 def test_triangle_capacity_is_reported(scene):
-    with pytest.raises(SceneError, match=r"1084 triangles but the triangle table holds 512; the smallest triangle "
-                                         r"capacity that holds it is 1088.*env.max_triangles"):
+    with pytest.raises(SceneError, match=r"5 mesh geoms have 1084 triangles \(1120 table rows: each geom starts at a "
+                                         r"multiple of 32\) but the triangle table holds 512; the smallest triangle "
+                                         r"capacity that holds it is 1152.*env.max_triangles"):
         load_scene(SCENE, triangles=512)
     assert load_scene(SCENE, triangles=2048).geoms.triangle_capacity == 2048
+    from scenes.validate import validate_scene
+
+    report = validate_scene(SCENE).format()
+    assert "by type        box 5, mesh 5, plane 1" in report
+    assert "5 mesh geoms, 1084 triangles: a triangle table of 1152 or more (env.max_triangles" in report
 
 
 @pytest.mark.slow
@@ -286,5 +292,5 @@ def test_evaluate_frontier_covers_the_mesh_scene(tmp_path):
     import json
 
     report = json.loads((out / "metrics.json").read_text())
-    assert report["settings"]["max_triangles"] == 1088 and report["settings"]["max_geoms"] == 16
+    assert report["settings"]["max_triangles"] == 1152 and report["settings"]["max_geoms"] == 16
     assert report["per_episode"][0]["coverage_m2"] > 1.0

@@ -2,7 +2,7 @@
 
     python -m tvenet_jax.bench.sim --envs 1,64,1024 --steps 20 [--image-size 128[,64]] [--scenes 16]
         [--split train] [--gl-frames 200] [--repeats 3] [--profile DIR] [--renderer fast|reference]
-        [--outputs rgb_depth_seg|depth_seg|rgb_depth]
+        [--outputs rgb_depth_seg|depth_seg|rgb_depth] [--scene-files A.xml[,B.xml]]
 
 Env i of a batch runs generated scene i mod K (K = --scenes, generated into a temporary folder; scenes that
 do not fit the production capacities, padded geom layout or physics slots, are skipped and the next index is
@@ -13,6 +13,8 @@ also times MuJoCo's OpenGL renderer (RGB + depth at the same size, `GLRenderer`,
 the ratio; `--gl-frames 0` skips it. An env count that does not fit in memory is reported and the next one
 is tried. `--image-size 128,64` gives one row per image size and env count; `--renderer reference` times the
 reference ray caster (render/raycast.py) instead of the fast column renderer (render/fast.py, the default).
+`--scene-files` times the given MJCF files instead of generated apartments (e.g. the mesh example against a
+primitive one; every file is loaded with the triangle capacity that holds the largest's meshes).
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ def _parse(argv):
     )
     p.add_argument("--scenes", type=int, default=16, help="K different generated apartments")
     p.add_argument("--split", default="train", choices=("train", "val", "test"))
+    p.add_argument("--scene-files", default="", help="comma-separated MJCF files to run instead of generated "
+                                                      "scenes (env i runs file i mod their number)")
     p.add_argument("--start", type=int, default=0, help="index of the first generated scene")
     p.add_argument("--repeats", type=int, default=3, help="timed calls per measurement (median reported)")
     p.add_argument("--gl-frames", type=int, default=200, help="MuJoCo OpenGL frames to time (0 skips)")
@@ -126,6 +130,12 @@ def _load_scenes(args, cfg, tmp: Path):
     from tvenet_jax.sim.batch import make_params
     from tvenet_jax.sim.scene_loader import SceneError, load_scene
 
+    if args.scene_files:
+        paths = [Path(p) for p in args.scene_files.split(",") if p]
+        probe = [load_scene(p, capacity=cfg.max_geoms, robot=cfg.robot, triangles=None) for p in paths]
+        tris = max(s.geoms.triangle_capacity for s in probe)
+        scenes = [load_scene(p, capacity=cfg.max_geoms, robot=cfg.robot, triangles=tris) for p in paths]
+        return [(s, make_params(s, cfg, seed=i)) for i, s in enumerate(scenes)]
     gen = GenConfig(max_geoms=cfg.max_geoms)
     out, skipped, index = [], [], args.start
     while len(out) < args.scenes and index < args.start + 4 * args.scenes + 8:
@@ -321,8 +331,9 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         scenes = _load_scenes(args, cfg, Path(tmp))
         print(
-            f"scenes: {len(scenes)} from {args.split} ({', '.join(s.name for s, _ in scenes)}), geoms "
-            f"{min(s.num_geoms for s, _ in scenes)}–{max(s.num_geoms for s, _ in scenes)}, "
+            f"scenes: {len(scenes)} from {args.scene_files or args.split} ({', '.join(s.name for s, _ in scenes)}), "
+            f"geoms {min(s.num_geoms for s, _ in scenes)}–{max(s.num_geoms for s, _ in scenes)}, triangles "
+            f"{max(s.num_triangles for s, _ in scenes)} (table {scenes[0][0].geoms.triangle_capacity}), "
             f"loaded in {time.perf_counter() - t0:.1f} s"
         )
     stacked = stack_params([p for _, p in scenes])

@@ -6,10 +6,12 @@ triangle table (`SceneGeoms.mesh`) and keeps the nearer hit per pixel: depth, se
 colour. Used by `render.render_view` whenever a table has triangles; a table without them never comes here, so its
 pictures are exactly those of the ray casters.
 
-Culling: triangles are scanned in chunks of `TRI_CHUNK` (the loader orders them along a Morton curve, so a chunk is
-a compact piece of one mesh). Each chunk's bounding box is slab-tested against every ray; chunks are visited nearest
-box entry first, and the scan stops once no pixel's current nearest hit (the primitives' included: furniture behind a
-wall costs nothing) lies beyond the next chunk's nearest entry. The result is exact for any chunk size.
+Culling: triangles are scanned in chunks of `TRI_CHUNK` (the loader starts every geom on a chunk boundary and
+orders its triangles along a Morton curve, so a chunk is a compact piece of one mesh), per screen tile of `TILE` x
+`TILE` pixels. Each chunk's bounding box is slab-tested against the tile's rays; a tile visits only the chunks some
+ray of it enters before its current nearest hit (the primitives' included: furniture behind a wall costs nothing),
+nearest entry first, and stops once no pixel's hit lies beyond the next chunk's nearest entry. The tiles run as one
+vmapped loop (as long as the busiest tile). The result is exact for any chunk or tile size.
 
 Shading is MuJoCo's fixed-function lighting (`shading.vertex_light`) evaluated at the triangle's three vertices with
 their normals (`SceneMeshes.normal`) and interpolated with the hit's barycentric weights (Gouraud), as OpenGL draws a
@@ -29,7 +31,8 @@ from tvenet_jax.render.raycast import RenderOut, camera_rays, exact_float32, ren
 from tvenet_jax.render.shading import Lights, vertex_light
 from tvenet_jax.sim.geoms import SceneGeoms, SceneMeshes
 
-TRI_CHUNK = 64
+TRI_CHUNK = 32  # = sim.mesh_loader.GEOM_ALIGN: a chunk holds triangles of one geom
+TILE = 16  # screen tile side (pixels) of the per-tile chunk culling
 _INF = 1e9
 _OPEN_FAR = 1e8  # the far clip the primitives are rendered with, so their true depth is known before merging
 _EPS = 1e-6
@@ -104,7 +107,10 @@ def nearest_triangle(mesh: SceneMeshes, o, dirs, best_t, chunk: int = TRI_CHUNK)
     primitives' hits; _INF or more where none), tri = -1 where no triangle is nearer (t is then best_t)."""
     vert, valid, lo, hi = _chunked(mesh, chunk)
     k, c = valid.shape
-    key = jnp.min(_box_entry(o, dirs, lo, hi), axis=0)  # [K] nearest entry of any ray
+    entry = _box_entry(o, dirs, lo, hi)  # [R, K]
+    # [K] nearest entry of the rays that could still hit the chunk (entry before their current hit): a chunk no ray
+    # needs now is never needed later (hits only get nearer), so it sorts last at +inf and is never visited
+    key = jnp.min(jnp.where(entry < best_t[:, None], entry, jnp.inf), axis=0)
     order = jnp.argsort(key)
     keys = jnp.concatenate([key[order], jnp.full((1,), jnp.inf)])
 
@@ -124,6 +130,23 @@ def nearest_triangle(mesh: SceneMeshes, o, dirs, best_t, chunk: int = TRI_CHUNK)
     bi = jnp.full(best_t.shape, -1, jnp.int32)
     _, bt, bi = jax.lax.while_loop(cond, body, (jnp.int32(0), best_t, bi))
     return bt, bi
+
+
+def _tiled_nearest(mesh: SceneMeshes, o, dirs, best, size: int):
+    """`nearest_triangle` per TILE x TILE screen tile (one culled chunk loop each): (t float[S*S], tri int32[S*S])
+    for rays dirs float[S*S, 3] (row-major pixels) and the primitives' depth best float[S, S]."""
+    k = TILE if size % TILE == 0 else size
+    n = size // k
+
+    def tiles(a):  # [S, S, ...] -> [n*n, k*k, ...]
+        a = a.reshape((n, k, n, k) + a.shape[2:]).swapaxes(1, 2)
+        return a.reshape((n * n, k * k) + a.shape[4:])
+
+    def untile(a):
+        return a.reshape(n, n, k, k).swapaxes(1, 2).reshape(-1)
+
+    t, tri = jax.vmap(lambda d, b: nearest_triangle(mesh, o, d, b))(tiles(dirs.reshape(size, size, 3)), tiles(best))
+    return untile(t), untile(tri)
 
 
 def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forward):
@@ -171,8 +194,7 @@ def render_with_meshes(
         prim = render(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
                       rgb_scale=rgb_scale, rays=rays)
     dirs = (camera_rays(size, hfov) if rays is None else table_rays(size, rays)) @ cam_rot.T
-    t_prim = prim.depth.reshape(-1)
-    t, tri = nearest_triangle(geoms.mesh, cam_pos, dirs, t_prim)
+    t, tri = _tiled_nearest(geoms.mesh, cam_pos, dirs, prim.depth, size)
     mesh_wins = tri >= 0
     depth = jnp.where(t < far, t, far).reshape(size, size).astype(jnp.float32)
     safe = jnp.maximum(tri, 0)

@@ -25,7 +25,8 @@ import numpy as np
 
 from tvenet_jax.sim import geoms as G
 
-TRIANGLE_MULTIPLE = 64  # derived triangle capacities are multiples of this (the renderer's triangle chunk)
+TRIANGLE_MULTIPLE = 64  # derived triangle capacities are multiples of this
+GEOM_ALIGN = 32  # each mesh geom's triangles start at a multiple of this (= render.mesh.TRI_CHUNK)
 NORMAL_COS = 0.8  # MuJoCo's renderer uses a vertex normal only this close to its face normal (else the face's)
 
 
@@ -111,38 +112,45 @@ def _min_area_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return pos, rot, 0.5 * (hi - lo)
 
 
-def capacity_for(n: int) -> int:
-    """The derived triangle capacity of a scene with n triangles: 0 for none, else n rounded up to the chunk."""
-    return -(-n // TRIANGLE_MULTIPLE) * TRIANGLE_MULTIPLE
+def rows_needed(counts) -> int:
+    """Table rows that geoms with `counts` triangles each take: every geom starts at a multiple of GEOM_ALIGN (the
+    renderer's triangle chunk), so a chunk never mixes two pieces of furniture (tight culling boxes)."""
+    return sum(-(-int(c) // GEOM_ALIGN) * GEOM_ALIGN for c in counts)
+
+
+def capacity_for(counts) -> int:
+    """The derived triangle capacity of a scene whose mesh geoms have `counts` triangles each: 0 for none, else
+    `rows_needed` rounded up to TRIANGLE_MULTIPLE."""
+    return -(-rows_needed(counts) // TRIANGLE_MULTIPLE) * TRIANGLE_MULTIPLE
 
 
 def fill_meshes(rows: list, capacity: int | None, where: str) -> G.SceneMeshes | None:
     """The padded triangle table of a scene. rows: (vert float[n, 3, 3], normal float[n, 3, 3], rgb float[3],
     specular, shininess, emission, seg class, collide) per mesh geom; capacity None: `capacity_for` the scene.
-    None when the capacity is 0 (the pytree then has no triangle leaves at all)."""
-    n = sum(len(r[0]) for r in rows)
+    Each geom's triangles start at a multiple of GEOM_ALIGN, in Morton order of their centroids (a render chunk is
+    a compact piece of one mesh). None when the capacity is 0 (the pytree then has no triangle leaves at all)."""
+    counts = [len(r[0]) for r in rows]
+    need = rows_needed(counts)
     if capacity is None:
-        capacity = capacity_for(n)
-    if n > capacity:
+        capacity = capacity_for(counts)
+    if need > capacity:
         raise ValueError(  # scene_loader re-raises it as a SceneError
-            f"{where}: the scene's mesh geoms have {n} triangles but the triangle table holds {capacity}; the "
-            f"smallest triangle capacity that holds it is {capacity_for(n)}: raise `env.max_triangles` (config) / "
-            f"--max-triangles to {capacity_for(n)} (load_scene(triangles=...)), or simplify the meshes"
+            f"{where}: the scene's {len(rows)} mesh geoms have {sum(counts)} triangles ({need} table rows: each "
+            f"geom starts at a multiple of {GEOM_ALIGN}) but the triangle table holds {capacity}; the smallest "
+            f"triangle capacity that holds it is {capacity_for(counts)}: raise `env.max_triangles` (config) / "
+            f"--max-triangles to {capacity_for(counts)} (load_scene(triangles=...)), or simplify the meshes"
         )
     if capacity == 0:
         return None
     table = G.empty_meshes(capacity)
     k = 0
     for vert, normal, rgb, spec, shiny, emis, cls, collide in rows:
+        order = _spatial_order(vert)  # nearby triangles of the geom share a render chunk
         s = slice(k, k + len(vert))
-        table.vert[s], table.normal[s] = vert, normal
+        table.vert[s], table.normal[s] = vert[order], normal[order]
         table.rgb[s], table.specular[s], table.shininess[s], table.emission[s] = rgb, spec, shiny, emis
         table.seg[s], table.valid[s], table.collide[s] = cls, True, collide
-        k += len(vert)
-    order = _spatial_order(table.vert[:k])  # nearby triangles share a render chunk (tighter chunk bounds)
-    for f in ("vert", "normal", "rgb", "specular", "shininess", "emission", "seg", "collide"):
-        arr = getattr(table, f)
-        arr[:k] = arr[:k][order]
+        k += -(-len(vert) // GEOM_ALIGN) * GEOM_ALIGN
     return table
 
 

@@ -10,9 +10,9 @@ MJCF as people write it: static bodies (no joints; their frames are composed int
 `<default>` classes, `<include>`, `rgba` without a material, materials with or without textures. Supported static
 geoms: boxes (any rotation that keeps one box axis vertical), upright cylinders and capsules (a capsule is its
 cylinder plus two spheres, the same solid), spheres, ellipsoids (any rotation), meshes (their triangles go to the
-table's `mesh`, `sim.mesh_loader`) and one horizontal plane at z = 0 as the floor. Names are optional: floors, walls and the navigable area come from the geometry
-(`tvenet_jax.sim.structure`); a name whose prefix is a class (`bed_0`) only sets the semantic class. Conventions:
-docs/CONVENTIONS.md.
+table's `mesh`, `sim.mesh_loader`) and one horizontal plane at z = 0 as the floor. Names are optional: floors,
+walls and the navigable area come from the geometry (`tvenet_jax.sim.structure`); a name whose prefix is a class
+(`bed_0`) only sets the semantic class. Conventions: docs/CONVENTIONS.md.
 """
 
 from __future__ import annotations
