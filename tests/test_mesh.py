@@ -16,7 +16,7 @@ import pytest
 
 from tvenet_jax.constants import CLASS_ID, OBSTACLE_HIGH_M, OBSTACLE_LOW_M
 from tvenet_jax.render import render_view
-from tvenet_jax.render.raycast import render, yaw_camera_rot
+from tvenet_jax.render.raycast import camera_rays, render, yaw_camera_rot
 from tvenet_jax.sim import geoms as G
 from tvenet_jax.sim.scene_loader import SceneError, floor_region, load_scene
 
@@ -140,12 +140,22 @@ def test_mesh_scene_matches_mujoco_opengl(scene):
 
 
 def test_fast_path_draws_meshes_like_the_reference(scene):
+    views = []
     for x, y, yaw in POSES[:3]:
         a = _view(scene.geoms, scene.lights, *_camera(x, y, yaw), size=48)
         b = _view(scene.geoms, scene.lights, *_camera(x, y, yaw), size=48, method="fast")
         assert np.mean(np.abs(np.asarray(a.depth) - np.asarray(b.depth)) < 1e-3) >= 0.999
         assert np.mean(np.asarray(a.seg) == np.asarray(b.seg)) >= 0.999
         assert np.mean(np.abs(np.asarray(a.rgb, int) - np.asarray(b.rgb, int)).max(-1) <= 2) >= 0.99
+        views.append(b)
+    # a calibrated camera's ray table (here the pinhole's own rays, scaled: any length) takes the same pass
+    cam, yaw, hfov = _camera(*POSES[1])
+    table = jnp.asarray(np.asarray(camera_rays(48, hfov)).reshape(48, 48, 3) * 2.0)
+    c = jax.jit(lambda t: render_view(scene.geoms, scene.lights, cam, yaw_camera_rot(yaw), hfov, size=48, far=30.0,
+                                      rays=t))(table)
+    assert np.mean(np.abs(np.asarray(views[1].depth) - np.asarray(c.depth)) < 1e-4) >= 0.999
+    assert np.mean(np.asarray(views[1].seg) == np.asarray(c.seg)) >= 0.999
+    assert np.isin(np.asarray(c.seg), [CLASS_ID[k] for k in MESH_CLASSES]).sum() > 50  # the view holds meshes
     with pytest.raises(ValueError, match="render_view"):  # the bare ray caster would silently drop the triangles
         render(scene.geoms, scene.lights, *_camera(*POSES[0])[:1], yaw_camera_rot(0.0), jnp.float32(1.5), size=16)
 
@@ -195,6 +205,31 @@ def test_ground_truth_occupancy_matches_mujoco_mesh_ray_casts(scene):
         assert occ[cell(*(body + r2 @ np.array(local)))], local
     assert not occ[cell(*(body + r2 @ np.array((0.0, -1.4))))]  # open floor beyond the chair
     assert floor.sum() == no_mesh.sum()  # meshes inside the walls do not change the navigable floor
+
+
+def test_walls_given_as_one_mesh_enclose_the_floor(tmp_path):
+    """Tall closed meshes (four 2.5 m wall boxes merged into one inline mesh, no crossing inside the band): their
+    cells are occupied by the winding rule, they enclose the plane floor, and the room validates."""
+    from scenes.make_mesh_example import box, merge
+    from scenes.validate import validate_scene
+
+    v, f = merge([box((-2.1, -2.1, 0), (2.1, -2.0, 2.5)), box((-2.1, 2.0, 0), (2.1, 2.1, 2.5)),
+                  box((-2.1, -2.0, 0), (-2.0, 2.0, 2.5)), box((2.0, -2.0, 0), (2.1, 2.0, 2.5))])
+    fmt = " ".join(f"{x:g}" for x in v.ravel())
+    path = tmp_path / "mesh_walls.xml"
+    path.write_text(f"""<mujoco><asset><mesh name="shell" vertex="{fmt}" face="{' '.join(map(str, f.ravel()))}"/>
+</asset><worldbody><light pos="0 0 2"/><geom type="plane" size="0 0 1"/>
+<geom name="shell" type="mesh" mesh="shell"/><geom name="table_t" type="box" pos="0.5 0.5 0.4" size="0.3 0.3 0.4"/>
+</worldbody></mujoco>""")
+    scene = load_scene(path)
+    floor, occ, mapg = floor_region(scene.geoms)
+    free = floor & ~occ
+    assert abs(free.sum() * mapg.res**2 - (16.0 - 0.36)) < 0.5  # 4 x 4 m inside the walls, minus the table
+    c = (np.arange(mapg.size) + 0.5) * mapg.res
+    x, y = mapg.origin[0] + c[None, :], mapg.origin[1] + c[:, None]
+    wall = (np.maximum(np.abs(x), np.abs(y)) > 2.0) & (np.maximum(np.abs(x), np.abs(y)) < 2.1)
+    assert occ[wall].all() and not floor[np.maximum(np.abs(x), np.abs(y)) > 2.2].any()
+    assert "free floor" in validate_scene(path).format()
 
 
 def _robot_contact(model: mujoco.MjModel, pose, robot_geom: int) -> float:
