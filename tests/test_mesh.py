@@ -317,6 +317,29 @@ def test_triangle_capacity_is_reported(scene):
     assert "5 mesh geoms, 1084 triangles: a triangle table of 1152 or more (env.max_triangles" in report
 
 
+def test_training_folder_reports_the_triangle_table(tmp_path):
+    """train.run --set scenes.dir=DIR with mesh scenes: the triangle table they need is named, nothing is skipped."""
+    import shutil
+
+    from tvenet_jax.training import config as C
+    from tvenet_jax.training.scene_set import ensure_scenes
+
+    shutil.copytree(EX / "mesh_assets", tmp_path / "mesh_assets")
+    for f in ("mesh_furniture.xml", "flat_a.xml"):
+        shutil.copy(EX / f, tmp_path / f)
+    cfg = C.apply_overrides(C.TrainConfig(), [f"scenes.dir={tmp_path}"]).validate()
+    assert cfg.env.max_triangles == 0
+    with pytest.raises(SceneError, match=r"1 of 2 scenes have mesh geoms that do not fit the triangle table of "
+                                         r"env.max_triangles=0 \(mesh_furniture.xml needs 1152\); 1 fit\. Pass "
+                                         r"--set env.max_triangles=1152"):
+        ensure_scenes(cfg.scenes, "train", 2, tmp_path / "cache", 96, cfg.env.max_triangles)
+    paths = ensure_scenes(cfg.scenes, "train", 2, tmp_path / "cache", 96, 1152)
+    assert [p.name for p in paths] == ["flat_a.xml", "mesh_furniture.xml"]
+    scenes = [load_scene(p, capacity=96, triangles=1152) for p in paths]
+    stacked = G.stack_geoms([s.geoms for s in scenes])  # one batch: the primitive flat gets an empty table
+    assert stacked.mesh.vert.shape == (2, 1152, 3, 3) and not np.asarray(stacked.mesh.valid[0]).any()
+
+
 @pytest.mark.slow
 def test_evaluate_frontier_covers_the_mesh_scene(tmp_path):
     from train.evaluate import main

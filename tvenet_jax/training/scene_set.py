@@ -24,10 +24,10 @@ def scene_files(folder: str | Path) -> list[Path]:
     return out
 
 
-def user_scenes(folder: str | Path, split: str, max_geoms: int) -> list[Path]:
+def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: int | None = None) -> list[Path]:
     """Every .xml of `folder` (of `folder/<split>` when that sub-folder exists), after checking that each loads and
-    fits a geom table of `max_geoms`: the scenes that do not are reported together, with the capacity that holds
-    them all (nothing is skipped silently)."""
+    fits a geom table of `max_geoms` (and, unless None, a mesh triangle table of `max_triangles`): the scenes that do
+    not are reported together, with the capacity that holds them all (nothing is skipped silently)."""
     import mujoco
 
     from tvenet_jax.sim.scene_loader import SceneError, check_static, convert
@@ -39,14 +39,24 @@ def user_scenes(folder: str | Path, split: str, max_geoms: int) -> list[Path]:
     paths = scene_files(where)
     if not paths:
         raise SceneError(f"scenes.dir={folder}: no .xml scenes in {where} (write some: python -m scenes.generate)")
-    need = {}
+    need, need_tri = {}, {}
     for path in paths:
         try:
             model = mujoco.MjModel.from_xml_path(str(path))
         except ValueError as e:
             raise SceneError(f"{path}: MuJoCo could not load the scene: {' '.join(str(e).split())}") from e
         check_static(model, str(path))
-        need[path] = convert(model, None, str(path))[0].capacity
+        table = convert(model, None, str(path))[0]
+        need[path], need_tri[path] = table.capacity, table.triangle_capacity
+    over_tri = {p: n for p, n in need_tri.items() if max_triangles is not None and n > max_triangles}
+    if over_tri:
+        worst = max(need_tri.values())
+        listed = "; ".join(f"{p.name} needs {n}" for p, n in sorted(over_tri.items(), key=lambda kv: -kv[1])[:8])
+        raise SceneError(
+            f"scenes.dir={folder}: {len(over_tri)} of {len(paths)} scenes have mesh geoms that do not fit the "
+            f"triangle table of env.max_triangles={max_triangles} ({listed}); {len(paths) - len(over_tri)} fit. Pass "
+            f"--set env.max_triangles={worst} (it holds all of them), or simplify those meshes"
+        )
     over = {p: n for p, n in need.items() if n > max_geoms}
     if over:
         worst = max(need.values())
@@ -59,11 +69,15 @@ def user_scenes(folder: str | Path, split: str, max_geoms: int) -> list[Path]:
     return paths
 
 
-def ensure_scenes(cfg: SceneSetConfig, split: str, count: int, cache_dir: str | Path, max_geoms: int) -> list[Path]:
+def ensure_scenes(
+    cfg: SceneSetConfig, split: str, count: int, cache_dir: str | Path, max_geoms: int,
+    max_triangles: int | None = None,
+) -> list[Path]:
     """Paths of scenes 0..count-1 of `split`, generating (deterministically) any that are missing; with
-    `cfg.dir`, every scene of that folder instead (`user_scenes`: `dir/<split>/` when present; count is ignored)."""
+    `cfg.dir`, every scene of that folder instead (`user_scenes`: `dir/<split>/` when present; count is ignored;
+    max_triangles: the triangle table they must fit, None: not checked)."""
     if getattr(cfg, "dir", ""):
-        return user_scenes(cfg.dir, split, max_geoms)
+        return user_scenes(cfg.dir, split, max_geoms, max_triangles)
     from scenes.config import GenConfig
     from scenes.generate import sample_spec, scene_seed
     from scenes.mjcf import write_scene

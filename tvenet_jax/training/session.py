@@ -91,7 +91,7 @@ class TrainingSession:
     def _scene_params(self, split: str, count: int, randomize: bool):
         cfg = self.cfg
         cache = cfg.scenes.cache_dir or str(self.workdir / "scenes")
-        paths = ensure_scenes(cfg.scenes, split, count, cache, cfg.env.max_geoms)
+        paths = ensure_scenes(cfg.scenes, split, count, cache, cfg.env.max_geoms, cfg.env.max_triangles)
         noise = actuation.locobot_noise(cfg.noise_scale)
         dr = default_randomization() if randomize else no_randomization()
         scenes = [load_scene(p, capacity=cfg.env.max_geoms, robot=cfg.env.robot, triangles=cfg.env.max_triangles)
