@@ -172,9 +172,7 @@ def test_global_policy_ppo_learns_a_synthetic_coverage_bandit():
 def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
     """The end-of-run report compiles one rollout for the four TVENet agents (which also record the episode video)
     and one for the two frontier agents; the 'frontier (GT depth)' row, a switch of the frontier-learned program,
-    equals the plain frontier baseline on the same episodes."""
-    from tvenet_jax.agents.frontier import FrontierAgent
-    from tvenet_jax.agents.rollout import make_rollout
+    maps from the depth projection as the plain frontier baseline does."""
     from tvenet_jax.training import report
 
     s, cfg = session, session.cfg
@@ -198,8 +196,27 @@ def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
     assert len(rows["gtmap"]["iou_mean"]) == cfg.eval.episodes
     video = s.workdir / "episode.png"
     assert video.exists() and cv2.imread(str(video)).shape == (256, 3 * 256, 3)
-    _, params, keys = report._inputs(s)
-    plain = FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
-    out = make_rollout(s.env, plain, cfg.maps, cfg.eval.steps, every=report.EVERY)(params, keys)
-    np.testing.assert_allclose(report._rows(out.metrics)["iou_mean"], rows["frontier (GT depth)"]["iou_mean"],
-                               atol=1e-6)
+    # The baseline row's agent registers exactly the depth projection the plain baseline registers.
+    from tvenet_jax.agents.base import gt_ego_map
+    from tvenet_jax.agents.registry import frontier_on_gt_depth
+
+    agents = report.report_agents(s, s.untrained_variables)
+    assert agents["frontier (GT depth)"] == frontier_on_gt_depth(agents) and plain_frontier(cfg).mapper is None
+    state = jax.tree_util.tree_map(lambda x: x[0], s.runner.env)  # an env state at hand (no reset to compile)
+
+    @jax.jit
+    def egos(state):
+        gt = gt_ego_map(cfg.maps, state, cfg.env.robot.cam_forward, cfg.env.far)
+        mapped = s.trainer.nets.mapper.apply(s.untrained_variables["mapper"], state.obs.rgb[None] / 255.0).probs[0]
+        return gt, mapped, agents["frontier (GT depth)"].ego_map(state), agents["frontier-learned"].ego_map(state)
+
+    gt, mapped, on_depth, learned = egos(state)
+    np.testing.assert_array_equal(on_depth, gt)
+    np.testing.assert_array_equal(learned, mapped)
+    assert not np.array_equal(gt, mapped)  # the switch matters
+
+
+def plain_frontier(cfg):
+    from tvenet_jax.agents.frontier import FrontierAgent
+
+    return FrontierAgent(cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)

@@ -175,6 +175,17 @@ class FrontierAgent:
             collisions=jnp.int32(0), idle=jnp.int32(0), stg_xy=maps.pose[:2], last_action=jnp.int32(FORWARD),
         )
 
+    def ego_map(self, state: EnvState):
+        """The ego map float32[V, V, 2] this agent registers: its mapper's prediction from RGB, or the ground-truth
+        projection of depth when its `gt_depth` switch is on; None without a mapper (`observe_gt_depth` then
+        projects depth itself)."""
+        if self.mapper is None:
+            return None
+        rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
+        ego = self.mapper.apply(self.variables["mapper"], rgb).probs[0]
+        gt = base.gt_ego_map(self.map_cfg, state, self.cam_forward, self.far)  # observe_gt_depth's projection
+        return jnp.where(self.variables["gt_depth"] > 0.5, gt, ego)
+
     def _mark_bumps(self, bumps, pose, hit):
         """Block the cells just ahead of the robot (odometry pose, map frame) after a FORWARD collision."""
         mapg = self.map_cfg.mapg
@@ -191,13 +202,7 @@ class FrontierAgent:
         k = c.downsample
         cell_m = mc.res * k
         p = self.plan_size
-        ego = None
-        if self.mapper is not None:
-            rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
-            ego = self.mapper.apply(self.variables["mapper"], rgb).probs[0]
-            gt = base.gt_ego_map(mc, state, self.cam_forward, self.far)  # the same projection observe_gt_depth makes
-            ego = jnp.where(self.variables["gt_depth"] > 0.5, gt, ego)
-        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, agent_state.maps, ego)
+        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, agent_state.maps, self.ego_map(state))
         pose = maps.pose
         hit = state.collided & (agent_state.last_action == FORWARD)
         bumps = self._mark_bumps(agent_state.bumps, pose, hit)
