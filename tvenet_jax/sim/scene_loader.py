@@ -559,7 +559,7 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
 
     The raster covers every finite geom plus `margin` cells, so that its border is outside the apartment (a plane
     floor's navigable area is what obstacles enclose); its origin is a multiple of `res` (cell centres at
-    (k + 0.5) res) and its size a multiple of 64 cells (the geoms are shifted, not the map: few compilations)."""
+    (k + 0.5) res) and its size a multiple of 16 cells (the geoms are shifted, not the map: few compilations)."""
     import jax
 
     from tvenet_jax.maps.frames import MapGeometry
@@ -578,7 +578,7 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
         lo, hi = lows.min(0), highs.max(0)
     origin = np.floor(lo / res) * res - margin * res
     size = int(math.ceil(float(np.max(hi - origin)) / res)) + margin
-    size = -(-size // 64) * 64
+    size = -(-size // 16) * 16
     shift = np.array([origin[0], origin[1], 0.0])
     shifted = table.replace(pos=(pos - shift).astype(np.float32))
     if table.mesh is not None:
