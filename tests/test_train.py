@@ -1,5 +1,6 @@
 """The training program: a tiny run lowers the mapper loss; kill-and-resume equals an uninterrupted run; TMF; Aux."""
 
+import copy
 import dataclasses
 import json
 
@@ -54,6 +55,7 @@ def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     assert int(s.runner.epoch) == 1
     s.train()
     assert s.epoch_fn._cache_size() == 1  # the resumed runner reuses the compiled epoch
+    assert s.start_fn._cache_size() == 1  # the first episodes and the resets share one program
     final_b = jax.device_get(s.runner)
     for a, b in zip(
         jax.tree_util.tree_leaves(final_a.variables), jax.tree_util.tree_leaves(final_b.variables), strict=True
@@ -214,6 +216,40 @@ def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
     np.testing.assert_array_equal(on_depth, gt)
     np.testing.assert_array_equal(learned, mapped)
     assert not np.array_equal(gt, mapped)  # the switch matters
+
+    # The switches skip the mapper instead of discarding its prediction: the baseline on depth and the TVENet agent
+    # on ground-truth maps never call it (a branch, not a select, under the envs' vmap).
+    from tvenet_jax.agents.tvenet import perceive
+
+    calls = []
+    counting = _CountingMapper(s.trainer.nets.mapper, calls)
+    batched = lambda f: jax.jit(jax.vmap(f))  # noqa: E731
+    states = jax.tree_util.tree_map(lambda x: x[:2], s.runner.env)
+    for name, called in (("frontier (GT depth)", False), ("frontier-learned", True)):
+        calls.clear()
+        jax.block_until_ready(batched(dataclasses.replace(agents[name], mapper=counting).ego_map)(states))
+        assert bool(calls) == called, name
+    nets = copy.copy(s.trainer.nets)
+    nets.mapper = counting
+    params = jax.tree_util.tree_map(lambda x: x[:2], s.params_for_epoch(0))
+    ast = jax.tree_util.tree_map(lambda x: x[:2], s.runner.agent)
+    for name, called in (("gtmap", False), ("untrained", True)):
+        calls.clear()
+        variables = agents[name].variables
+        step = lambda p, st, a, v=variables: perceive(s.trainer.agent_cfg, nets, v, p, st, a)  # noqa: E731
+        jax.block_until_ready(batched(step)(params, states, ast))
+        assert bool(calls) == called, name
+
+
+class _CountingMapper:
+    """A mapper Network that counts its calls at run time."""
+
+    def __init__(self, net, calls):
+        self.net, self.calls = net, calls
+
+    def apply(self, variables, rgb):
+        jax.debug.callback(lambda: self.calls.append(1))
+        return self.net.apply(variables, rgb)
 
 
 def plain_frontier(cfg):

@@ -182,9 +182,11 @@ class FrontierAgent:
         if self.mapper is None:
             return None
         rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
-        ego = self.mapper.apply(self.variables["mapper"], rgb).probs[0]
         gt = base.gt_ego_map(self.map_cfg, state, self.cam_forward, self.far)  # observe_gt_depth's projection
-        return jnp.where(self.variables["gt_depth"] > 0.5, gt, ego)
+        # The switch is one scalar for the whole batch (weights are not vmapped), so the cond stays a branch: the
+        # baseline on depth does not run the mapper.
+        return jax.lax.cond(self.variables["gt_depth"] > 0.5, lambda: gt,
+                            lambda: self.mapper.apply(self.variables["mapper"], rgb).probs[0])
 
     def _mark_bumps(self, bumps, pose, hit):
         """Block the cells just ahead of the robot (odometry pose, map frame) after a FORWARD collision."""

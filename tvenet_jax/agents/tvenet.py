@@ -63,7 +63,8 @@ class TVENetState:
 @flax.struct.dataclass
 class Percept:
     """What one `perceive` gives the training loops (one env). Mapper: ego_gt float32[V, V, 2] (smoothed
-    ground-truth ego map), ego_pred float32[V, V, 2] the mapper's eval-mode prediction, prev_warped float32[V, V, 2]
+    ground-truth ego map), ego_pred float32[V, V, 2] the mapper's eval-mode prediction (the
+    ground truth under the evaluation's `gt_map` switch, which skips the mapper), prev_warped float32[V, V, 2]
     (previous prediction warped by odometry), pose_pred float32[3] the bounded estimator correction. Local reward:
     reached bool (the held short-term goal was reached by this move), spl float32 (its SPL)."""
 
@@ -210,8 +211,13 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     rgb = state.obs.rgb.astype(jnp.float32)[None] / 255.0
     raw_gt = base.gt_ego_map(cfg.maps, state, cfg.cam_forward, cfg.far)  # one projection: coverage and targets
     ego_gt = smooth_ego_map(raw_gt)
-    ego_pred = nets.mapper.apply(variables["mapper"], rgb).probs[0]
-    ego = jnp.where(_switch(variables, "gt_map"), ego_gt, ego_pred)
+    if "diagnostics" in variables:  # evaluation variants: the gt_map switch skips the mapper (ego_pred = ego_gt)
+        # One scalar for the whole batch (weights are not vmapped), so the cond stays a branch under vmap.
+        ego_pred = jax.lax.cond(_switch(variables, "gt_map"), lambda: ego_gt,
+                                lambda: nets.mapper.apply(variables["mapper"], rgb).probs[0])
+        ego = ego_pred
+    else:
+        ego = ego_pred = nets.mapper.apply(variables["mapper"], rgb).probs[0]
     delta = state.obs.odom_delta
     prev_warped = warp_ego_by_delta(agent_state.prev_ego, delta, cfg.maps.ego)
     correction = bounded_correction(nets.pose.apply(variables["pose"], ego[None], prev_warped[None])[0])

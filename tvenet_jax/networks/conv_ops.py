@@ -40,6 +40,8 @@ def _fwd(x, w, stride, padding, groups):
 
 def _input_grad(dy, w, x_shape, stride, padding, groups):
     """Transposed convolution of dy with the flipped kernel (input dilated by the stride)."""
+    if groups == 1 and stride != (1, 1):
+        return _strided_input_grad(dy, w, x_shape, stride, padding)
     kh, kw = w.shape[:2]
     h, wd = x_shape[1:3]
     ho, wo = dy.shape[1:3]
@@ -52,8 +54,41 @@ def _input_grad(dy, w, x_shape, stride, padding, groups):
     return _lax_conv(dy, wf, (1, 1), pads, groups, lhs_dilation=stride)
 
 
+def _strided_input_grad(dy, w, x_shape, stride, padding):
+    """The input gradient of a strided convolution as one stride-1 convolution plus a pixel shuffle.
+
+    XLA:CPU runs the input-dilated form slowly (18 ms vs 1 ms for ResT's last patch embedding, [32, 4, 4, 128]
+    -> 256). Input pixel m = s q + r - p only meets kernel taps r + s t, so each phase r is a stride-1
+    correlation of dy with the flipped sub-kernel w[r + s t]; all s^2 phases run as one convolution (sub-kernels
+    zero-padded to ceil(k / s) taps) whose output channels are then interleaved back into space."""
+    kh, kw, cin, cout = w.shape
+    n, ho, wo, _ = dy.shape
+    sh, sw = stride
+    (pt, _), (pl, _) = padding
+    h, wd = x_shape[1:3]
+    th, tw = -(-kh // sh), -(-kw // sw)
+    qh, qw = -(-(h + pt) // sh), -(-(wd + pl) // sw)
+    wp = jnp.pad(w, ((0, th * sh - kh), (0, tw * sw - kw), (0, 0), (0, 0)))
+    wk = wp.reshape(th, sh, tw, sw, cin, cout)[::-1, :, ::-1]  # [t_h, r_h, t_w, r_w, Cin, Cout], taps flipped
+    wk = jnp.transpose(wk, (0, 2, 5, 1, 3, 4)).reshape(th, tw, cout, sh * sw * cin)
+    pads = ((th - 1, max(qh - ho, 0)), (tw - 1, max(qw - wo, 0)))
+    z = _lax_conv(dy, wk, (1, 1), pads, 1)[:, :qh, :qw]
+    z = z.reshape(n, qh, qw, sh, sw, cin).transpose(0, 1, 3, 2, 4, 5).reshape(n, qh * sh, qw * sw, cin)
+    return z[:, pt : pt + h, pl : pl + wd]
+
+
 def _weight_grad(x, dy, w_shape, stride, padding, groups):
     kh, kw = w_shape[:2]
+    if groups == 1 and stride != (1, 1):
+        # im2col: one matrix product of the k^2 strided input slices with dy (the batch-as-features
+        # correlation below takes XLA:CPU's slow path when its dy kernel is dilated by the stride: 2-3x slower).
+        ho, wo = dy.shape[1:3]
+        sh, sw = stride
+        xp = jnp.pad(x, ((0, 0), padding[0], padding[1], (0, 0)))
+        taps = [xp[:, a : a + (ho - 1) * sh + 1 : sh, b : b + (wo - 1) * sw + 1 : sw]
+                for a in range(kh) for b in range(kw)]
+        dw = jnp.einsum("nhwkc,nhwd->kcd", jnp.stack(taps, axis=3), dy)
+        return dw.reshape(kh, kw, x.shape[-1], dy.shape[-1])
     if groups == 1:
         # Correlate x with dy over the batch: Cin plays the batch axis, N the feature axis.
         xt = jnp.transpose(x, (3, 1, 2, 0))  # [Cin, H, W, N]

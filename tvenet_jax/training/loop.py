@@ -182,13 +182,14 @@ class Trainer:
 
     # -- init / reset -------------------------------------------------------------------------------------
     def init(self, key, params: EnvParams) -> Runner:
+        """A runner before its first episodes: networks, optimizer states, replay; its env, agent and true-pose
+        fields are zeros of their shapes until `start_episodes(runner, params, first_episode_key(key))` fills
+        them. (Two programs instead of one, so the first episodes and every `reset` share one compiled program.)"""
         k_net, k_env, k_run = jax.random.split(key, 3)
         variables = self.nets.init(k_net)
-        return self.init_from_variables(variables, k_env, k_run, params)
-
-    def init_from_variables(self, variables, k_env, k_run, params: EnvParams) -> Runner:
+        shapes = jax.eval_shape(self._fresh_episode, params, k_env, variables)
+        env_state, agent, true_pose = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
         cfg = self.cfg
-        env_state, agent, true_pose = self._fresh_episode(params, k_env, variables)
         trainable = {"mapper": variables["mapper"]["params"], "pose": variables["pose"]["params"]}
         return Runner(
             env=env_state,
@@ -209,6 +210,11 @@ class Trainer:
             env_steps=jnp.int32(0),
         )
 
+    @staticmethod
+    def first_episode_key(key):
+        """The key of the first episodes of the runner `init(key, ...)` makes."""
+        return jax.random.split(key, 3)[1]
+
     def _fresh_episode(self, params: EnvParams, key, variables):
         """New episodes whose first observation the agents have already perceived."""
         b = params.spawn_count.shape[0]
@@ -220,11 +226,15 @@ class Trainer:
         true_pose = jax.vmap(base.to_map_frame)(env_state.pose, params)
         return env_state, agent, true_pose
 
+    def start_episodes(self, runner: Runner, params: EnvParams, key) -> Runner:
+        """New episodes from `key` in every env (possibly with other scenes in `params`)."""
+        env_state, agent, true_pose = self._fresh_episode(params, key, runner.variables)
+        return runner.replace(env=env_state, agent=agent, true_pose=true_pose)
+
     def reset(self, runner: Runner, params: EnvParams) -> Runner:
-        """Start new episodes in every env (possibly with other scenes in `params`)."""
+        """Start new episodes in every env from the runner's key (possibly with other scenes in `params`)."""
         key, k = jax.random.split(runner.key)
-        env_state, agent, true_pose = self._fresh_episode(params, k, runner.variables)
-        return runner.replace(env=env_state, agent=agent, true_pose=true_pose, key=key)
+        return self.start_episodes(runner.replace(key=key), params, k)
 
     # -- one env step (all envs) ----------------------------------------------------------------------------
     def _step(self, params, carry, key):

@@ -27,7 +27,7 @@ from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
 from tvenet_jax.training.replay import seed_views
 from tvenet_jax.training.scene_set import ensure_scenes, map_fit_problem, map_multiple
-from tvenet_jax.training.sharding import shard_params, shard_runner
+from tvenet_jax.training.sharding import replicate, shard_params, shard_runner
 
 
 class NonFiniteError(RuntimeError):
@@ -140,11 +140,14 @@ class TrainingSession:
         print(f"{len(self.train_scenes)} train scenes ready ({time.time() - t:.1f} s)")
         self.trainer = make_trainer(cfg, self.env)
         self.init_fn = jax.jit(self.trainer.init)
-        self.reset_fn = jax.jit(self.trainer.reset)
+        self.start_fn = jax.jit(self.trainer.start_episodes)  # the first episodes and every reset: one program
         self.epoch_fn = jax.jit(self.trainer.epoch, donate_argnums=0)
         self.ckpt = Checkpointer(self.workdir, keep=cfg.keep_checkpoints)
         params = self.params_for_epoch(0)
-        runner = self.init_fn(jax.random.PRNGKey(cfg.seed), params)
+        key = jax.random.PRNGKey(cfg.seed)
+        # Committed and placed as every later reset's inputs are, so that they share the compiled program.
+        first = replicate(self.trainer.first_episode_key(key))
+        runner = self.start_fn(shard_runner(self.init_fn(key, params)), params, first)
         self.untrained_variables = jax.tree_util.tree_map(np.asarray, runner.variables)
         if mode == "resume":
             runner = self.ckpt.restore_runner(runner, cfg)
@@ -246,6 +249,11 @@ class TrainingSession:
         )
         mapper = transfer_encoder(aux_vars, runner.variables["mapper"])
         return runner.replace(variables={**runner.variables, "mapper": mapper})
+
+    def reset_fn(self, runner, params):
+        """`Trainer.reset` through the program that started the first episodes."""
+        key, k = jax.random.split(runner.key)
+        return self.start_fn(runner.replace(key=key), params, k)
 
     # -- training -----------------------------------------------------------------------------------------
     def train(self, stop_after: int = 0, budget_s: float = 0.0) -> None:

@@ -36,6 +36,11 @@ def shard_params(params):
     return _put(params, PartitionSpec("envs"))
 
 
+def replicate(tree):
+    """Arrays replicated on every device (committed to the one device there is)."""
+    return _put(tree, PartitionSpec())
+
+
 def shard_runner(runner):
     """Env/agent states split over devices along B; networks, optimisers, replay and counters replicated."""
     if jax.device_count() == 1:
