@@ -48,24 +48,21 @@ def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: i
         check_static(model, str(path))
         table = convert(model, None, str(path))[0]
         need[path], need_tri[path] = table.capacity, table.triangle_capacity
-    over_tri = {p: n for p, n in need_tri.items() if max_triangles is not None and n > max_triangles}
-    if over_tri:
-        worst = max(need_tri.values())
-        listed = "; ".join(f"{p.name} needs {n}" for p, n in sorted(over_tri.items(), key=lambda kv: -kv[1])[:8])
-        raise SceneError(
-            f"scenes.dir={folder}: {len(over_tri)} of {len(paths)} scenes have mesh geoms that do not fit the "
-            f"triangle table of env.max_triangles={max_triangles} ({listed}); {len(paths) - len(over_tri)} fit. Pass "
-            f"--set env.max_triangles={worst} (it holds all of them), or simplify those meshes"
-        )
-    over = {p: n for p, n in need.items() if n > max_geoms}
-    if over:
-        worst = max(need.values())
-        listed = "; ".join(f"{p.name} needs {n}" for p, n in sorted(over.items(), key=lambda kv: -kv[1])[:8])
-        raise SceneError(
-            f"scenes.dir={folder}: {len(over)} of {len(paths)} scenes do not fit the geom table of env.max_geoms="
-            f"{max_geoms} ({listed}); {len(paths) - len(over)} fit. Pass --set env.max_geoms={worst} (it holds all of "
-            "them; raise env.physics.*_slots likewise if the physics asks), or simplify those scenes"
-        )
+    checks = (  # (needs, capacity, what does not fit, setting, fix given the capacity that holds them all)
+        (need_tri, max_triangles, "have mesh geoms that do not fit the triangle table of", "env.max_triangles",
+         "--set env.max_triangles={n} (it holds all of them), or simplify those meshes"),
+        (need, max_geoms, "do not fit the geom table of", "env.max_geoms",
+         "--set env.max_geoms={n} (it holds all of them; raise env.physics.*_slots likewise if the physics asks), "
+         "or simplify those scenes"),
+    )
+    for needs, capacity, what, setting, fix in checks:
+        over = {p: n for p, n in needs.items() if capacity is not None and n > capacity}
+        if over:
+            listed = "; ".join(f"{p.name} needs {n}" for p, n in sorted(over.items(), key=lambda kv: -kv[1])[:8])
+            raise SceneError(
+                f"scenes.dir={folder}: {len(over)} of {len(paths)} scenes {what} {setting}={capacity} ({listed}); "
+                f"{len(paths) - len(over)} fit. Pass {fix.format(n=max(needs.values()))}"
+            )
     return paths
 
 
