@@ -160,3 +160,70 @@ def test_env_applies_the_sensor_to_rgb_only(small_env, parity_room):
     assert np.mean(np.asarray(off.rgb) != np.asarray(on.rgb)) > 0.3
     ref = small_env.render(params, pose, outs["off"].appearance)
     np.testing.assert_array_equal(np.asarray(off.rgb), np.asarray(ref.rgb))  # off: the rendered picture itself
+
+
+def test_camera_lag_ring_delivers_the_frame_of_lag_steps_ago():
+    """`JetbotEnv._lagged` on synthetic frames: lag d gives the picture of d steps ago (the first frame before
+    there is one) with the newest odometry, and keeps the last L frames."""
+    from tvenet_jax.sim.env import CameraLag, JetbotEnv, Observation
+
+    def frame(i):
+        return Observation(rgb=jnp.full((2, 2, 3), i, jnp.uint8), depth=jnp.full((2, 2), float(i)),
+                           seg=jnp.full((2, 2), i, jnp.int32), odom_delta=jnp.full((3,), 10.0 + i))
+
+    n = 3
+    for d in range(n + 1):
+        first = frame(0)
+        lag = CameraLag(frames=jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), first),
+                        poses=jnp.zeros((n, 3)), lag=jnp.int32(d), seen_pose=jnp.zeros(3))
+        for t in range(1, 7):
+            obs, lag = JetbotEnv._lagged(lag, frame(t), jnp.full((3,), float(t)))
+            want = max(t - d, 0)
+            assert int(obs.rgb[0, 0, 0]) == want and float(obs.depth[0, 0]) == want and int(obs.seg[0, 0]) == want
+            assert float(lag.seen_pose[0]) == want  # the true pose of that picture
+            assert float(obs.odom_delta[0]) == 10.0 + t  # odometry is not delayed
+            assert lag.frames.rgb.shape[0] == n and int(lag.frames.rgb[-1, 0, 0, 0]) == t
+    obs, none = JetbotEnv._lagged(None, frame(5), jnp.zeros(3))
+    assert none is None and int(obs.rgb[0, 0, 0]) == 5
+
+
+def test_lagging_env_steps_show_the_previous_picture(small_env, parity_room):
+    """An env with `latency_frames`: the lag is drawn per episode in 0..L; with lag 1 the observation after a step
+    is the picture the lag-free env showed one step earlier, with that step's odometry."""
+    import dataclasses
+
+    from tvenet_jax.constants import FORWARD, TURN_LEFT
+    from tvenet_jax.sim.batch import make_params
+    from tvenet_jax.sim.env import JetbotEnv
+    from tvenet_jax.sim.scene_loader import load_scene
+
+    cfg = dataclasses.replace(small_env.cfg, sensor=sensor.SensorConfig(latency_frames=2))
+    env = JetbotEnv(cfg)
+    assert not cfg.sensor.photometric and cfg.sensor.enabled
+    with pytest.raises(ValueError, match="latency_frames=1.5"):
+        sensor.SensorConfig(latency_frames=1.5)
+    scene = load_scene(parity_room, capacity=cfg.max_geoms, robot=cfg.robot)
+    params = make_params(scene, cfg, seed=0)
+    pose, key = jnp.array([0.0, 0.0, 0.3]), jax.random.key(1)
+    app = small_env.sample_appearance(params, jax.random.key(0))
+    lags = {int(jax.jit(env.reset_to)(params, jax.random.key(k), pose, app).camera_lag.lag) for k in range(12)}
+    assert lags <= {0, 1, 2} and len(lags) > 1
+
+    def run(e, lag=None):
+        s = jax.jit(e.reset_to)(params, key, pose, app)
+        if lag is not None:
+            s = s.replace(camera_lag=s.camera_lag.replace(lag=jnp.int32(lag)))
+        step, out = jax.jit(e.step), [s.obs]
+        for a in (TURN_LEFT, FORWARD):
+            s = step(params, s, a)
+            out.append(s.obs)
+        return out
+
+    free, lagged = run(small_env), run(env, lag=1)
+    assert small_env.cfg.sensor.latency_frames == 0
+    np.testing.assert_array_equal(np.asarray(lagged[0].rgb), np.asarray(free[0].rgb))
+    for t in (1, 2):
+        np.testing.assert_array_equal(np.asarray(lagged[t].rgb), np.asarray(free[t - 1].rgb))
+        np.testing.assert_array_equal(np.asarray(lagged[t].depth), np.asarray(free[t - 1].depth))
+        np.testing.assert_array_equal(np.asarray(lagged[t].odom_delta), np.asarray(free[t].odom_delta))
+    assert not np.array_equal(np.asarray(free[1].rgb), np.asarray(free[0].rgb))  # the turn changed the view

@@ -73,8 +73,8 @@ def gt_ego_map(cfg: MapConfig, state: EnvState, cam_forward: float, far: float, 
 
 
 def update_ground_truth(cfg: MapConfig, ms: MapState, params: EnvParams, state: EnvState, ego_gt) -> MapState:
-    """Add the current view to the ground-truth seen map (true pose)."""
-    seen = update_seen(ms.seen_gt, ego_gt, to_map_frame(state.pose, params), cfg.mapg, cfg.ego)
+    """Add the current view to the ground-truth seen map (at the true pose it was taken from)."""
+    seen = update_seen(ms.seen_gt, ego_gt, to_map_frame(state.view_pose, params), cfg.mapg, cfg.ego)
     return ms.replace(seen_gt=seen)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import flax.struct
 import jax
@@ -138,10 +139,25 @@ class Observation:
 
 
 @flax.struct.dataclass
+class CameraLag:
+    """The camera's lag (`SensorConfig.latency_frames` L > 0): frames, an Observation whose leaves have a leading
+    axis L, the last L rendered observations (oldest first), and poses float32[L, 3] the true poses they were taken
+    at; lag int32 in 0..L, this episode's delay in steps; seen_pose float32[3] the true pose of the picture the agent
+    now has (ground-truth bookkeeping registers it there)."""
+
+    frames: Observation
+    poses: jnp.ndarray
+    lag: jnp.ndarray
+    seen_pose: jnp.ndarray
+
+
+@flax.struct.dataclass
 class EnvState:
     """qpos float32[nq] of the template model; pose float32[3] true (x, y, yaw), for ground truth and metrics only;
     odom_pose float32[3] the pose integrated from noisy odometry; obs Observation; collided bool (the last step was a
-    forward move blocked by something); t int32 steps since reset; key PRNG key; appearance Appearance."""
+    forward move blocked by something); t int32 steps since reset; key PRNG key; appearance Appearance; camera_lag
+    CameraLag when the sensor lags (`obs` is then the picture of `lag` steps ago with the current odometry), else
+    None."""
 
     qpos: jnp.ndarray
     pose: jnp.ndarray
@@ -151,9 +167,16 @@ class EnvState:
     t: jnp.ndarray
     key: jnp.ndarray
     appearance: Appearance
+    camera_lag: Any = None
+
+    @property
+    def view_pose(self):
+        """float32[3] the true pose at which `obs`'s picture was taken (`pose` unless the camera lags)."""
+        return self.pose if self.camera_lag is None else self.camera_lag.seen_pose
 
 
 _SENSOR_STREAM = 0x5E  # sensor randomness is folded off the env keys, so the other streams stay as they were
+_LAG_STREAM = 0x1A6
 
 
 class JetbotEnv:
@@ -238,7 +261,7 @@ class JetbotEnv:
     def _observe(self, params, pose, appearance, odom_delta, key=None, action=None) -> Observation:
         out = self.render(params, pose, appearance)
         rgb = out.rgb
-        if self.cfg.sensor.enabled:  # static: nothing is traced when off
+        if self.cfg.sensor.photometric:  # static: nothing is traced when off
             rgb = self._sense(out, appearance, key, action)
         return Observation(rgb=rgb, depth=out.depth, seg=out.seg, odom_delta=odom_delta)
 
@@ -290,6 +313,11 @@ class JetbotEnv:
         obs = self._observe(
             params, pose, appearance, jnp.zeros(3, jnp.float32), key=jax.random.fold_in(key, _SENSOR_STREAM)
         )
+        lag, n = None, int(self.cfg.sensor.latency_frames)
+        if n:  # the frames before the first one are the first one
+            frames = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), obs)
+            d = jax.random.randint(jax.random.fold_in(key, _LAG_STREAM), (), 0, n + 1)
+            lag = CameraLag(frames=frames, poses=jnp.broadcast_to(pose, (n, 3)), lag=d, seen_pose=pose)
         return EnvState(
             qpos=qpos,
             pose=pose,
@@ -299,7 +327,21 @@ class JetbotEnv:
             t=jnp.int32(0),
             key=key,
             appearance=appearance,
+            camera_lag=lag,
         )
+
+    @staticmethod
+    def _lagged(lag: CameraLag | None, new: Observation, pose) -> tuple[Observation, CameraLag | None]:
+        """The observation the agent gets after a step to true `pose`: the picture of `lag.lag` steps ago with the
+        newest odometry."""
+        if lag is None:
+            return new, None
+        frames = jax.tree_util.tree_map(lambda past, x: jnp.concatenate([past, x[None]]), lag.frames, new)
+        poses = jnp.concatenate([lag.poses, pose[None]])
+        i = poses.shape[0] - 1 - lag.lag
+        seen = jax.tree_util.tree_map(lambda f: f[i], frames)
+        rest = jax.tree_util.tree_map(lambda f: f[1:], frames)
+        return seen.replace(odom_delta=new.odom_delta), lag.replace(frames=rest, poses=poses[1:], seen_pose=poses[i])
 
     def step(self, params: EnvParams, state: EnvState, action) -> EnvState:
         """Execute one discrete action through the physics, then sense. Invalid ids must be caught by the caller
@@ -320,8 +362,10 @@ class JetbotEnv:
         obs = self._observe(
             params, pose, state.appearance, odom_delta, key=jax.random.fold_in(key, _SENSOR_STREAM), action=action
         )
+        obs, lag = self._lagged(state.camera_lag, obs, pose)
         return state.replace(
-            qpos=qpos, pose=pose, odom_pose=odom_pose, obs=obs, collided=collided, t=state.t + 1, key=key
+            qpos=qpos, pose=pose, odom_pose=odom_pose, obs=obs, collided=collided, t=state.t + 1, key=key,
+            camera_lag=lag,
         )
 
 

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 GAMMA = 2.2
+MAX_LATENCY_FRAMES = 16
 
 # The JPEG standard's (ITU-T T.81 Annex K) luminance and chrominance quantisation tables, at quality 50.
 _JPEG_LUMA = np.array(
@@ -52,7 +53,10 @@ class SensorConfig:
     jpeg_quality: 0 off, else JPEG quality drawn U(q, 95) per episode (8x8 DCT of Y, Cb, Cr quantised with the
       standard tables scaled as libjpeg does; no chroma subsampling);
     motion_blur: fraction of the step's commanded motion (0.25 m forward / 10 deg turn) during the exposure,
-      U(0, m) per episode; 0 for STOP.
+      U(0, m) per episode; 0 for STOP;
+    latency_frames: the camera lags the loop by d steps, d drawn from {0, ..., L} per episode: the observation
+      after an action is the picture (RGB, depth, segmentation) of d actions ago, while odometry is current (the
+      env keeps the last L frames: `env.CameraLag`; `delay` is the same ring for one frame stream).
     """
 
     exposure_stops: float = 0.0
@@ -61,6 +65,7 @@ class SensorConfig:
     shot_noise: float = 0.0
     jpeg_quality: float = 0.0
     motion_blur: float = 0.0
+    latency_frames: int = 0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -71,10 +76,20 @@ class SensorConfig:
             raise ValueError(f"SensorConfig.white_balance={self.white_balance}: must be < 1")
         if self.jpeg_quality > 95:
             raise ValueError(f"SensorConfig.jpeg_quality={self.jpeg_quality}: use 1..95 (0 = off)")
+        if self.latency_frames != int(self.latency_frames) or self.latency_frames > MAX_LATENCY_FRAMES:
+            raise ValueError(
+                f"SensorConfig.latency_frames={self.latency_frames}: use a whole number of frames in 0.."
+                f"{MAX_LATENCY_FRAMES} (0 = off)"
+            )
 
     @property
     def enabled(self) -> bool:
         return any(float(getattr(self, f.name)) > 0 for f in dataclasses.fields(self))
+
+    @property
+    def photometric(self) -> bool:
+        """Any effect on the picture itself (everything but the latency)."""
+        return any(float(getattr(self, f.name)) > 0 for f in dataclasses.fields(self) if f.name != "latency_frames")
 
 
 @flax.struct.dataclass
