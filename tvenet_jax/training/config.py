@@ -151,6 +151,7 @@ RULES: tuple[tuple[str, tuple], ...] = (
     ("nets.global_policy.goal_grid", (0, None, False, "must be >= 0 (0 = map_size / 8)")),
     ("env.physics.*_slots", _GE0),
     ("env.max_triangles", (0, None, False, "must be >= 0 (0 = scenes without mesh geoms)")),
+    ("env.sensor.latency_frames", (0, 16, False, "must be 0..16 frames (0 = no camera lag)")),
     ("nets.*neck_convs", _GE0),
     ("*_coef", _GE0),
     ("imitation.coef", _GE0),
