@@ -206,7 +206,8 @@ def test_lagging_env_steps_show_the_previous_picture(small_env, parity_room):
     params = make_params(scene, cfg, seed=0)
     pose, key = jnp.array([0.0, 0.0, 0.3]), jax.random.key(1)
     app = small_env.sample_appearance(params, jax.random.key(0))
-    lags = {int(jax.jit(env.reset_to)(params, jax.random.key(k), pose, app).camera_lag.lag) for k in range(12)}
+    reset = jax.jit(env.reset_to)
+    lags = {int(reset(params, jax.random.key(k), pose, app).camera_lag.lag) for k in range(12)}
     assert lags <= {0, 1, 2} and len(lags) > 1
 
     def run(e, lag=None):
