@@ -91,6 +91,24 @@ def test_export_all_writes_bundle(tiny, tmp_path):
         assert (tmp_path / f"{n}.onnx").stat().st_size > 1000
 
 
+def test_static_batch_export_has_fixed_shapes_and_keeps_parity(tiny, tmp_path):
+    """`static_batch=1` (the robot's batch, what TensorRT engines without profiles need): every ONNX input and
+    output shape is fixed, and the parity checks (batch 3 examples, run in chunks) still pass."""
+    import onnxruntime as ort
+
+    net = tiny["pose"][0]
+    examples = {"pose": net.example_inputs(jax.random.key(6), 3)}
+    report = export_all({"pose": tiny["pose"][1]}, TINY, tmp_path, example_inputs=examples, static_batch=1)
+    assert report["pose"]["examples"]["ok"] and report["pose"]["examples"]["batch"] == 3
+    sess = ort.InferenceSession(str(tmp_path / "pose.onnx"), providers=["CPUExecutionProvider"])
+    for v in [*sess.get_inputs(), *sess.get_outputs()]:
+        assert v.shape[0] == 1 and all(isinstance(d, int) for d in v.shape), (v.name, v.shape)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["onnx_batch"] == 1 and manifest["networks"]["pose"]["inputs"][0]["shape"][0] == 1
+    with pytest.raises(ValueError, match="static_batch"):
+        export_all({"pose": tiny["pose"][1]}, TINY, tmp_path, static_batch=-1)
+
+
 def test_state_dicts_in_the_runtime_mirrors_match_flax(tiny, tmp_path):
     """Export -> runtime from the `.pt` files: each state dict, loaded into the runtime's torch mirror built from the
     manifest's JSON config (plain `core.config` dataclasses, no Flax), gives the Flax outputs."""

@@ -338,6 +338,12 @@ def test_training_folder_reports_the_triangle_table(tmp_path):
     scenes = [load_scene(p, capacity=96, triangles=1152) for p in paths]
     stacked = G.stack_geoms([s.geoms for s in scenes])  # one batch: the primitive flat gets an empty table
     assert stacked.mesh.vert.shape == (2, 1152, 3, 3) and not np.asarray(stacked.mesh.valid[0]).any()
+    # train.run sizes the table from the folder (the resolved config says so); a value set by hand is kept.
+    from train.run import load_config
+
+    assert load_config("debug", [f"scenes.dir={tmp_path}"]).env.max_triangles == 1152
+    assert load_config("debug", [f"scenes.dir={tmp_path}", "env.max_triangles=2000"]).env.max_triangles == 2000
+    assert load_config("debug", [f"scenes.dir={tmp_path}", "env.max_triangles=0"]).env.max_triangles == 0
 
 
 @pytest.mark.slow

@@ -241,6 +241,31 @@ def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
         assert bool(calls) == called, name
 
 
+def test_evaluation_agent_runs_the_global_policy_only_on_decision_steps(session):
+    """With the batch's step index (as rollouts pass it), TVENetAgent.act branches on the decision step instead of
+    evaluating the Global Policy every step and selecting; both ways give the same actions and states."""
+    from tvenet_jax.agents.tvenet import TVENetAgent
+
+    s = session
+    calls = []
+    nets = copy.copy(s.trainer.nets)
+    nets.global_policy = _CountingMapper(s.trainer.nets.global_policy, calls)
+    agent = TVENetAgent(s.trainer.agent_cfg, nets, s.untrained_variables)
+    params = jax.tree_util.tree_map(lambda x: x[:2], s.params_for_epoch(0))
+    states = jax.tree_util.tree_map(lambda x: x[:2], s.runner.env)
+    keys = jax.random.split(jax.random.key(3), 2)
+    act_by_step = jax.jit(jax.vmap(agent.act, in_axes=(0, 0, 0, 0, None)))
+    act_per_env = jax.jit(jax.vmap(agent.act))
+    for t in (25, 26):
+        ast = jax.tree_util.tree_map(lambda x: x[:2], s.runner.agent)
+        ast = ast.replace(t=jnp.full_like(ast.t, t))
+        calls.clear()
+        by_step = jax.block_until_ready(act_by_step(params, states, ast, keys, jnp.int32(t)))
+        assert bool(calls) == (t % s.trainer.agent_cfg.local_steps == 0), t
+        per_env = act_per_env(params, states, ast, keys)
+        jax.tree_util.tree_map(np.testing.assert_array_equal, by_step, per_env)
+
+
 class _CountingMapper:
     """A mapper Network that counts its calls at run time."""
 

@@ -53,14 +53,32 @@ def load_config(name: str, overrides: list[str]) -> C.TrainConfig:
     if name not in PRESETS:
         raise C.ConfigError(f"--config {name!r}: unknown preset; choose one of {', '.join(PRESETS)}")
     cfg = importlib.import_module(f"train.configs.{name}").get_config()
-    return C.apply_overrides(cfg, overrides).validate()
+    cfg = C.apply_overrides(cfg, overrides).validate()
+    if cfg.scenes.dir and not any(o.split("=", 1)[0].strip() == "env.max_triangles" for o in overrides):
+        cfg = fit_triangle_table(cfg)
+    return cfg
+
+
+def fit_triangle_table(cfg: C.TrainConfig) -> C.TrainConfig:
+    """A folder of user scenes with mesh geoms sizes the renderer's triangle table (unless set by hand), so the
+    resolved config saved with the run says what it used."""
+    import dataclasses
+
+    from tvenet_jax.training.scene_set import triangle_capacity
+
+    need = triangle_capacity(cfg.scenes.dir)
+    if need <= cfg.env.max_triangles:
+        return cfg
+    print(f"note: the meshes of scenes.dir={cfg.scenes.dir} need env.max_triangles={need} (was "
+          f"{cfg.env.max_triangles}); using {need}")
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, max_triangles=need)).validate()
 
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         cfg = load_config(args.config, args.overrides)
-    except C.ConfigError as e:
+    except (C.ConfigError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     from tvenet_jax.training.sharding import maybe_initialize_distributed

@@ -117,11 +117,15 @@ class Agent(Protocol):
     agent's maps (and the ground-truth seen map via `update_ground_truth`), then decides. Agents read
     `state.obs` (rgb, odom_delta; depth only where the agent is defined to use it, e.g. the frontier baseline's
     ground-truth projection) and never `state.pose` except for ground-truth bookkeeping. The agent state is a
-    pytree with a `maps: MapState` field.
+    pytree with a `maps: MapState` field. `step` (int32 scalar, optional) is the episode's step index when all
+    envs of the batch share one clock (rollouts start every episode together), unbatched under the caller's
+    vmap: an agent may branch on it (`lax.cond`) to skip work that happens on some steps only, instead of
+    computing it per env and selecting. Without it, agents use their own per-env counters.
     """
 
     name: str
 
     def init(self, params: EnvParams, state: EnvState, key: jax.Array) -> Any: ...
 
-    def act(self, params: EnvParams, state: EnvState, agent_state: Any, key: jax.Array) -> tuple[jax.Array, Any]: ...
+    def act(self, params: EnvParams, state: EnvState, agent_state: Any, key: jax.Array,
+            step: jax.Array | None = None) -> tuple[jax.Array, Any]: ...

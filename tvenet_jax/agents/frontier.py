@@ -199,7 +199,8 @@ class FrontierAgent:
         ij = jnp.clip(ij, 0, mapg.size - 1)
         return bumps.at[ij[:, 0], ij[:, 1]].max(ok)
 
-    def act(self, params: EnvParams, state: EnvState, agent_state: FrontierState, key):
+    def act(self, params: EnvParams, state: EnvState, agent_state: FrontierState, key, step=None):
+        del step  # plans every step
         c, mc = self.cfg, self.map_cfg
         k = c.downsample
         cell_m = mc.res * k

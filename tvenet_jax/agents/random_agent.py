@@ -38,7 +38,8 @@ class RandomAgent:
         del key
         return RandomState(maps=base.init_map_state(self.map_cfg, params, state))
 
-    def act(self, params: EnvParams, state: EnvState, ast: RandomState, key):
+    def act(self, params: EnvParams, state: EnvState, ast: RandomState, key, step=None):
+        del step
         maps = observe_gt_depth(self.map_cfg, self.cam_forward, self.far, params, state, ast.maps)
         action = jax.random.randint(key, (), 0, TURN_RIGHT + 1).astype(jnp.int32)  # STOP (3) excluded
         return action, RandomState(maps=maps)

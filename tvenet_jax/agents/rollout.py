@@ -118,7 +118,7 @@ def _episode(env: JetbotEnv, agent, map_cfg: base.MapConfig, steps: int, every: 
 
     def step(carry, t):
         state, ast, buf = carry
-        action, ast = agent.act(params, state, ast, jax.random.fold_in(k_act, t))
+        action, ast = agent.act(params, state, ast, jax.random.fold_in(k_act, t), step=t)
         if buf is not None:  # in place: the window's slot holds its latest step
             buf = jax.tree_util.tree_map(lambda b, x: b.at[t // stride].set(x), buf, _frame(map_cfg, state, ast))
         nxt = env.step(params, state, action)

@@ -320,12 +320,20 @@ class TVENetAgent:
         del key
         return init_state(self.cfg, params, state)
 
-    def act(self, params: EnvParams, state: EnvState, agent_state: TVENetState, key):
+    def act(self, params: EnvParams, state: EnvState, agent_state: TVENetState, key, step=None):
         k_goal, k_act = jax.random.split(key)
         agent_state, _ = perceive(self.cfg, self.nets, self.variables, params, state, agent_state)
-        batched = jax.tree_util.tree_map(lambda x: x[None], agent_state)
-        decided, _ = decide_goals(self.cfg, self.nets, self.variables, batched, k_goal)
-        now = (agent_state.t % self.cfg.local_steps) == 0
-        agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new[0], old), decided, agent_state)
+
+        def decide(ast):
+            decided, _ = decide_goals(self.cfg, self.nets, self.variables, jax.tree_util.tree_map(
+                lambda x: x[None], ast), k_goal)
+            return jax.tree_util.tree_map(lambda x: x[0], decided)
+
+        if step is None:  # per-env clocks: evaluate and select
+            now = (agent_state.t % self.cfg.local_steps) == 0
+            agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new, old), decide(agent_state),
+                                                 agent_state)
+        else:  # the batch's clock: a branch, so the Global Policy runs on 1 step in local_steps
+            agent_state = jax.lax.cond(step % self.cfg.local_steps == 0, decide, lambda ast: ast, agent_state)
         action, agent_state, _, _ = plan_and_act(self.cfg, self.nets, self.variables, state, agent_state, k_act)
         return action, agent_state

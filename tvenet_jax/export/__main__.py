@@ -1,6 +1,7 @@
 """Export a trained agent for the robot.
 
     python -m tvenet_jax.export --checkpoint DIR --out DIR [--frames N] [--scene FILE.xml] [--tol 1e-4]
+        [--static-batch N]
 
 Loads the checkpoint's networks (`load_variables`), exports the ones the agent uses (the configured mapper,
 pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `<name>.onnx`), traces each
@@ -47,7 +48,12 @@ def _parse(argv):
     p.add_argument("--step", type=int, default=None, help="checkpoint step (default: latest)")
     p.add_argument("--tol", type=float, default=None, help="max abs error allowed (default 1e-4)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--static-batch", type=int, default=0, metavar="N",
+                   help="fix the ONNX files' batch axis to N (static shapes, e.g. 1 for TensorRT on the Jetson); "
+                        "default 0 keeps it dynamic")
     args = p.parse_args(argv)
+    if args.static_batch < 0:
+        p.error(f"--static-batch {args.static_batch}: must be >= 0 (0 = dynamic batch axis, 1 = the robot's)")
     if args.frames < 1:
         p.error(f"--frames {args.frames}: need at least 1 frame")
     return args
@@ -338,7 +344,8 @@ def _export(args, cfg, nets_vars, checkpoint: Path, out: Path, final: Path, tol:
     examples = example_inputs(cfg, nets_vars, frames, args.seed)
     np.savez_compressed(out / "parity_frames.npz", rgb=frames)
     try:
-        report = export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed)
+        report = export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed,
+                            static_batch=args.static_batch)
     except RuntimeError as e:
         raise ExportError(f"parity check failed, nothing written to {final}: {e}") from None
     flax_errors = {n: r["examples"].get("torch", {}) for n, r in report.items()}

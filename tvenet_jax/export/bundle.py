@@ -42,12 +42,13 @@ def _versions() -> dict:
     return out
 
 
-def _spec_json(spec) -> dict:
-    return {"name": spec.name, "shape": ["B", *spec.torch_shape()], "dtype": spec.dtype,
+def _spec_json(spec, batch="B") -> dict:
+    return {"name": spec.name, "shape": [batch, *spec.torch_shape()], "dtype": spec.dtype,
             "layout": "NCHW" if spec.kind == "image" else ("B" if spec.kind == "scalar" else "BD")}
 
 
-def _export_one(name: str, net: Network, variables: dict, out_dir: Path, examples, key, tol) -> dict:
+def _export_one(name: str, net: Network, variables: dict, out_dir: Path, examples, key, tol,
+                static_batch: int = 0) -> dict:
     module = build_torch(name, net.cfg)
     sd = state_dict_from_flax(module, variables, name)
     module.load_state_dict(sd, strict=True)
@@ -56,8 +57,9 @@ def _export_one(name: str, net: Network, variables: dict, out_dir: Path, example
     torch.save(sd, pt_path)
     batch = int(np.asarray(examples[0]).shape[0]) if examples is not None else 2
     rand = net.example_inputs(key, batch)
-    export_onnx(module, [torch.from_numpy(a) for a in to_export_layout(net.inputs, rand)], onnx_path,
-                [s.name for s in net.inputs], [s.name for s in net.outputs])
+    traced = net.example_inputs(key, static_batch) if static_batch else rand
+    export_onnx(module, [torch.from_numpy(a) for a in to_export_layout(net.inputs, traced)], onnx_path,
+                [s.name for s in net.inputs], [s.name for s in net.outputs], dynamic_batch=not static_batch)
     apply_fn = jax.jit(net.apply)
     parity = {"random": check_parity(net, variables, rand, module, onnx_path, tol, apply_fn)}
     if examples is not None:
@@ -66,8 +68,8 @@ def _export_one(name: str, net: Network, variables: dict, out_dir: Path, example
         "config": dataclasses.asdict(net.cfg),
         "torch_class": type(module).__name__,
         "files": {"state_dict": pt_path.name, "onnx": onnx_path.name},
-        "inputs": [_spec_json(s) for s in net.inputs],
-        "outputs": [_spec_json(s) for s in net.outputs],
+        "inputs": [_spec_json(s, static_batch or "B") for s in net.inputs],
+        "outputs": [_spec_json(s, static_batch or "B") for s in net.outputs],
         "params": param_count(variables),
         "notes": NOTES.get(name, ""),
         "parity": parity,
@@ -76,15 +78,19 @@ def _export_one(name: str, net: Network, variables: dict, out_dir: Path, example
 
 
 def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.PathLike,
-               example_inputs: dict | None = None, tol: float = PARITY_TOL, seed: int = 0) -> dict:
+               example_inputs: dict | None = None, tol: float = PARITY_TOL, seed: int = 0,
+               static_batch: int = 0) -> dict:
     """Write `<name>.pt` (state_dict), `<name>.onnx` and `manifest.json` for each network given.
 
     variables_by_name: `{name: flax variables}` with names from `networks.factory.make_networks` (`tfpm`,
     `resnet18`, `pose`, `global_policy`, `local_policy`). example_inputs: optional `{name: tuple of Flax-layout
     input arrays}` (e.g. rendered frames) checked in addition to random inputs. Raises RuntimeError if any
     torch or ONNX output differs from Flax by more than `tol` (the files are still written). Returns the
-    parity report `{name: {'random': ..., 'examples': ...}}`.
+    parity report `{name: {'random': ..., 'examples': ...}}`. static_batch > 0 fixes the ONNX files' batch axis
+    to that size (static shapes throughout; the parity checks run it in chunks); 0 keeps it dynamic.
     """
+    if int(static_batch) != static_batch or static_batch < 0:
+        raise ValueError(f"export_all: static_batch={static_batch!r} must be an int >= 0 (0: dynamic batch axis)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     example_inputs = example_inputs or {}
@@ -98,6 +104,7 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
         "normalisation": {"rgb_range": [0.0, 1.0], "mean": list(IMAGE_MEAN), "std": list(IMAGE_STD),
                           "applied": "inside the network: feed RGB in [0, 1], NCHW float32"},
         "parity_tol": tol,
+        "onnx_batch": int(static_batch) or "dynamic",
         "networks": {},
     }
     for name, variables in variables_by_name.items():
@@ -114,7 +121,7 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
     for i, (name, variables) in enumerate(variables_by_name.items()):
         net = make_network(name, config_for(name, cfg))
         manifest["networks"][name] = _export_one(name, net, variables, out_dir, example_inputs.get(name),
-                                                 jax.random.fold_in(key, i), tol)
+                                                 jax.random.fold_in(key, i), tol, int(static_batch))
     report = {n: e["parity"] for n, e in manifest["networks"].items()}
     bad = {n: {k: r["max_abs_err"] for k, r in p.items() if not r["ok"]} for n, p in report.items()}
     bad = {n: v for n, v in bad.items() if v}

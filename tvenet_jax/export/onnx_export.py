@@ -23,7 +23,9 @@ PARITY_TOL = 1e-4
 def export_onnx(module: torch.nn.Module, example_inputs: Sequence[torch.Tensor], path: str | os.PathLike,
                 input_names: Sequence[str], output_names: Sequence[str], opset: int = OPSET,
                 dynamic_batch: bool = True) -> Path:
-    """Export `module` (eval mode) with the TorchScript exporter (`dynamo=False`); axis 0 is a dynamic batch."""
+    """Export `module` (eval mode) with the TorchScript exporter (`dynamo=False`). Axis 0 is a dynamic batch, or
+    with `dynamic_batch=False` fixed to the example inputs' batch (every shape static, as TensorRT engines built
+    without optimisation profiles want)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     axes = {n: {0: "batch"} for n in [*input_names, *output_names]} if dynamic_batch else None
@@ -68,7 +70,17 @@ def run_onnx(path: str | os.PathLike, input_names: Sequence[str], export_inputs:
     opts = ort.SessionOptions()
     opts.log_severity_level = 3
     sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    return sess.run(None, {n: np.asarray(a) for n, a in zip(input_names, export_inputs, strict=True)})
+    arrays = [np.asarray(a) for a in export_inputs]
+    fixed = sess.get_inputs()[0].shape[0]
+    batch = arrays[0].shape[0]
+    if not isinstance(fixed, int) or fixed == batch:
+        return sess.run(None, dict(zip(input_names, arrays, strict=True)))
+    # A static-batch model: run fixed-size chunks (the last one padded by repeating its final sample), then trim.
+    chunks = []
+    for start in range(0, batch, fixed):
+        idx = np.minimum(np.arange(start, start + fixed), batch - 1)
+        chunks.append(sess.run(None, {n: a[idx] for n, a in zip(input_names, arrays, strict=True)}))
+    return [np.concatenate([c[i] for c in chunks])[:batch] for i in range(len(chunks[0]))]
 
 
 def check_parity(net: Network, variables: dict, inputs: Sequence[jax.Array], torch_module=None,

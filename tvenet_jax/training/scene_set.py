@@ -24,10 +24,8 @@ def scene_files(folder: str | Path) -> list[Path]:
     return out
 
 
-def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: int | None = None) -> list[Path]:
-    """Every .xml of `folder` (of `folder/<split>` when that sub-folder exists), after checking that each loads and
-    fits a geom table of `max_geoms` (and, unless None, a mesh triangle table of `max_triangles`): the scenes that do
-    not are reported together, with the capacity that holds them all (nothing is skipped silently)."""
+def _measure(folder: str | Path, split: str) -> tuple[list[Path], dict, dict]:
+    """The scene files of `folder` for `split` with the geom and triangle tables each needs."""
     import mujoco
 
     from tvenet_jax.sim.scene_loader import SceneError, check_static, convert
@@ -48,6 +46,22 @@ def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: i
         check_static(model, str(path))
         table = convert(model, None, str(path))[0]
         need[path], need_tri[path] = table.capacity, table.triangle_capacity
+    return paths, need, need_tri
+
+
+def triangle_capacity(folder: str | Path, splits=("train", "val")) -> int:
+    """The mesh triangle table (env.max_triangles) that holds every scene `user_scenes` takes from `folder` for
+    `splits` (0: no mesh geoms)."""
+    return max(max(_measure(folder, split)[2].values()) for split in splits)
+
+
+def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: int | None = None) -> list[Path]:
+    """Every .xml of `folder` (of `folder/<split>` when that sub-folder exists), after checking that each loads and
+    fits a geom table of `max_geoms` (and, unless None, a mesh triangle table of `max_triangles`): the scenes that do
+    not are reported together, with the capacity that holds them all (nothing is skipped silently)."""
+    from tvenet_jax.sim.scene_loader import SceneError
+
+    paths, need, need_tri = _measure(folder, split)
     checks = (  # (needs, capacity, what does not fit, setting, fix given the capacity that holds them all)
         (need_tri, max_triangles, "have mesh geoms that do not fit the triangle table of", "env.max_triangles",
          "--set env.max_triangles={n} (it holds all of them), or simplify those meshes"),
