@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.core.config import require  # noqa: F401  (re-exported)
+from tvenet_jax.core.modes import PRECISIONS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +73,10 @@ class Network:
     inputs: tuple[TensorSpec, ...]
     outputs: tuple[TensorSpec, ...]
     uses_dropout: bool = False
+    # Mixed precision: "bfloat16" runs `apply` on bfloat16 copies of the float parameters and inputs (convolutions,
+    # attention and matmuls in bf16) and returns float32 outputs and updates; the stored parameters, their
+    # gradients (the casts' transposes) and the optimizer state stay float32. None: float32 throughout.
+    compute_dtype: str | None = None
 
     def init(self, key: jax.Array, *example_inputs: Any) -> dict:
         """Initialise variables from example inputs (any batch size; default: `example_inputs(key, 1)`).
@@ -86,18 +91,41 @@ class Network:
               method: str | Callable | None = None) -> Any:
         """Run the network; `train=True` returns `(outputs, updates)` (see the module docstring)."""
         kwargs = {} if method is None else {"method": method}
+        if self.compute_dtype is not None:
+            variables = {**variables, "params": cast_floats(variables["params"], self.compute_dtype)}
+            # Images only: scalar inputs (distances, angles) pick embedding buckets and keep their float32 values.
+            kinds = [spec.kind for spec in self.inputs] + ["vector"] * max(0, len(inputs) - len(self.inputs))
+            inputs = tuple(cast_floats(x, self.compute_dtype) if k == "image" else x
+                           for x, k in zip(inputs, kinds, strict=False))
         if not train:
-            return self.module.apply(variables, *inputs, train=False, **kwargs)
+            return cast_floats(self.module.apply(variables, *inputs, train=False, **kwargs), jnp.float32)
         if self.uses_dropout and (rngs is None or "dropout" not in rngs):
             raise ValueError(f"{self.name}: apply(train=True) needs rngs={{'dropout': key}} (it has dropout)")
         mutable = [c for c in variables if c != "params"]
         out, updates = self.module.apply(variables, *inputs, train=True, rngs=rngs, mutable=mutable, **kwargs)
-        return out, dict(updates)
+        return cast_floats((out, dict(updates)), jnp.float32)
 
     def example_inputs(self, key: jax.Array, batch: int = 1) -> tuple[jax.Array, ...]:
         """Random inputs matching `inputs` (images in [0, 1], maps in [0, 1], scalars in their ranges)."""
         keys = jax.random.split(key, len(self.inputs))
         return tuple(spec.random(k, batch) for spec, k in zip(self.inputs, keys, strict=True))
+
+
+def cast_floats(tree, dtype):
+    """`tree` with its floating-point leaves cast to `dtype` (a no-op for leaves already of that dtype)."""
+    dtype = jnp.dtype(dtype)
+    return jax.tree_util.tree_map(
+        lambda x: x.astype(dtype) if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.floating) else x, tree)
+
+
+def resolve_compute_dtype(precision: str, backend: str | None = None) -> str | None:
+    """The `Network.compute_dtype` for a config's `precision`: "auto" is bfloat16 on GPU/TPU and float32 on the
+    CPU (XLA:CPU runs bf16 convolutions slower than float32); None means float32."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision={precision!r}: expected one of {', '.join(PRECISIONS)}")
+    if precision == "auto":
+        precision = "float32" if (backend or jax.default_backend()) == "cpu" else "bfloat16"
+    return None if precision == "float32" else precision
 
 
 def _numpy_rng(key: jax.Array) -> np.random.Generator:

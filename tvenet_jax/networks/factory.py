@@ -8,6 +8,8 @@ ResNet widths 32/64/128/256, G = 64, GRU 128); `NetworksConfig.tiny()` the small
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
@@ -48,11 +50,13 @@ def make_network(name: str, cfg) -> Network | LocalPolicyNetwork:
 class Nets:
     """The four networks of the agent (configured mapper, pose estimator, global and local policy)."""
 
-    def __init__(self, cfg: NetworksConfig):
-        self.mapper = make_mapper(cfg.mapper)
-        self.pose = make_pose(cfg.pose)
-        self.global_policy = make_global_policy(cfg.global_policy)
-        self.local_policy = make_local_policy(cfg.local_policy)
+    def __init__(self, cfg: NetworksConfig, compute_dtype: str | None = None):
+        """compute_dtype: `Network.compute_dtype` of all four (None: float32)."""
+        at = lambda net: dataclasses.replace(net, compute_dtype=compute_dtype)  # noqa: E731
+        self.mapper = at(make_mapper(cfg.mapper))
+        self.pose = at(make_pose(cfg.pose))
+        self.global_policy = at(make_global_policy(cfg.global_policy))
+        self.local_policy = at(make_local_policy(cfg.local_policy))
 
     def init(self, key) -> dict:
         """Variables of the agent; `pose_gate` float32 (1 once the pose estimator beats odometry on fresh frames)."""

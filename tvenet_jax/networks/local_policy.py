@@ -76,6 +76,16 @@ class LocalPolicyNetwork(Network):
         """Zero GRU state float32[batch, hidden]."""
         return jnp.zeros((batch, self.cfg.hidden), jnp.float32)
 
+    def apply(self, variables: dict, *inputs, train: bool = False, rngs: dict | None = None, method=None):
+        """As `Network.apply`; with a compute_dtype the recurrent core stays float32 (as in `apply_sequence`)."""
+        if self.compute_dtype is None or method is not None:
+            return super().apply(variables, *inputs, train=train, rngs=rngs, method=method)
+        *obs, h = inputs
+        res = super().apply(variables, *obs, train=train, rngs=rngs, method="features")
+        feats, updates = res if train else (res, None)
+        out = self.module.apply(variables, feats, h, method="core")
+        return (out, updates) if train else out
+
     def apply_sequence(self, variables: dict, rgb, rho, phi, t, h0, reset=None, train: bool = False,
                        rngs: dict | None = None):
         """Run T steps: rgb [T, B, S, S, 3], rho/phi/t [T, B], h0 [B, H], reset bool[T, B] (zero h before step).

@@ -193,8 +193,8 @@ class Checkpointer:
                 mismatch = structure_diff(abstract, step_dir / "runner")
                 if mismatch:
                     raise ArchitectureMismatch(
-                        f"{step_dir / 'runner'}: saved arrays do not match the architecture in "
-                        f"{self.dir / 'config.json'} ({'; '.join(mismatch[:3])}); restore the run's own config.json"
+                        f"{step_dir / 'runner'}: saved arrays do not match the architecture in the folder's "
+                        f"config.json ({'; '.join(mismatch[:3])}); restore the run's own config.json"
                     )
                 restored = self.manager.restore(s, args=ocp.args.Composite(runner=ocp.args.StandardRestore(abstract)))
             except ArchitectureMismatch:
@@ -255,7 +255,7 @@ def load_variables(checkpoint: str | Path, step: int | None = None):
         raise CorruptedCheckpoint(f"corrupted checkpoint: {e}{hint}") from None
     if mismatch:
         raise ArchitectureMismatch(
-            f"{step_dir / 'variables'}: saved arrays do not match the architecture in {path / 'config.json'} "
+            f"{step_dir / 'variables'}: saved arrays do not match the architecture in the folder's config.json "
             f"({'; '.join(mismatch[:3])}); use the config.json the checkpoint was trained with"
         )
     try:

@@ -29,7 +29,7 @@ from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig
     from_dict,
     to_dict,
 )
-from tvenet_jax.core.modes import GOAL_MASKS
+from tvenet_jax.core.modes import GOAL_MASKS, PRECISIONS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
@@ -53,6 +53,9 @@ class TrainConfig:
     # 'estimated': always; 'odometry': never
     register_pose: str = "gated"
     goal_mask: str = "frontier"  # long-term goals: 'frontier' cells of the agent's map, or 'none' (any cell)
+    # Network compute: 'bfloat16' (float32 parameters, gradients and optimizer state; bf16 convolutions, attention
+    # and matmuls), 'float32', or 'auto' = bfloat16 on a GPU/TPU and float32 on the CPU.
+    precision: str = "auto"
     env: EnvConfig = EnvConfig()
     maps: MapConfig = MapConfig()
     nets: NetworksConfig = NetworksConfig()
@@ -116,6 +119,7 @@ class TrainConfig:
         )
         need(self.register_pose in REGISTER_POSE_MODES, "register_pose", f"use one of {REGISTER_POSE_MODES}")
         need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
+        need(self.precision in PRECISIONS, "precision", f"use one of {PRECISIONS}")
         need(
             self.eval.steps % EVAL_EVERY == 0,
             "eval.steps",

@@ -38,6 +38,7 @@ from tvenet_jax.agents.tvenet import init_state as init_agent_state
 from tvenet_jax.constants import FORWARD
 from tvenet_jax.core.config import AgentConfig, agent_config
 from tvenet_jax.maps.frames import compose, relative
+from tvenet_jax.networks.base import resolve_compute_dtype
 from tvenet_jax.planning.distance_field import distance_at
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 from tvenet_jax.training import ppo, replay
@@ -495,7 +496,7 @@ def make_trainer(cfg: TrainConfig, env: JetbotEnv) -> Trainer:
     return Trainer(
         cfg=cfg,
         env=env,
-        nets=Nets(cfg.nets),
+        nets=Nets(cfg.nets, resolve_compute_dtype(cfg.precision)),
         agent_cfg=agent_config(cfg),
         opt_mapper=make_mapper_optimizer(cfg.mapper),
         opt_local=ppo.make_optimizer(cfg.ppo_local),

@@ -7,6 +7,7 @@ is a pure function of the epoch, so a resumed run sees exactly what an uninterru
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import shutil
 import time
@@ -17,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.agents.base import gt_ego_map
+from tvenet_jax.networks.base import resolve_compute_dtype
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.batch import make_params, stack_params
 from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomization
@@ -115,7 +117,8 @@ class TrainingSession:
         return shard_params(jax.tree_util.tree_map(jnp.asarray, stack_params(chosen)))
 
     def prepare(self, resume: bool = False, overwrite: bool = False) -> None:
-        cfg = self.cfg
+        # The config saved with the run says which precision 'auto' chose on this device.
+        self.cfg = cfg = dataclasses.replace(self.cfg, precision=resolve_compute_dtype(self.cfg.precision) or "float32")
         mode = check_workdir(cfg, self.workdir, resume, overwrite)
         if mode != "resume":  # a new run: the files of an old one (--overwrite, or an unfinished one) go first
             for name in RUN_FILES:
@@ -133,7 +136,7 @@ class TrainingSession:
             raise C.ConfigError(
                 f"--workdir {self.workdir}: cannot write there ({e.strerror or e}); choose a writable --workdir"
             ) from None
-        print(f"devices: {jax.devices()}")
+        print(f"devices: {jax.devices()}; network compute: {cfg.precision}")
         self.env = JetbotEnv(cfg.env)
         t = time.time()
         self.train_scenes, self.train_params = self._scene_params("train", cfg.scenes.train_count, cfg.randomize)
