@@ -43,6 +43,7 @@ def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     assert len(rows) == s.cfg.num_epochs
     assert rows[-1]["mapper/bce"] < rows[0]["mapper/bce"]
     assert all(np.isfinite(r["local_ppo/loss"]) for r in rows)
+    assert cv2.imread(str(s.workdir / "curves.png")) is not None  # the learning curves, rewritten every epoch
     final_a = jax.device_get(s.runner)
     # Same seed, but killed after one epoch and resumed from the checkpoint.
     s.runner = shard_runner(jax.tree_util.tree_map(jnp.asarray, s.initial_runner))

@@ -25,6 +25,7 @@ from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomizatio
 from tvenet_jax.sim.scene_loader import SceneError, load_scene
 from tvenet_jax.training import config as C
 from tvenet_jax.training.checkpoint import Checkpointer
+from tvenet_jax.training.curves import write_run_curves
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
 from tvenet_jax.training.replay import seed_views
@@ -301,6 +302,7 @@ class TrainingSession:
                     "cov": f"{flat['coverage_m2']:.1f}",
                 }
             )
+            write_run_curves(self.workdir)
             over_budget = budget_s and time.time() - t_start >= budget_s
             if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.num_epochs or over_budget:
                 self.ckpt.save(epoch + 1, self.runner, cfg)
@@ -315,4 +317,6 @@ class TrainingSession:
     def evaluate_and_report(self) -> dict:
         from tvenet_jax.training.report import evaluate_and_report
 
-        return evaluate_and_report(self)
+        table = evaluate_and_report(self)
+        print(f"learning curves: {write_run_curves(self.workdir)}")
+        return table

@@ -1,0 +1,47 @@
+"""Learning curves: curves.png from metrics.jsonl (+ eval.json), drawn where the values are."""
+
+import json
+
+import cv2
+import numpy as np
+
+from tvenet_jax.training.curves import COLOURS, PANEL_H, PANEL_W, main, read_metrics, series
+
+
+def _write_run(tmp_path, with_eval: bool):
+    rows = [{"step": 800 * (i + 1), "mapper/bce": 0.6 - 0.1 * i, "coverage_m2": 5.0 + i, "local_reward": -0.3,
+             "global_return": 0.1 * i, "pose_err_est": 0.012, "pose_err_odom": 0.013} for i in range(4)]
+    lines = [json.dumps(r) for r in rows]
+    lines.insert(2, '{"step": 99, "mapper/bce": nu')  # a line cut by a kill
+    (tmp_path / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+    if with_eval:
+        (tmp_path / "eval.json").write_text(json.dumps({
+            "curve_steps": [25, 50], "curve_iou_mean": {"tvenet (trained)": [0.1, 0.2], "untrained": [0.0, 0.05]}}))
+    return rows
+
+
+def test_curves_png_draws_each_series_and_skips_damaged_lines(tmp_path):
+    _write_run(tmp_path, with_eval=False)
+    rows = read_metrics(tmp_path / "metrics.jsonl")
+    assert [r["step"] for r in rows] == [800, 1600, 2400, 3200]
+    x, y = series(rows, "mapper/bce")
+    np.testing.assert_allclose(y, [0.6, 0.5, 0.4, 0.3])
+    assert main([str(tmp_path)]) == 0
+    img = cv2.imread(str(tmp_path / "curves.png"))
+    assert img.shape == (2 * PANEL_H, 3 * PANEL_W, 3)
+    bce = img[:PANEL_H, :PANEL_W]
+    ys, xs = np.nonzero(np.all(bce == COLOURS[0], axis=-1))
+    assert len(xs) > 100  # the falling BCE line: its left end is higher (smaller row) than its right end
+    assert ys[xs < xs.min() + 10].mean() < ys[xs > xs.max() - 10].mean()
+    held_out = img[PANEL_H:, 2 * PANEL_W:]
+    assert not np.all(held_out == COLOURS[0], axis=-1).any()  # no eval.json: nothing drawn
+
+
+def test_curves_png_has_the_held_out_iou_of_eval_json(tmp_path, capsys):
+    _write_run(tmp_path, with_eval=True)
+    assert main([str(tmp_path), "--out", str(tmp_path / "c.png")]) == 0
+    held_out = cv2.imread(str(tmp_path / "c.png"))[PANEL_H:, 2 * PANEL_W:]
+    for colour in COLOURS[:2]:  # trained and untrained
+        assert np.all(held_out == colour, axis=-1).sum() > 50
+    assert main([str(tmp_path / "missing")]) == 2
+    assert "metrics.jsonl: not found" in capsys.readouterr().err

@@ -1,0 +1,153 @@
+"""Learning curves of a run as one PNG (`curves.png` next to `metrics.jsonl`), drawn with OpenCV.
+
+    python -m tvenet_jax.training.curves RUN_DIR [--out FILE.png]
+
+Panels (x: env frames): mapper BCE, the pose estimator's error vs odometry's, coverage per episode, the local and
+global PPO returns (mean local reward per step, global return per decision); and the held-out evaluation of the run
+(`eval.json`, written by the end-of-run report): mean IoU over the episode's steps per agent (paper Fig. 9). A panel
+whose metric the run did not log says so. `train.run` rewrites the PNG after every epoch and after the report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+# (title, [(metrics key, legend)]): the series of each panel
+PANELS = (
+    ("mapper BCE", [("mapper/bce", "train batch")]),
+    ("pose error per step (m)", [("pose_err_est", "estimator"), ("pose_err_odom", "odometry")]),
+    ("coverage per episode (m2)", [("coverage_m2", "train envs")]),
+    ("local PPO: reward per step", [("local_reward", "mean")]),
+    ("global PPO: return per decision", [("global_return", "mean")]),
+)
+EVAL_AGENTS = (("tvenet (trained)", "trained"), ("untrained", "untrained"), ("frontier (GT depth)", "frontier"))
+COLOURS = ((200, 80, 30), (40, 140, 230), (60, 170, 60))  # BGR
+PANEL_W, PANEL_H, MARGIN = 420, 260, 48
+
+
+def read_metrics(path: str | Path) -> list[dict]:
+    """The rows of a `metrics.jsonl` (damaged lines, e.g. cut by a kill mid-write, are skipped)."""
+    rows = []
+    for line in Path(path).read_text(errors="replace").splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(row, dict) and "step" in row:
+            rows.append(row)
+    return rows
+
+
+def series(rows: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """(env frames, values) of `key` over the rows that hold a finite value for it."""
+    pts = [(r["step"], r[key]) for r in rows if isinstance(r.get(key), (int, float)) and math.isfinite(r[key])]
+    return (np.array([p[0] for p in pts], np.float64), np.array([p[1] for p in pts], np.float64))
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.2e}"
+
+
+def _text(img, s, org, scale=0.42, colour=(40, 40, 40)):
+    cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+
+
+def draw_panel(title: str, lines: list[tuple[str, np.ndarray, np.ndarray]], xlabel: str = "env frames",
+               empty: str = "not logged by this run") -> np.ndarray:
+    """One panel (uint8 [PANEL_H, PANEL_W, 3]): a line per (legend, x, y), points marked when there are few."""
+    img = np.full((PANEL_H, PANEL_W, 3), 255, np.uint8)
+    _text(img, title, (MARGIN, 18), 0.5)
+    x0, y0, x1, y1 = MARGIN, 28, PANEL_W - 12, PANEL_H - 34
+    cv2.rectangle(img, (x0, y0), (x1, y1), (180, 180, 180), 1)
+    lines = [(n, x, y) for n, x, y in lines if len(x)]
+    if not lines:
+        _text(img, empty, (x0 + 20, (y0 + y1) // 2))
+        return img
+    xs = np.concatenate([x for _, x, _ in lines])
+    ys = np.concatenate([y for _, _, y in lines])
+    xlo, xhi = float(xs.min()), float(xs.max())
+    ylo, yhi = float(ys.min()), float(ys.max())
+    if xhi == xlo:
+        xlo, xhi = xlo - 1.0, xhi + 1.0
+    if yhi == ylo:
+        ylo, yhi = ylo - max(abs(ylo), 1.0) * 0.05, yhi + max(abs(yhi), 1.0) * 0.05
+    pad = 0.05 * (yhi - ylo)
+    ylo, yhi = ylo - pad, yhi + pad
+
+    def to_px(x, y):
+        u = x0 + (x - xlo) / (xhi - xlo) * (x1 - x0)
+        v = y1 - (y - ylo) / (yhi - ylo) * (y1 - y0)
+        return np.stack([u, v], -1).round().astype(np.int32)
+
+    for i, (name, x, y) in enumerate(lines):
+        colour = COLOURS[i % len(COLOURS)]
+        pts = to_px(x, y)
+        if len(pts) > 1:
+            cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, colour, 2, cv2.LINE_AA)
+        if len(pts) <= 40:
+            for p in pts:
+                cv2.circle(img, (int(p[0]), int(p[1])), 3, colour, -1, cv2.LINE_AA)
+        _text(img, name, (x1 - 110, y0 + 16 + 15 * i), 0.4, colour)
+    _text(img, _fmt(yhi), (2, y0 + 10), 0.35)
+    _text(img, _fmt(ylo), (2, y1), 0.35)
+    _text(img, _fmt(xlo), (x0, y1 + 14), 0.35)
+    _text(img, _fmt(xhi), (x1 - 50, y1 + 14), 0.35)
+    _text(img, xlabel, ((x0 + x1) // 2 - 30, y1 + 28), 0.38)
+    return img
+
+
+def eval_lines(report: dict | None) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(legend, episode steps, mean IoU) per agent of an `eval.json` (none without one)."""
+    if not report or "curve_iou_mean" not in report:
+        return []
+    steps = np.asarray(report["curve_steps"], np.float64)
+    return [(legend, steps, np.asarray(report["curve_iou_mean"][name], np.float64))
+            for name, legend in EVAL_AGENTS if name in report["curve_iou_mean"]]
+
+
+def plot_curves(rows: list[dict], out: str | Path, report: dict | None = None) -> Path:
+    """Write the panels of `PANELS` for `rows` (metrics.jsonl rows) and the held-out IoU curves of `report`
+    (an eval.json) to `out` (PNG, 3 x 2 panels); returns it."""
+    panels = [draw_panel(title, [(legend, *series(rows, key)) for key, legend in keys]) for title, keys in PANELS]
+    panels.append(draw_panel("held-out mean IoU over the episode", eval_lines(report), xlabel="episode step",
+                             empty="no eval.json yet (end-of-run report)"))
+    grid = np.concatenate([np.concatenate(panels[i:i + 3], axis=1) for i in (0, 3)], axis=0)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp.png")
+    if not cv2.imwrite(str(tmp), grid):
+        raise OSError(f"{out}: OpenCV could not write the PNG")
+    tmp.replace(out)
+    return out
+
+
+def write_run_curves(run: str | Path, out: str | Path | None = None) -> Path:
+    """curves.png of a training workdir from its metrics.jsonl and (when present) eval.json."""
+    run = Path(run)
+    report = json.loads((run / "eval.json").read_text()) if (run / "eval.json").is_file() else None
+    return plot_curves(read_metrics(run / "metrics.jsonl"), out or run / "curves.png", report)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tvenet_jax.training.curves", description=__doc__.splitlines()[0])
+    p.add_argument("run", help="training workdir (holds metrics.jsonl)")
+    p.add_argument("--out", default=None, help="PNG to write (default RUN/curves.png)")
+    args = p.parse_args(argv)
+    path = Path(args.run) / "metrics.jsonl"
+    if not path.is_file():
+        print(f"error: {path}: not found; pass the --workdir of a `python -m train.run`", file=sys.stderr)
+        return 2
+    out = write_run_curves(args.run, args.out)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
