@@ -109,6 +109,20 @@ def test_static_batch_export_has_fixed_shapes_and_keeps_parity(tiny, tmp_path):
         export_all({"pose": tiny["pose"][1]}, TINY, tmp_path, static_batch=-1)
 
 
+def test_opset_13_export_writes_layer_norm_as_primitives_and_keeps_parity(tiny, tmp_path):
+    """For TensorRT parsers older than opset 17: the TFPM (LayerNorm in every attention block) at opset 13."""
+    import onnx
+
+    report = export_all({"tfpm": tiny["tfpm"][1]}, TINY, tmp_path, static_batch=1, opset=13)
+    assert report["tfpm"]["random"]["ok"], report
+    model = onnx.load(tmp_path / "tfpm.onnx")
+    assert model.opset_import[0].version == 13
+    assert "LayerNormalization" not in {n.op_type for n in model.graph.node}
+    assert json.loads((tmp_path / "manifest.json").read_text())["opset"] == 13
+    with pytest.raises(ValueError, match="opset"):
+        export_all({"pose": tiny["pose"][1]}, TINY, tmp_path, opset=11)
+
+
 def test_state_dicts_in_the_runtime_mirrors_match_flax(tiny, tmp_path):
     """Export -> runtime from the `.pt` files: each state dict, loaded into the runtime's torch mirror built from the
     manifest's JSON config (plain `core.config` dataclasses, no Flax), gives the Flax outputs."""

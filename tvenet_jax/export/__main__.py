@@ -1,7 +1,7 @@
 """Export a trained agent for the robot.
 
     python -m tvenet_jax.export --checkpoint DIR --out DIR [--frames N] [--scene FILE.xml] [--tol 1e-4]
-        [--static-batch N]
+        [--static-batch N] [--opset 13..17]
 
 Loads the checkpoint's networks (`load_variables`), exports the ones the agent uses (the configured mapper,
 pose, global_policy, local_policy) with `export_all` (`<name>.pt` state dicts, `<name>.onnx`), traces each
@@ -51,7 +51,11 @@ def _parse(argv):
     p.add_argument("--static-batch", type=int, default=0, metavar="N",
                    help="fix the ONNX files' batch axis to N (static shapes, e.g. 1 for TensorRT on the Jetson); "
                         "default 0 keeps it dynamic")
+    p.add_argument("--opset", type=int, default=17, help="ONNX opset, 13..17 (default 17; below 17 LayerNorm is "
+                   "written as primitive ops, for TensorRT parsers that predate opset 17)")
     args = p.parse_args(argv)
+    if not 13 <= args.opset <= 17:
+        p.error(f"--opset {args.opset}: must be in 13..17")
     if args.static_batch < 0:
         p.error(f"--static-batch {args.static_batch}: must be >= 0 (0 = dynamic batch axis, 1 = the robot's)")
     if args.frames < 1:
@@ -345,7 +349,7 @@ def _export(args, cfg, nets_vars, checkpoint: Path, out: Path, final: Path, tol:
     np.savez_compressed(out / "parity_frames.npz", rgb=frames)
     try:
         report = export_all(nets_vars, cfg.nets, out, example_inputs=examples, tol=tol, seed=args.seed,
-                            static_batch=args.static_batch)
+                            static_batch=args.static_batch, opset=args.opset)
     except RuntimeError as e:
         raise ExportError(f"parity check failed, nothing written to {final}: {e}") from None
     flax_errors = {n: r["examples"].get("torch", {}) for n, r in report.items()}

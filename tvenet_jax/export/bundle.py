@@ -15,7 +15,7 @@ import torch
 from tvenet_jax.core.config import IMAGE_MEAN, IMAGE_STD, NetworksConfig, config_for
 from tvenet_jax.deploy.torch_modules import build_torch
 from tvenet_jax.export.convert import state_dict_from_flax
-from tvenet_jax.export.onnx_export import OPSET, PARITY_TOL, check_parity, export_onnx, to_export_layout
+from tvenet_jax.export.onnx_export import MIN_OPSET, OPSET, PARITY_TOL, check_parity, export_onnx, to_export_layout
 from tvenet_jax.networks.base import Network, param_count
 from tvenet_jax.networks.factory import make_network
 
@@ -48,7 +48,7 @@ def _spec_json(spec, batch="B") -> dict:
 
 
 def _export_one(name: str, net: Network, variables: dict, out_dir: Path, examples, key, tol,
-                static_batch: int = 0) -> dict:
+                static_batch: int = 0, opset: int = OPSET) -> dict:
     module = build_torch(name, net.cfg)
     sd = state_dict_from_flax(module, variables, name)
     module.load_state_dict(sd, strict=True)
@@ -59,7 +59,8 @@ def _export_one(name: str, net: Network, variables: dict, out_dir: Path, example
     rand = net.example_inputs(key, batch)
     traced = net.example_inputs(key, static_batch) if static_batch else rand
     export_onnx(module, [torch.from_numpy(a) for a in to_export_layout(net.inputs, traced)], onnx_path,
-                [s.name for s in net.inputs], [s.name for s in net.outputs], dynamic_batch=not static_batch)
+                [s.name for s in net.inputs], [s.name for s in net.outputs], opset=opset,
+                dynamic_batch=not static_batch)
     apply_fn = jax.jit(net.apply)
     parity = {"random": check_parity(net, variables, rand, module, onnx_path, tol, apply_fn)}
     if examples is not None:
@@ -79,7 +80,7 @@ def _export_one(name: str, net: Network, variables: dict, out_dir: Path, example
 
 def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.PathLike,
                example_inputs: dict | None = None, tol: float = PARITY_TOL, seed: int = 0,
-               static_batch: int = 0) -> dict:
+               static_batch: int = 0, opset: int = OPSET) -> dict:
     """Write `<name>.pt` (state_dict), `<name>.onnx` and `manifest.json` for each network given.
 
     variables_by_name: `{name: flax variables}` with names from `networks.factory.make_networks` (`tfpm`,
@@ -87,8 +88,11 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
     input arrays}` (e.g. rendered frames) checked in addition to random inputs. Raises RuntimeError if any
     torch or ONNX output differs from Flax by more than `tol` (the files are still written). Returns the
     parity report `{name: {'random': ..., 'examples': ...}}`. static_batch > 0 fixes the ONNX files' batch axis
-    to that size (static shapes throughout; the parity checks run it in chunks); 0 keeps it dynamic.
+    to that size (static shapes throughout; the parity checks run it in chunks); 0 keeps it dynamic. opset: the
+    ONNX opset (13..17; below 17 torch writes LayerNormalization as primitive ops, for older TensorRT parsers).
     """
+    if opset not in range(MIN_OPSET, OPSET + 1):
+        raise ValueError(f"export_all: opset={opset!r} must be in {MIN_OPSET}..{OPSET}")
     if int(static_batch) != static_batch or static_batch < 0:
         raise ValueError(f"export_all: static_batch={static_batch!r} must be an int >= 0 (0: dynamic batch axis)")
     out_dir = Path(out_dir)
@@ -99,7 +103,7 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
         raise ValueError(f"export_all: example_inputs for networks not being exported: {unknown}")
     manifest = {
         "format": "tvenet_jax-export-1",
-        "opset": OPSET,
+        "opset": int(opset),
         "versions": _versions(),
         "normalisation": {"rgb_range": [0.0, 1.0], "mean": list(IMAGE_MEAN), "std": list(IMAGE_STD),
                           "applied": "inside the network: feed RGB in [0, 1], NCHW float32"},
@@ -121,7 +125,7 @@ def export_all(variables_by_name: dict, cfg: NetworksConfig, out_dir: str | os.P
     for i, (name, variables) in enumerate(variables_by_name.items()):
         net = make_network(name, config_for(name, cfg))
         manifest["networks"][name] = _export_one(name, net, variables, out_dir, example_inputs.get(name),
-                                                 jax.random.fold_in(key, i), tol, int(static_batch))
+                                                 jax.random.fold_in(key, i), tol, int(static_batch), int(opset))
     report = {n: e["parity"] for n, e in manifest["networks"].items()}
     bad = {n: {k: r["max_abs_err"] for k, r in p.items() if not r["ok"]} for n, p in report.items()}
     bad = {n: v for n, v in bad.items() if v}

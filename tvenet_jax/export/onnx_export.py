@@ -17,6 +17,7 @@ import torch
 from tvenet_jax.networks.base import Network
 
 OPSET = 17
+MIN_OPSET = 13  # the oldest opset export_all writes (Resize, GRU and the rest exist there)
 PARITY_TOL = 1e-4
 
 
