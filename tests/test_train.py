@@ -80,6 +80,29 @@ def test_checkpoint_of_another_architecture_is_a_clear_error(session, tmp_path):
         ck.restore_runner(s.initial_runner, other)
 
 
+def test_init_from_starts_a_new_run_from_the_given_networks(session, tmp_path):
+    """`train.run --init-from RUN`: a new run whose networks are RUN's (no Aux stage or imitation warm start);
+    networks of another architecture are a clear error before anything is written."""
+    from tvenet_jax.networks.factory import NetworksConfig
+    from tvenet_jax.training.session import TrainingSession
+
+    src = tmp_path / "src"
+    Checkpointer(src).save(1, jax.tree_util.tree_map(jnp.asarray, session.initial_runner), session.cfg)
+    _, source = load_variables(src)
+    other = dataclasses.replace(session.cfg, nets=NetworksConfig.tiny(kind="resnet18"))
+    with pytest.raises(ConfigError, match="--init-from .*networks differ.*nets.mapper"):
+        TrainingSession(other, tmp_path / "other").prepare(init_from=src)
+    assert not (tmp_path / "other").exists()
+    s = TrainingSession(session.cfg, tmp_path / "run_b")
+    s.prepare(init_from=src)
+    for a, b in zip(jax.tree_util.tree_leaves(source), jax.tree_util.tree_leaves(jax.device_get(s.runner.variables)),
+                    strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert int(s.runner.epoch) == 0
+    logged = _rows(s.workdir / "metrics.jsonl") if (s.workdir / "metrics.jsonl").exists() else []
+    assert not any("imitation/warmup_acc_last" in r or "aux/loss_last" in r for r in logged)
+
+
 def test_local_warm_start_ran_before_training(session):
     rows = [r for r in _rows(session.workdir / "metrics.jsonl") if "imitation/warmup_acc_last" in r]
     assert rows and rows[0]["imitation/warmup_acc_last"] > 0.9

@@ -42,6 +42,9 @@ def parse_args(argv):
     p.add_argument(
         "--overwrite", action="store_true", help="replace the run already in --workdir (its checkpoints and logs)"
     )
+    p.add_argument("--init-from", default=None, metavar="DIR",
+                   help="start a new run from the networks of a weights folder (pack_weights) or a run's workdir, "
+                        "e.g. to continue training on a machine the full checkpoint cannot travel to")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     p.add_argument("--stop-after", type=int, default=0, help="stop after this many epochs (testing resume)")
     p.add_argument("--budget-minutes", type=float, default=0.0,
@@ -95,7 +98,7 @@ def main(argv=None) -> int:
         return 2
     session = TrainingSession(cfg, workdir)
     try:
-        session.prepare(resume=args.resume, overwrite=args.overwrite)
+        session.prepare(resume=args.resume, overwrite=args.overwrite, init_from=args.init_from)
     except (C.ConfigError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

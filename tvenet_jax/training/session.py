@@ -117,9 +117,16 @@ class TrainingSession:
         chosen = [self.train_params[(i + episode) % k] for i in range(self.cfg.num_envs)]
         return shard_params(jax.tree_util.tree_map(jnp.asarray, stack_params(chosen)))
 
-    def prepare(self, resume: bool = False, overwrite: bool = False) -> None:
+    def prepare(self, resume: bool = False, overwrite: bool = False, init_from: str | Path | None = None) -> None:
+        """Accept the workdir, load the scenes, compile, and build the runner: restored from the workdir's latest
+        checkpoint (`resume`), or new — with its networks from `init_from` (a weights folder or a run; a fresh
+        optimizer, replay and schedule, no Aux stage or imitation warm start) or initialised and pretrained."""
         # The config saved with the run says which precision 'auto' chose on this device.
         self.cfg = cfg = dataclasses.replace(self.cfg, precision=resolve_compute_dtype(self.cfg.precision) or "float32")
+        if init_from is not None and resume:
+            raise C.ConfigError("--init-from starts a new run from given weights; --resume continues the workdir's "
+                                "own run: pass one of them")
+        start_vars = None if init_from is None else self._start_variables(init_from)
         mode = check_workdir(cfg, self.workdir, resume, overwrite)
         if mode != "resume":  # a new run: the files of an old one (--overwrite, or an unfinished one) go first
             for name in RUN_FILES:
@@ -160,6 +167,14 @@ class TrainingSession:
             env_step = step * cfg.epoch_steps * cfg.num_envs
             self.logger = Logger(self.workdir, purge_step=env_step + 1)
             self.logger.truncate_after(env_step)
+        elif start_vars is not None:
+            self.logger = Logger(self.workdir)
+            runner = runner.replace(variables=jax.tree_util.tree_map(
+                lambda new, old: jnp.asarray(new, old.dtype), start_vars, runner.variables))
+            if cfg.mapper.seed_views:
+                rgb, _, ego = self._pretrain_frames(params)
+                runner = runner.replace(replay=seed_views(runner.replay, rgb, ego))
+            print(f"networks initialised from {init_from} (no Aux stage or imitation warm start)")
         else:
             self.logger = Logger(self.workdir)
             if cfg.aux.enabled or cfg.imitation.warmup_steps or cfg.mapper.seed_views:
@@ -171,6 +186,20 @@ class TrainingSession:
                 if cfg.imitation.warmup_steps:
                     runner = self._local_warm_start(runner, rgb)
         self.runner = shard_runner(runner)
+
+    def _start_variables(self, init_from):
+        """The networks' variables of a weights folder or run, checked against this config's networks."""
+        from tvenet_jax.training.checkpoint import load_variables
+
+        saved_cfg, variables = load_variables(init_from)
+        a, b = C.to_dict(saved_cfg)["nets"], C.to_dict(self.cfg)["nets"]
+        if a != b:
+            diff = [f"nets.{k}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+            raise C.ConfigError(
+                f"--init-from {init_from}: its networks differ from this config's ({', '.join(diff)}); use the "
+                f"--config / --set values it was trained with (its config.json)"
+            )
+        return variables
 
     def _pretrain_frames(self, params):
         """`aux.frames` views from random poses in the train scenes: rgb uint8[N, S, S, 3], seg int32[N, S, S] and
