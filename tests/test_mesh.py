@@ -160,6 +160,36 @@ def test_fast_path_draws_meshes_like_the_reference(scene):
         render(scene.geoms, scene.lights, *_camera(*POSES[0])[:1], yaw_camera_rot(0.0), jnp.float32(1.5), size=16)
 
 
+def test_colour_randomisation_scales_each_mesh_geom(scene):
+    """rgb_scale rows after the G primitive slots scale the mesh geoms (one row each, `SceneMeshes.owner`); the
+    env draws them per episode. Ones leave the picture as it was; a [G, 3] table leaves the meshes as authored."""
+    from tvenet_jax.sim.batch import make_params
+    from tvenet_jax.sim.env import EnvConfig, JetbotEnv
+    from tvenet_jax.sim.physics import PhysicsConfig
+
+    g, mesh = scene.geoms.capacity, scene.geoms.mesh
+    owners = np.asarray(mesh.owner)[np.asarray(mesh.valid)]
+    assert owners.max() + 1 == 5 and mesh.max_owners >= 5  # the example's 5 mesh geoms
+    cam, yaw, hfov = _camera(*POSES[1])
+    view = jax.jit(lambda sc: render_view(scene.geoms, scene.lights, cam, yaw_camera_rot(yaw), hfov, size=48,
+                                          far=30.0, rgb_scale=sc))
+    plain = view(None)
+    ones = np.ones((g + mesh.max_owners, 3), np.float32)
+    np.testing.assert_array_equal(view(jnp.asarray(ones)).rgb, plain.rgb)
+    np.testing.assert_array_equal(view(jnp.asarray(ones[:g])).rgb, plain.rgb)
+    dark = ones.copy()
+    dark[g:] = 0.5  # every mesh geom at half its colour
+    got = np.asarray(view(jnp.asarray(dark)).rgb, int)
+    on_mesh = np.isin(np.asarray(plain.seg), [CLASS_ID[k] for k in MESH_CLASSES])
+    assert on_mesh.sum() > 50
+    np.testing.assert_array_equal(got[~on_mesh], np.asarray(plain.rgb, int)[~on_mesh])
+    assert (got[on_mesh].sum(-1) < np.asarray(plain.rgb, int)[on_mesh].sum(-1)).mean() > 0.9
+    env = JetbotEnv(EnvConfig(max_geoms=g, max_triangles=mesh.capacity, image_size=16,
+                              physics=PhysicsConfig.for_capacity(g)))
+    params = make_params(scene, env.cfg)
+    assert env.sample_appearance(params, jax.random.key(0)).rgb_scale.shape == (g + mesh.max_owners, 3)
+
+
 def _mesh_ray_occupancy(model: mujoco.MjModel, origin, shape, res) -> np.ndarray:
     """Occupancy of the mesh geoms by MuJoCo's ray-mesh intersection (mj_rayMesh, the triangles themselves): a
     cell is occupied when the vertical chord of a mesh over its centre overlaps the band."""

@@ -15,8 +15,10 @@ vmapped loop (as long as the busiest tile). The result is exact for any chunk or
 
 Shading is MuJoCo's fixed-function lighting (`shading.vertex_light`) evaluated at the triangle's three vertices with
 their normals (`SceneMeshes.normal`) and interpolated with the hit's barycentric weights (Gouraud), as OpenGL draws a
-mesh. Meshes are untextured (the loader refuses textured mesh materials) and the per-geom colour randomisation
-`rgb_scale` does not apply to them.
+mesh. Meshes are untextured (the loader refuses textured mesh materials). The per-geom colour randomisation
+`rgb_scale` may hold one row per mesh geom after the G primitive slots (`[G + T // 32, 3]`, as the env draws
+it): the triangles of mesh geom i are scaled by row G + i (`SceneMeshes.owner`); a `[G, 3]` table leaves meshes
+as authored.
 """
 
 from __future__ import annotations
@@ -149,10 +151,10 @@ def _tiled_nearest(mesh: SceneMeshes, o, dirs, best, size: int):
     return untile(t), untile(tri)
 
 
-def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forward):
+def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forward, mesh_scale=None):
     """uint8[R, 3] colour of the hits on triangles tri int[R] (>= 0) of rays o + t dirs, as MuJoCo's OpenGL
     renderer draws a mesh: the fixed-function lighting at the three vertices (their normals), interpolated with
-    the hit's barycentric weights."""
+    the hit's barycentric weights. mesh_scale: optional float[T // 32, 3] colour multiplier per mesh geom."""
     vert = mesh.vert[tri]  # [R, 3 vertices, 3]
     _, u, v = jax.vmap(lambda d, tv: hit_triangles(o, d[None], tv[None], jnp.ones((1,), bool)))(dirs, vert)
     u, v = jnp.clip(u[:, 0, 0], 0.0, 1.0), jnp.clip(v[:, 0, 0], 0.0, 1.0)
@@ -161,7 +163,8 @@ def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forwar
     vn = mesh.normal[tri].transpose(2, 1, 0)
     shin, spec, emis = mesh.shininess[tri], mesh.specular[tri], mesh.emission[tri]
     amb, spc = vertex_light(lights, vp, vn, eye, forward, shin[None])
-    rgb = mesh.rgb[tri].T  # [3, R]
+    rgb = mesh.rgb[tri] if mesh_scale is None else mesh.rgb[tri] * mesh_scale[mesh.owner[tri]]
+    rgb = rgb.T  # [3, R]
     vc = jnp.clip(rgb[:, None] * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, 3 vertices, R]
     col = w[0] * vc[:, 0] + w[1] * vc[:, 1] + w[2] * vc[:, 2]
     return jnp.round(jnp.clip(col, 0.0, 1.0) * 255.0).astype(jnp.uint8).T
@@ -187,6 +190,9 @@ def render_with_meshes(
     """One view of a table with triangles (arguments as `render.render_view`): the primitives by the `method` ray
     caster, the triangles here, the nearer per pixel. Fields not in `outputs` are zeros."""
     prims = geoms.replace(mesh=None)
+    g = geoms.capacity
+    mesh_scale = None if rgb_scale is None or rgb_scale.shape[0] == g else rgb_scale[g:]
+    rgb_scale = None if rgb_scale is None else rgb_scale[:g]
     if method == "fast":
         prim = render_fast(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
                            rgb_scale=rgb_scale, outputs=outputs, rays=rays)
@@ -208,6 +214,7 @@ def render_with_meshes(
     if outputs == "depth_seg":
         rgb = jnp.zeros_like(prim.rgb)
     else:
-        col = shade_triangles(geoms.mesh, lights, safe, cam_pos, dirs, cam_pos, cam_rot[:, 0]).reshape(size, size, 3)
+        col = shade_triangles(geoms.mesh, lights, safe, cam_pos, dirs, cam_pos, cam_rot[:, 0],
+                              mesh_scale).reshape(size, size, 3)
         rgb = jnp.where(win2[..., None], col, prim.rgb)
     return RenderOut(rgb=rgb, depth=depth, seg=seg)

@@ -108,7 +108,8 @@ class EnvParams:
 
 @flax.struct.dataclass
 class Appearance:
-    """Per-episode randomised appearance: rgb_scale float32[G, 3], light_scale float32, cam_height float32 (m),
+    """Per-episode randomised appearance: rgb_scale float32[G, 3] (float32[G + T // 32, 3] with a triangle table:
+    one row per mesh geom after the primitive slots), light_scale float32, cam_height float32 (m),
     hfov float32 (rad); rays float32[S, S, 3] the body-frame ray table of a calibrated camera (`EnvConfig.camera`),
     a float32[1] placeholder for the ideal pinhole (whose rays come from hfov; not zero-size, which checkpoints
     cannot hold); sensor: the episode's sensor effects
@@ -288,8 +289,12 @@ class JetbotEnv:
         dr = params.randomization
         g = params.geoms.capacity
         u = lambda k, shape=(): jax.random.uniform(k, shape, minval=-1.0, maxval=1.0)  # noqa: E731
+        rgb_scale = 1.0 + dr.color * u(k1, (g, 3))
+        if params.geoms.mesh is not None:  # one row per mesh geom after the primitive slots (render.mesh)
+            owners = params.geoms.mesh.max_owners
+            rgb_scale = jnp.concatenate([rgb_scale, 1.0 + dr.color * u(jax.random.fold_in(k1, 1), (owners, 3))])
         return Appearance(
-            rgb_scale=1.0 + dr.color * u(k1, (g, 3)),
+            rgb_scale=rgb_scale,
             light_scale=1.0 + dr.light * u(k2),
             cam_height=self.cfg.robot.cam_height + dr.cam_height * u(k3),
             hfov=jnp.float32(math.radians(self.cfg.robot.hfov_deg)) + dr.hfov * u(k4),

@@ -52,6 +52,8 @@ class SceneMeshes:
     valid:     bool[T]         row in use
     collide:   bool[T]         its geom is collidable (the robot's spawn raster; the physics uses the geom's hull
                                box, `LoadedScene.mesh_boxes`)
+    owner:     int32[T]        ordinal of the triangle's mesh geom in the scene (< T // GEOM_ALIGN: each geom starts
+                               a 32-row chunk); its colour randomisation is `rgb_scale[G + owner]`
     """
 
     vert: jnp.ndarray
@@ -63,10 +65,18 @@ class SceneMeshes:
     seg: jnp.ndarray
     valid: jnp.ndarray
     collide: jnp.ndarray
+    owner: jnp.ndarray
 
     @property
     def capacity(self) -> int:
         return self.valid.shape[-1]
+
+    @property
+    def max_owners(self) -> int:
+        """How many mesh geoms a table of this capacity can hold (the size of their colour-randomisation table)."""
+        from tvenet_jax.sim.mesh_loader import GEOM_ALIGN
+
+        return self.capacity // GEOM_ALIGN
 
 
 def empty_meshes(capacity: int) -> SceneMeshes:
@@ -86,6 +96,7 @@ def empty_meshes(capacity: int) -> SceneMeshes:
         seg=np.zeros((t,), np.int32),
         valid=np.zeros((t,), bool),
         collide=np.zeros((t,), bool),
+        owner=np.zeros((t,), np.int32),
     )
 
 

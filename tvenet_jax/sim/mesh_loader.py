@@ -144,9 +144,10 @@ def fill_meshes(rows: list, capacity: int | None, where: str) -> G.SceneMeshes |
         return None
     table = G.empty_meshes(capacity)
     k = 0
-    for vert, normal, rgb, spec, shiny, emis, cls, collide in rows:
+    for i, (vert, normal, rgb, spec, shiny, emis, cls, collide) in enumerate(rows):
         order = _spatial_order(vert)  # nearby triangles of the geom share a render chunk
         s = slice(k, k + len(vert))
+        table.owner[s] = i
         table.vert[s], table.normal[s] = vert[order], normal[order]
         table.rgb[s], table.specular[s], table.shininess[s], table.emission[s] = rgb, spec, shiny, emis
         table.seg[s], table.valid[s], table.collide[s] = cls, True, collide
