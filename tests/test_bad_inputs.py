@@ -592,8 +592,8 @@ def test_resume_falls_back_past_a_damaged_checkpoint(checkpoints, tmp_path, caps
 
 @pytest.mark.parametrize("case", ["no_folder", "too_big"])
 def test_train_run_on_user_scenes_that_cannot_be_used(case, tmp_path, capsys):
-    """A scenes.dir that is missing, or whose apartment the map cannot hold: one line naming the scene and the
-    map size that holds it (agents would otherwise drive off their map)."""
+    """A scenes.dir that is missing, or whose apartment a map set by hand cannot hold: one line naming the scene
+    and the map size that holds it (agents would otherwise drive off their map)."""
     from train.run import main
 
     folder = tmp_path / "flats"
@@ -601,6 +601,8 @@ def test_train_run_on_user_scenes_that_cannot_be_used(case, tmp_path, capsys):
         folder.mkdir()
         shutil.copy(os.path.join(os.path.dirname(STUDIO), "flat_a.xml"), folder / "flat_a.xml")  # 9.1 x 7.1 m
     argv = ["--config", "debug", "--set", f"scenes.dir={folder}", "--workdir", str(tmp_path / "w")]
+    if case == "too_big":  # set by hand: kept (unset, train.run sizes the map from the folder)
+        argv += ["--set", "maps.map_size=128"]
     code, err = run_cli(main, argv, capsys)
     if case == "no_folder":
         check_error(code, err, "scenes.dir", "not a folder")

@@ -374,6 +374,13 @@ def test_training_folder_reports_the_triangle_table(tmp_path):
     assert load_config("debug", [f"scenes.dir={tmp_path}"]).env.max_triangles == 1152
     assert load_config("debug", [f"scenes.dir={tmp_path}", "env.max_triangles=2000"]).env.max_triangles == 2000
     assert load_config("debug", [f"scenes.dir={tmp_path}", "env.max_triangles=0"]).env.max_triangles == 0
+    # ... and the map from the largest apartment (flat_a, 9.1 x 7.1 m, does not fit debug's 128 cells of 5 cm)
+    from tvenet_jax.training.scene_set import map_cells_needed, map_multiple
+
+    cfg = load_config("debug", [f"scenes.dir={tmp_path}"])
+    need = map_cells_needed(tmp_path, cfg.maps.res, map_multiple(cfg.nets.global_policy.map_size))
+    assert cfg.maps.map_size == need > 128 and need % cfg.nets.global_policy.map_size == 0
+    assert load_config("debug", [f"scenes.dir={tmp_path}", "maps.map_size=128"]).maps.map_size == 128
 
 
 @pytest.mark.slow

@@ -57,24 +57,32 @@ def load_config(name: str, overrides: list[str]) -> C.TrainConfig:
         raise C.ConfigError(f"--config {name!r}: unknown preset; choose one of {', '.join(PRESETS)}")
     cfg = importlib.import_module(f"train.configs.{name}").get_config()
     cfg = C.apply_overrides(cfg, overrides).validate()
-    if cfg.scenes.dir and not any(o.split("=", 1)[0].strip() == "env.max_triangles" for o in overrides):
-        cfg = fit_triangle_table(cfg)
+    if cfg.scenes.dir:
+        cfg = fit_scene_folder(cfg, {o.split("=", 1)[0].strip() for o in overrides})
     return cfg
 
 
-def fit_triangle_table(cfg: C.TrainConfig) -> C.TrainConfig:
-    """A folder of user scenes with mesh geoms sizes the renderer's triangle table (unless set by hand), so the
-    resolved config saved with the run says what it used."""
+def fit_scene_folder(cfg: C.TrainConfig, given: set[str]) -> C.TrainConfig:
+    """A folder of user scenes sizes what depends on the scenes, unless set by hand (`given` keys): the
+    renderer's triangle table for mesh geoms, and the allocentric map for apartments larger than the config's.
+    The resolved config saved with the run says what it used."""
     import dataclasses
 
-    from tvenet_jax.training.scene_set import triangle_capacity
+    from tvenet_jax.training.scene_set import map_cells_needed, map_multiple, triangle_capacity
 
-    need = triangle_capacity(cfg.scenes.dir)
-    if need <= cfg.env.max_triangles:
-        return cfg
-    print(f"note: the meshes of scenes.dir={cfg.scenes.dir} need env.max_triangles={need} (was "
-          f"{cfg.env.max_triangles}); using {need}")
-    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, max_triangles=need)).validate()
+    if "env.max_triangles" not in given:
+        need = triangle_capacity(cfg.scenes.dir)
+        if need > cfg.env.max_triangles:
+            print(f"note: the meshes of scenes.dir={cfg.scenes.dir} need env.max_triangles={need} (was "
+                  f"{cfg.env.max_triangles}); using {need}")
+            cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, max_triangles=need))
+    if "maps.map_size" not in given:
+        need = map_cells_needed(cfg.scenes.dir, cfg.maps.res, map_multiple(cfg.nets.global_policy.map_size))
+        if need > cfg.maps.map_size:
+            print(f"note: the apartments of scenes.dir={cfg.scenes.dir} need maps.map_size={need} cells (was "
+                  f"{cfg.maps.map_size}); using {need}")
+            cfg = dataclasses.replace(cfg, maps=dataclasses.replace(cfg.maps, map_size=need))
+    return cfg.validate()
 
 
 def main(argv=None) -> int:

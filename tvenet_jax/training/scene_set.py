@@ -55,6 +55,18 @@ def triangle_capacity(folder: str | Path, splits=("train", "val")) -> int:
     return max(max(_measure(folder, split)[2].values()) for split in splits)
 
 
+def map_cells_needed(folder: str | Path, res: float, multiple: int, splits=("train", "val")) -> int:
+    """The allocentric map side (cells, a multiple of `multiple`) that holds every scene of `folder` for `splits`
+    with the map margin (`map_fit_problem`'s need)."""
+    from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, load_scene
+
+    need = 0
+    for split in splits:
+        for path in _measure(folder, split)[0]:
+            need = max(need, load_scene(path, capacity=None, triangles=None).map_cells(res, MAP_MARGIN_M, multiple))
+    return need
+
+
 def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: int | None = None) -> list[Path]:
     """Every .xml of `folder` (of `folder/<split>` when that sub-folder exists), after checking that each loads and
     fits a geom table of `max_geoms` (and, unless None, a mesh triangle table of `max_triangles`): the scenes that do
