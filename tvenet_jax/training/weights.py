@@ -1,6 +1,6 @@
 """Compact shipped weights: a checkpoint's network variables as one float16 `.npz` next to its config.
 
-`python -m tvenet_jax.training.pack_weights --checkpoint runs/gpu --out weights/small-gpu` (training/pack_weights.py)
+`python -m tvenet_jax.training.pack_weights --checkpoint RUN --out weights/NAME` (training/pack_weights.py)
 writes `weights.npz` (every variable, '/'-joined names), `config.json` (the training config) and `meta.json`
 (step, dtype, parameter count, code revision). `training.checkpoint.load_variables` reads such a folder like a
 checkpoint, so `train.evaluate --checkpoint weights/<name>` and `tvenet_jax.export --checkpoint weights/<name>`
