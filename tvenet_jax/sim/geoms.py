@@ -36,6 +36,9 @@ UV_NONE, UV_BOX, UV_PLANE, UV_PLANE_INF, UV_SPHERE, UV_CYLINDER, UV_CAP_TOP, UV_
 MJ_SPECULAR, MJ_SHININESS = 0.5, 0.5  # MuJoCo's material defaults (also for geoms without a material)
 
 
+MESH_GEOM_ALIGN = 32  # each mesh geom's triangles start at a multiple of this (sim.mesh_loader.GEOM_ALIGN)
+
+
 @flax.struct.dataclass
 class SceneMeshes:
     """Triangles of a scene's static mesh geoms in the world frame, capacity T (every scene of a batch the same T;
@@ -74,9 +77,7 @@ class SceneMeshes:
     @property
     def max_owners(self) -> int:
         """How many mesh geoms a table of this capacity can hold (the size of their colour-randomisation table)."""
-        from tvenet_jax.sim.mesh_loader import GEOM_ALIGN
-
-        return self.capacity // GEOM_ALIGN
+        return self.capacity // MESH_GEOM_ALIGN
 
 
 def empty_meshes(capacity: int) -> SceneMeshes:

@@ -26,7 +26,7 @@ import numpy as np
 from tvenet_jax.sim import geoms as G
 
 TRIANGLE_MULTIPLE = 64  # derived triangle capacities are multiples of this
-GEOM_ALIGN = 32  # each mesh geom's triangles start at a multiple of this (= render.mesh.TRI_CHUNK)
+GEOM_ALIGN = G.MESH_GEOM_ALIGN  # each mesh geom's triangles start at a multiple of this (= render.mesh.TRI_CHUNK)
 NORMAL_COS = 0.8  # MuJoCo's renderer uses a vertex normal only this close to its face normal (else the face's)
 
 
