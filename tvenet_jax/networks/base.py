@@ -91,19 +91,23 @@ class Network:
               method: str | Callable | None = None) -> Any:
         """Run the network; `train=True` returns `(outputs, updates)` (see the module docstring)."""
         kwargs = {} if method is None else {"method": method}
-        if self.compute_dtype is not None:
-            variables = {**variables, "params": cast_floats(variables["params"], self.compute_dtype)}
-            # Images only: scalar inputs (distances, angles) pick embedding buckets and keep their float32 values.
-            kinds = [spec.kind for spec in self.inputs] + ["vector"] * max(0, len(inputs) - len(self.inputs))
-            inputs = tuple(cast_floats(x, self.compute_dtype) if k == "image" else x
-                           for x, k in zip(inputs, kinds, strict=False))
+        if self.compute_dtype is None:
+            return self._apply(variables, inputs, train, rngs, kwargs)
+        variables = {**variables, "params": cast_floats(variables["params"], self.compute_dtype)}
+        # Images only: scalar inputs (distances, angles) pick embedding buckets and keep their float32 values.
+        kinds = [spec.kind for spec in self.inputs] + ["vector"] * max(0, len(inputs) - len(self.inputs))
+        inputs = tuple(cast_floats(x, self.compute_dtype) if k == "image" else x
+                       for x, k in zip(inputs, kinds, strict=False))
+        return cast_floats(self._apply(variables, inputs, train, rngs, kwargs), jnp.float32)
+
+    def _apply(self, variables, inputs, train, rngs, kwargs):
         if not train:
-            return cast_floats(self.module.apply(variables, *inputs, train=False, **kwargs), jnp.float32)
+            return self.module.apply(variables, *inputs, train=False, **kwargs)
         if self.uses_dropout and (rngs is None or "dropout" not in rngs):
             raise ValueError(f"{self.name}: apply(train=True) needs rngs={{'dropout': key}} (it has dropout)")
         mutable = [c for c in variables if c != "params"]
         out, updates = self.module.apply(variables, *inputs, train=True, rngs=rngs, mutable=mutable, **kwargs)
-        return cast_floats((out, dict(updates)), jnp.float32)
+        return out, dict(updates)
 
     def example_inputs(self, key: jax.Array, batch: int = 1) -> tuple[jax.Array, ...]:
         """Random inputs matching `inputs` (images in [0, 1], maps in [0, 1], scalars in their ranges)."""
