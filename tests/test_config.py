@@ -34,3 +34,21 @@ def test_inconsistent_config_is_an_error():
         load_config("debug", ["episode_steps=33"])
     with pytest.raises(C.ConfigError, match="ppo_local.minibatches"):
         load_config("debug", ["ppo_local.minibatches=3"])
+
+
+def test_paper_preset_scales_its_batch_with_the_env_count():
+    """16 envs is the paper's batch exactly; more envs keep the per-env schedule and learning rates, grow the
+    mapper batch and replay, shrink TMF's update counts by the batch factor and add PPO minibatches."""
+    paper = load_config("paper", ["num_envs=16"])
+    assert (paper.mapper.batch_size, paper.mapper.replay_size, paper.mapper.tmf.start_updates) == (180, 40_000, 400)
+    big = load_config("paper", ["num_envs=256"])
+    m = big.mapper
+    assert (m.batch_size, m.replay_size, m.tmf.start_updates, m.tmf.min_updates) == (720, 160_000, 100, 3)
+    assert m.batch_size * m.tmf.start_updates == 180 * 400  # same samples per mapper phase
+    assert (big.ppo_local.minibatches, big.ppo_global.minibatches) == (16, 16)
+    assert (big.local_steps, big.mapper_every, big.global_segments) == (25, 4, 20)
+    assert (big.ppo_local.lr, big.mapper.lr) == (paper.ppo_local.lr, paper.mapper.lr)
+    odd = load_config("paper", ["num_envs=24"])  # minibatch counts that divide the batch
+    assert 24 % odd.ppo_local.minibatches == 0 and odd.ppo_local.minibatches > 4
+    assert load_config("paper", ["num_envs=256", "mapper.batch_size=300"]).mapper.batch_size == 300  # --set wins
+    assert C.scale_to_envs(paper, 8).mapper == paper.mapper  # fewer envs: the sizes stay

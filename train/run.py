@@ -13,6 +13,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
+import inspect  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -55,11 +56,29 @@ def parse_args(argv):
 def load_config(name: str, overrides: list[str]) -> C.TrainConfig:
     if name not in PRESETS:
         raise C.ConfigError(f"--config {name!r}: unknown preset; choose one of {', '.join(PRESETS)}")
-    cfg = importlib.import_module(f"train.configs.{name}").get_config()
+    get_config = importlib.import_module(f"train.configs.{name}").get_config
+    envs = _num_envs_override(overrides)
+    if envs is not None and "num_envs" in inspect.signature(get_config).parameters:
+        cfg = get_config(num_envs=envs)  # a preset that sizes its batch for the env count
+    else:
+        cfg = get_config()
     cfg = C.apply_overrides(cfg, overrides).validate()
     if cfg.scenes.dir:
         cfg = fit_scene_folder(cfg, {o.split("=", 1)[0].strip() for o in overrides})
     return cfg
+
+
+def _num_envs_override(overrides: list[str]) -> int | None:
+    """The last `num_envs=N` of `overrides` as an int (None if absent or not an integer: the override itself
+    then reports the bad value)."""
+    for item in reversed(overrides):
+        key, _, value = item.partition("=")
+        if key.strip() == "num_envs":
+            try:
+                return int(value.strip())
+            except ValueError:
+                return None
+    return None
 
 
 def fit_scene_folder(cfg: C.TrainConfig, given: set[str]) -> C.TrainConfig:

@@ -141,6 +141,47 @@ class TrainConfig:
         return self
 
 
+def scale_to_envs(cfg: TrainConfig, num_envs: int, max_replay: int = 160_000, max_factor: int = 4) -> TrainConfig:
+    """`cfg`, whose batch sizes were chosen for `cfg.num_envs` envs, resized for `num_envs` envs.
+
+    The per-env schedule (local update every `local_steps`, mapper every `mapper_every` segments, global every
+    epoch) and every learning rate stay. With k = num_envs / cfg.num_envs and f = min(k, max_factor), both at least 1:
+    - the mapper batch grows by f and TMF's update counts shrink by f: the same samples per mapper phase in f times
+      fewer sequential updates;
+    - the replay holds k times the frames, up to `max_replay` (about 115 kB a frame at 128^2 with V = 64:
+      160,000 frames = 18 GB of GPU memory);
+    - both PPO updates split their batch into f times the minibatches (the largest count up to that which divides
+      the batch), so a minibatch holds k / f times the samples it did.
+    Fewer envs than `cfg.num_envs` change only `num_envs` (and the minibatch counts where they must divide it).
+    """
+    n0 = cfg.num_envs
+    k = max(1.0, num_envs / n0)
+    f = min(k, float(max_factor))
+    m, t = cfg.mapper, cfg.mapper.tmf
+
+    def fewer(updates: int) -> int:
+        return max(1, math.ceil(updates / f))
+
+    def minibatches(base: int, samples: int) -> int:
+        want = max(1, round(base * f))
+        return max(d for d in range(1, want + 1) if samples % d == 0)
+
+    tmf = dataclasses.replace(t, start_updates=fewer(t.start_updates), min_updates=fewer(t.min_updates),
+                              fixed_updates=fewer(t.fixed_updates))
+    replay = max(m.replay_size, min(round(m.replay_size * k), max_replay))
+    mapper = dataclasses.replace(m, batch_size=min(round(m.batch_size * f), replay), replay_size=replay, tmf=tmf)
+    return dataclasses.replace(
+        cfg,
+        num_envs=num_envs,
+        mapper=mapper,
+        ppo_local=dataclasses.replace(cfg.ppo_local, minibatches=minibatches(cfg.ppo_local.minibatches, num_envs)),
+        ppo_global=dataclasses.replace(
+            cfg.ppo_global,
+            minibatches=minibatches(cfg.ppo_global.minibatches, num_envs * cfg.global_segments),
+        ),
+    )
+
+
 # ---------------------------------------------------------------------------------------------- value checks
 
 # Range rules by dotted key (fnmatch patterns; the first matching rule of a leaf applies). Leaves no rule names
