@@ -95,18 +95,6 @@ def test_motion_blur_follows_the_commanded_motion():
     assert row[9] < 0.5 and row[7:10].sum() > 0.85 and row[:7].sum() == 0 and row[10:].sum() == 0
 
 
-def test_delay_returns_the_frame_of_l_steps_ago():
-    frames = [jnp.full((2, 2, 3), k, jnp.uint8) for k in range(5)]
-    buf = sensor.init_delay(frames[0], 2)
-    seen = []
-    for f in frames[1:]:
-        buf, out = sensor.delay(buf, f)
-        seen.append(int(out[0, 0, 0]))
-    assert seen == [0, 0, 1, 2]
-    buf0 = sensor.init_delay(frames[0], 0)
-    assert int(sensor.delay(buf0, frames[3])[1][0, 0, 0]) == 3
-
-
 def test_sampled_parameters_are_in_range():
     cfg = sensor.SensorConfig(
         exposure_stops=1.0, white_balance=0.1, read_noise=0.02, shot_noise=0.01, jpeg_quality=40, motion_blur=0.3

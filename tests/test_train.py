@@ -122,6 +122,32 @@ def test_seeded_views_fill_the_replay_before_training(session):
     assert free.mean() > 0.02 and occ.mean() > 0.005  # real views, not empty maps
 
 
+def test_mapper_pretraining_trains_only_the_mapper_on_the_seeded_views(session, tmp_path):
+    s = session
+    cfg0, logger0 = s.cfg, s.logger
+    s.cfg = dataclasses.replace(cfg0, mapper=dataclasses.replace(cfg0.mapper, pretrain_updates=24))
+    s.logger = Logger(tmp_path, tensorboard=False)
+    try:
+        before = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
+        after = jax.device_get(s._mapper_pretrain(before, chunks=3))
+    finally:
+        s.cfg, s.logger = cfg0, logger0
+    row = [r for r in _rows(tmp_path / "metrics.jsonl") if "mapper/pretrain_bce_last" in r][-1]
+    assert row["mapper/pretrain_bce_last"] < row["mapper/pretrain_bce_first"]
+    def changed(a, b):
+        pairs = zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True)
+        return any(not np.array_equal(x, y) for x, y in pairs)
+
+    assert changed(after.variables["mapper"]["params"], s.initial_runner.variables["mapper"]["params"])
+    for name in ("global_policy", "local_policy"):
+        assert not changed(after.variables[name], s.initial_runner.variables[name])
+    assert not changed((after.replay, after.env, after.loss0), (s.initial_runner.replay, s.initial_runner.env,
+                                                                 s.initial_runner.loss0))
+    with pytest.raises(ConfigError, match="mapper.seed_views"):
+        dataclasses.replace(cfg0, mapper=dataclasses.replace(cfg0.mapper, pretrain_updates=5,
+                                                             seed_views=False)).validate()
+
+
 def test_aux_stage_runs_and_transfers_the_encoder(session):
     s = session
     runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)

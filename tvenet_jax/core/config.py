@@ -450,6 +450,9 @@ class MapperTrainConfig:
     # smoothed ground-truth ego maps into the replay before the first rollout: the first TMF phases then see
     # varied views instead of a few hundred frames of one start. Not in the paper (False = the paper).
     seed_views: bool = False
+    # Mapper updates on the seeded views before the first rollout (TMF's "mapper first" taken to the random views:
+    # the supervised mapper learns from varied views before the policies act on its maps). 0 = none (the paper).
+    pretrain_updates: int = 0
 
 
 @dataclasses.dataclass(frozen=True)

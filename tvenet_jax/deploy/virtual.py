@@ -88,9 +88,10 @@ class VirtualJetbot:
     networks); None uses `EnvConfig()` with `image_size`. noise_scale scales the LoCoBot actuation/odometry
     noise; seed picks the spawn point and noise; start_pose (x, y, yaw) world pose overrides the random spawn;
     camera: the model of the robot camera's frames (`frames_camera`), replacing the sim config's camera;
-    latency_frames: the camera delivers the frame of that many actions ago (`sim.sensor.delay`: a lagging
-    camera pipeline); the sim config's `sensor` settings apply to the frames as in training; agent: the exported
-    agent's settings (`RobotAgent.config`), whose map must hold the scene (checked before anything compiles).
+    latency_frames: the camera delivers the frame of that many actions ago (the env's camera lag,
+    `JetbotEnv._lagged`: a lagging camera pipeline); the sim config's `sensor` settings apply to the frames as
+    in training; agent: the exported agent's settings (`RobotAgent.config`), whose map must hold the scene
+    (checked before anything compiles).
     """
 
     def __init__(

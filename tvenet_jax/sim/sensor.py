@@ -6,9 +6,9 @@ rendered uint8 picture is taken as sRGB-like display values (gamma 2.2), lineari
 gain and white balance scale light, shot noise grows with the signal, and clipping happens where a sensor clips.
 
 Chain (`apply`, the order of a camera pipeline): motion blur (during the exposure) -> exposure gain -> white
-balance -> read + shot noise -> clip -> gamma -> JPEG-like 8x8 DCT quantisation -> uint8. Latency (`delay`) is a
-ring buffer of past frames: the agent sees the frame of `latency_frames` steps ago, as the robot does when the
-camera pipeline lags behind its loop.
+balance -> read + shot noise -> clip -> gamma -> JPEG-like 8x8 DCT quantisation -> uint8. Latency is the env's
+camera lag (`JetbotEnv._lagged`, a buffer of past frames and poses): the agent sees the frame of up to
+`latency_frames` steps ago, as the robot does when the camera pipeline lags behind its loop.
 """
 
 from __future__ import annotations
@@ -243,17 +243,3 @@ def apply(key, rgb_u8, depth, params: SensorParams, forward_m, turn_rad, fx, cx,
     return jnp.round(disp * 255.0).astype(jnp.uint8)
 
 
-# ------------------------------------------------------------------------------------------ latency
-
-
-def init_delay(frame, latency_frames: int):
-    """Ring buffer uint8[L, H, W, 3] of the last L frames, filled with `frame` (the episode's first)."""
-    return jnp.broadcast_to(frame, (latency_frames,) + frame.shape)
-
-
-def delay(buffer, frame):
-    """Push the newest frame; return (buffer, the frame of L steps ago) — frame itself when L = 0."""
-    if buffer.shape[0] == 0:
-        return buffer, frame
-    out = buffer[0]
-    return jnp.concatenate([buffer[1:], frame[None]], axis=0), out

@@ -137,6 +137,11 @@ class TrainConfig:
             f"must divide num_envs*global_segments={self.num_envs * self.global_segments}",
         )
         need(self.mapper.batch_size <= self.mapper.replay_size, "mapper.batch_size", "must be <= mapper.replay_size")
+        need(
+            not self.mapper.pretrain_updates or self.mapper.seed_views,
+            "mapper.pretrain_updates",
+            "trains on the seeded views: also pass --set mapper.seed_views=true (or --set mapper.pretrain_updates=0)",
+        )
         need(self.mapper.occupied_pos_weight > 0, "mapper.occupied_pos_weight", "must be > 0 (1.0 = plain BCE)")
         return self
 
@@ -203,6 +208,7 @@ RULES: tuple[tuple[str, tuple], ...] = (
     ("imitation.decay_steps", (0, None, False, "must be >= 0 env steps per env (0 = constant)")),
     ("imitation.cone_deg", (0, 180, True, "must be in (0, 180) degrees")),
     ("imitation.warmup_steps", (0, None, False, "must be >= 0 (0 = no warm start)")),
+    ("mapper.pretrain_updates", (0, None, False, "must be >= 0 (0 = no mapper pretraining)")),
     ("imitation.warmup_batch", _GE1),
     ("imitation.warmup_seq", _GE1),
     ("noise_scale", (0, None, False, "must be >= 0 (0 = no actuation/odometry noise)")),

@@ -28,6 +28,7 @@ from tvenet_jax.training.checkpoint import Checkpointer
 from tvenet_jax.training.curves import write_run_curves
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
+from tvenet_jax.training.mapper import train_mapper
 from tvenet_jax.training.replay import seed_views
 from tvenet_jax.training.scene_set import ensure_scenes, map_fit_problem, map_multiple
 from tvenet_jax.training.sharding import replicate, shard_params, shard_runner
@@ -174,6 +175,7 @@ class TrainingSession:
             if cfg.mapper.seed_views:
                 rgb, _, ego = self._pretrain_frames(params)
                 runner = runner.replace(replay=seed_views(runner.replay, rgb, ego))
+                runner = self._mapper_pretrain(runner)
             print(f"networks initialised from {init_from} (no Aux stage or imitation warm start)")
         else:
             self.logger = Logger(self.workdir)
@@ -185,6 +187,8 @@ class TrainingSession:
                     runner = self._aux_stage(runner, rgb, seg)
                 if cfg.imitation.warmup_steps:
                     runner = self._local_warm_start(runner, rgb)
+                if cfg.mapper.seed_views:
+                    runner = self._mapper_pretrain(runner)
         self.runner = shard_runner(runner)
 
     def _start_variables(self, init_from):
@@ -282,6 +286,34 @@ class TrainingSession:
         )
         mapper = transfer_encoder(aux_vars, runner.variables["mapper"])
         return runner.replace(variables={**runner.variables, "mapper": mapper})
+
+    def _mapper_pretrain(self, runner, chunks: int = 10):
+        """`mapper.pretrain_updates` mapper + pose updates on the replay (the seeded views) before any rollout."""
+        cfg, n = self.cfg, self.cfg.mapper.pretrain_updates
+        if not n:
+            return runner
+        t, tr = time.time(), self.trainer
+        sizes = [n // chunks + (i < n % chunks) for i in range(chunks)]
+
+        @functools.partial(jax.jit, static_argnums=2)
+        def run(r, key, updates):
+            v, o, stats = train_mapper(tr.nets, tr.opt_mapper, cfg.mapper, r.variables, r.opt_mapper, r.replay, key,
+                                       updates)
+            return r.replace(variables=v, opt_mapper=o), stats.bce
+
+        bces = []
+        for i, size in enumerate(s for s in sizes if s):
+            runner, bce = run(runner, jax.random.PRNGKey(cfg.seed + 5 + i), size)
+            bces.append(float(bce))
+        if not np.isfinite(bces).all():
+            raise NonFiniteError(
+                f"mapper pretraining: loss is not finite; nothing was saved: lower mapper.lr (now {cfg.mapper.lr:g}) "
+                f"or skip it (--set mapper.pretrain_updates=0)"
+            )
+        print(f"mapper pretraining: {n} updates on {int(runner.replay.size)} seeded views, BCE {bces[0]:.3f} -> "
+              f"{bces[-1]:.3f} ({time.time() - t:.0f} s)")
+        self.logger.write(0, {"mapper/pretrain_bce_first": bces[0], "mapper/pretrain_bce_last": bces[-1]})
+        return runner
 
     def reset_fn(self, runner, params):
         """`Trainer.reset` through the program that started the first episodes."""
