@@ -30,3 +30,22 @@ def test_weights_round_trip_and_mismatch_is_clear(tmp_path):
     with pytest.raises(ArchitectureMismatch, match="weights.npz") as e:
         load_variables(tmp_path / "bad")
     assert len(str(e.value)) < 600
+
+
+def test_every_shipped_weights_folder_loads_as_its_networks():
+    """What a fresh clone ships under weights/ loads into the networks its config builds (what evaluate, export
+    and --init-from read), with finite values and the parameter count its meta.json states."""
+    import json
+    from pathlib import Path
+
+    folders = sorted(p.parent for p in (Path(__file__).parents[1] / "weights").glob("*/weights.npz"))
+    assert folders, "no shipped weights under weights/"
+    for folder in folders:
+        cfg, variables = load_variables(folder)  # raises ArchitectureMismatch if the arrays do not fit
+        shapes = jax.eval_shape(Nets(cfg.nets).init, jax.random.PRNGKey(0))
+        assert jax.tree_util.tree_structure(shapes) == jax.tree_util.tree_structure(variables), folder
+        leaves = jax.tree_util.tree_leaves(variables)
+        assert [x.shape for x in jax.tree_util.tree_leaves(shapes)] == [np.shape(x) for x in leaves], folder
+        assert all(np.isfinite(np.asarray(x, np.float32)).all() for x in leaves), folder
+        meta = json.loads((folder / "meta.json").read_text())
+        assert sum(int(np.size(x)) for x in leaves) >= meta["parameters"], folder
