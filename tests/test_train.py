@@ -134,6 +134,7 @@ def test_mapper_pretraining_trains_only_the_mapper_on_the_seeded_views(session, 
         s.cfg, s.logger = cfg0, logger0
     row = [r for r in _rows(tmp_path / "metrics.jsonl") if "mapper/pretrain_bce_last" in r][-1]
     assert row["mapper/pretrain_bce_last"] < row["mapper/pretrain_bce_first"]
+
     def changed(a, b):
         pairs = zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True)
         return any(not np.array_equal(x, y) for x, y in pairs)

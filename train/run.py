@@ -57,28 +57,13 @@ def load_config(name: str, overrides: list[str]) -> C.TrainConfig:
     if name not in PRESETS:
         raise C.ConfigError(f"--config {name!r}: unknown preset; choose one of {', '.join(PRESETS)}")
     get_config = importlib.import_module(f"train.configs.{name}").get_config
-    envs = _num_envs_override(overrides)
-    if envs is not None and "num_envs" in inspect.signature(get_config).parameters:
-        cfg = get_config(num_envs=envs)  # a preset that sizes its batch for the env count
-    else:
-        cfg = get_config()
-    cfg = C.apply_overrides(cfg, overrides).validate()
+    cfg = C.apply_overrides(get_config(), overrides)
+    if "num_envs" in inspect.signature(get_config).parameters and cfg.num_envs != get_config().num_envs:
+        cfg = C.apply_overrides(get_config(num_envs=cfg.num_envs), overrides)  # a preset sizing its batch for N envs
+    cfg = cfg.validate()
     if cfg.scenes.dir:
         cfg = fit_scene_folder(cfg, {o.split("=", 1)[0].strip() for o in overrides})
     return cfg
-
-
-def _num_envs_override(overrides: list[str]) -> int | None:
-    """The last `num_envs=N` of `overrides` as an int (None if absent or not an integer: the override itself
-    then reports the bad value)."""
-    for item in reversed(overrides):
-        key, _, value = item.partition("=")
-        if key.strip() == "num_envs":
-            try:
-                return int(value.strip())
-            except ValueError:
-                return None
-    return None
 
 
 def fit_scene_folder(cfg: C.TrainConfig, given: set[str]) -> C.TrainConfig:

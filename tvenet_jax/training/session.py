@@ -174,8 +174,7 @@ class TrainingSession:
                 lambda new, old: jnp.asarray(new, old.dtype), start_vars, runner.variables))
             if cfg.mapper.seed_views:
                 rgb, _, ego = self._pretrain_frames(params)
-                runner = runner.replace(replay=seed_views(runner.replay, rgb, ego))
-                runner = self._mapper_pretrain(runner)
+                runner = self._mapper_pretrain(runner.replace(replay=seed_views(runner.replay, rgb, ego)))
             print(f"networks initialised from {init_from} (no Aux stage or imitation warm start)")
         else:
             self.logger = Logger(self.workdir)
@@ -187,8 +186,7 @@ class TrainingSession:
                     runner = self._aux_stage(runner, rgb, seg)
                 if cfg.imitation.warmup_steps:
                     runner = self._local_warm_start(runner, rgb)
-                if cfg.mapper.seed_views:
-                    runner = self._mapper_pretrain(runner)
+                runner = self._mapper_pretrain(runner)  # (needs seed_views: TrainConfig.validate)
         self.runner = shard_runner(runner)
 
     def _start_variables(self, init_from):
@@ -293,17 +291,17 @@ class TrainingSession:
         if not n:
             return runner
         t, tr = time.time(), self.trainer
-        sizes = [n // chunks + (i < n % chunks) for i in range(chunks)]
 
-        @functools.partial(jax.jit, static_argnums=2)
-        def run(r, key, updates):
+        @jax.jit
+        def run(r, key, updates):  # the update count is traced (train_mapper's loop): one program for every chunk
             v, o, stats = train_mapper(tr.nets, tr.opt_mapper, cfg.mapper, r.variables, r.opt_mapper, r.replay, key,
                                        updates)
             return r.replace(variables=v, opt_mapper=o), stats.bce
 
         bces = []
-        for i, size in enumerate(s for s in sizes if s):
-            runner, bce = run(runner, jax.random.PRNGKey(cfg.seed + 5 + i), size)
+        for i in range(min(chunks, n)):
+            size = n // chunks + (i < n % chunks)
+            runner, bce = run(runner, jax.random.PRNGKey(cfg.seed + 5 + i), jnp.int32(size))
             bces.append(float(bce))
         if not np.isfinite(bces).all():
             raise NonFiniteError(
