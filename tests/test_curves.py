@@ -45,3 +45,27 @@ def test_curves_png_has_the_held_out_iou_of_eval_json(tmp_path, capsys):
         assert np.all(held_out == colour, axis=-1).sum() > 50
     assert main([str(tmp_path / "missing")]) == 2
     assert "metrics.jsonl: not found" in capsys.readouterr().err
+
+
+def _write_eval(folder, agent, iou):
+    folder.mkdir()
+    rows = ["step,iou_mean,iou_free,iou_occ,acc_m2,coverage_m2,coverage_ratio"]
+    rows += [f"{25 * (i + 1)},{v},{v},{v / 2},1.0,{2.0 * i},0.1" for i, v in enumerate(iou)]
+    (folder / "curve.csv").write_text("\n".join(rows) + "\n")
+    (folder / "metrics.json").write_text(json.dumps({"agent": agent}))
+
+
+def test_eval_curves_compare_agents_over_the_episode(tmp_path, capsys):
+    _write_eval(tmp_path / "a", "tvenet", [0.1, 0.3, 0.5])  # rising
+    _write_eval(tmp_path / "b", "frontier", [0.4, 0.4, 0.4])  # flat
+    out = tmp_path / "cmp.png"
+    assert main(["--evals", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)]) == 0
+    img = cv2.imread(str(out))
+    assert img.shape == (PANEL_H, 3 * PANEL_W, 3)
+    iou = img[:, :PANEL_W]
+    ys, xs = np.nonzero(np.all(iou == COLOURS[0], axis=-1))
+    assert ys[xs < xs.min() + 10].mean() > ys[xs > xs.max() - 10].mean()  # tvenet's line rises left to right
+    ys, xs = np.nonzero(np.all(iou == COLOURS[1], axis=-1))
+    assert len(xs) > 50 and np.ptp(ys[xs < PANEL_W // 2]) <= 7  # frontier's is flat (its legend is on the right)
+    assert main(["--evals", str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert "curve.csv: not found" in capsys.readouterr().err

@@ -1,6 +1,8 @@
 """Learning curves of a run as one PNG (`curves.png` next to `metrics.jsonl`), drawn with OpenCV.
 
     python -m tvenet_jax.training.curves RUN_DIR [--out FILE.png]
+    python -m tvenet_jax.training.curves --evals EVAL_DIR [EVAL_DIR ...] --out FILE.png
+
 
 Panels (x: env frames): mapper BCE, the pose estimator's error vs odometry's, coverage per episode, the local and
 global PPO returns (mean local reward per step, global return per decision); and the held-out evaluation of the run
@@ -28,7 +30,8 @@ PANELS = (
     ("global PPO: return per decision", [("global_return", "mean")]),
 )
 EVAL_AGENTS = (("tvenet (trained)", "trained"), ("untrained", "untrained"), ("frontier (GT depth)", "frontier"))
-COLOURS = ((200, 80, 30), (40, 140, 230), (60, 170, 60))  # BGR
+COLOURS = ((200, 80, 30), (40, 140, 230), (60, 170, 60), (30, 30, 200), (160, 60, 160), (20, 160, 200),
+           (90, 90, 90))  # BGR
 PANEL_W, PANEL_H, MARGIN = 420, 260, 48
 
 
@@ -135,11 +138,65 @@ def write_run_curves(run: str | Path, out: str | Path | None = None) -> Path:
     return plot_curves(read_metrics(run / "metrics.jsonl"), out or run / "curves.png", report)
 
 
+def read_eval_curve(folder: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(episode steps, {column: values}) of the `curve.csv` that `train.evaluate --out FOLDER` writes."""
+    path = Path(folder) / "curve.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: not found; pass the --out folder of a `python -m train.evaluate` run")
+    lines = [ln.split(",") for ln in path.read_text().splitlines() if ln.strip()]
+    head, body = lines[0], np.array(lines[1:], np.float64).reshape(-1, len(lines[0]))
+    if "step" not in head or len(body) == 0:
+        raise ValueError(f"{path}: expected a header with 'step' and at least one row")
+    cols = {name: body[:, i] for i, name in enumerate(head)}
+    return cols.pop("step"), cols
+
+
+def plot_eval_curves(folders: list[str | Path], out: str | Path, labels: list[str] | None = None) -> Path:
+    """Per-step held-out curves of several `train.evaluate` folders (paper Fig. 9/11): mean IoU, occupied IoU and
+    coverage over the episode, one line per folder (legend: its agent, from metrics.json, or `labels`)."""
+    curves = [read_eval_curve(f) for f in folders]
+    if labels is None:
+        labels = []
+        for f in folders:
+            meta = Path(f) / "metrics.json"
+            agent = json.loads(meta.read_text()).get("agent") if meta.is_file() else None
+            labels.append(str(agent or Path(f).name))
+    if len(labels) != len(folders):
+        raise ValueError(f"{len(labels)} labels for {len(folders)} folders")
+    panels = [
+        draw_panel(title, [(lab, x, c[key]) for lab, (x, c) in zip(labels, curves, strict=True) if key in c],
+                   xlabel="episode step")
+        for title, key in (("mean IoU", "iou_mean"), ("occupied IoU", "iou_occ"), ("coverage (m2)", "coverage_m2"))
+    ]
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp.png")
+    if not cv2.imwrite(str(tmp), np.concatenate(panels, axis=1)):
+        raise OSError(f"{out}: OpenCV could not write the PNG")
+    tmp.replace(out)
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m tvenet_jax.training.curves", description=__doc__.splitlines()[0])
-    p.add_argument("run", help="training workdir (holds metrics.jsonl)")
+    p.add_argument("run", nargs="?", help="training workdir (holds metrics.jsonl)")
+    p.add_argument("--evals", nargs="+", metavar="DIR", help="instead: `train.evaluate --out` folders to compare "
+                                                              "over the episode (needs --out)")
+    p.add_argument("--labels", nargs="+", help="legends for --evals (default: each folder's agent)")
     p.add_argument("--out", default=None, help="PNG to write (default RUN/curves.png)")
     args = p.parse_args(argv)
+    if args.evals:
+        if not args.out:
+            p.error("--evals needs --out FILE.png")
+        try:
+            out = plot_eval_curves(args.evals, args.out, args.labels)
+        except (OSError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {out}")
+        return 0
+    if not args.run:
+        p.error("pass a training workdir, or --evals DIR ... --out FILE.png")
     path = Path(args.run) / "metrics.jsonl"
     if not path.is_file():
         print(f"error: {path}: not found; pass the --workdir of a `python -m train.run`", file=sys.stderr)
