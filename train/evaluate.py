@@ -34,10 +34,12 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tvenet_jax.agents.base import MapConfig  # noqa: E402
+from tvenet_jax.agents.layout import layout_labels  # noqa: E402
 from tvenet_jax.agents.registry import AGENTS, NEEDS_CHECKPOINT, AgentUnavailableError, describe, make_agent  # noqa: E402,E501
 from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
 from tvenet_jax.core.stats import mean_ci95  # noqa: E402
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
+from tvenet_jax.maps.metrics import map_metrics  # noqa: E402
 from tvenet_jax.sim import actuation  # noqa: E402
 from tvenet_jax.sim import geoms as G  # noqa: E402
 from tvenet_jax.sim.batch import make_params, stack_params  # noqa: E402
@@ -47,6 +49,8 @@ from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, LoadedScene, SceneError, l
 from tvenet_jax.training.scene_set import map_fit_problem  # noqa: E402
 
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
+# the final map against OccAnt's environment layout (agents.layout): what a camera can see from the floor
+LAYOUT_METRICS = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ")
 DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": MapConfig().register_mode}
 DEFAULT_MAX_GEOMS = 96
 
@@ -345,6 +349,9 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
     at a time (the last batch is padded by repeating its last episode). Returns per-episode results and
     timings {compile_s, run_s}."""
     rollout = make_rollout(env, agent, map_cfg, steps, every)
+    t0 = time.perf_counter()
+    layouts = layout_labels(env, map_cfg, params)
+    print(f"environment layouts of {len(scenes)} scenes in {time.perf_counter() - t0:.1f} s", flush=True)
     base_key = jax.random.PRNGKey(seed)
     order = list(range(episodes))
     chunks = [order[i:i + batch] for i in range(0, episodes, batch)]
@@ -366,6 +373,9 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
         for b, e in enumerate(chunk):
             scene = scenes[e % len(scenes)]
             final = {k: float(np.asarray(getattr(res.metrics, k))[-1, b]) for k in METRICS}
+            lay = map_metrics(np.asarray(maps.global_map[b]), layouts[e % len(scenes)], map_cfg.res)
+            final.update(layout_iou_mean=float(lay.iou_mean), layout_iou_free=float(lay.iou_free),
+                         layout_iou_occ=float(lay.iou_occ))
             row = {"episode": e, "scene": scene.name, "scene_path": str(scene.path), "agent": agent.name,
                    "start_pose": [round(float(v), 4) for v in res.trajectory[0, b]], **final,
                    "collisions": int(np.sum(res.collided[:, b])),
@@ -383,7 +393,7 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
 
 def summarize(outs: list[EpisodeOut]) -> tuple[dict, dict, dict]:
     """Per-metric mean, standard deviation and 95 % confidence half-width (t interval) over episodes."""
-    keys = METRICS + ("collisions",)
+    keys = METRICS + LAYOUT_METRICS + ("collisions",)
     table = np.array([[o.row[k] for k in keys] for o in outs], np.float64)
     mean = {k: float(v) for k, v in zip(keys, table.mean(0), strict=True)}
     std = {k: float(v) for k, v in zip(keys, table.std(0), strict=True)}
@@ -422,6 +432,10 @@ def print_summary(report: dict) -> None:
         print(f"{r['episode']:>7}  {r['scene']:<16}" + fmt(r))
     print(f"{'mean':>7}  {'':<16}" + fmt(report["mean"]))
     print(f"{'+-95%':>7}  {'':<16}" + fmt(report["ci95"]))
+    m, c = report["mean"], report["ci95"]
+    print("IoU against OccAnt's environment layout (the surfaces visible from the floor): "
+          + ", ".join(f"{name} {100 * m[k]:.1f} +- {100 * c[k]:.1f} %" for name, k in
+                      zip(("mean", "free", "occ"), LAYOUT_METRICS, strict=True)))
     t = report["runtime"]
     print(f"compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s ({t['env_steps_per_s']:.1f} env steps/s), "
           f"total {t['total_s']:.1f} s\n")

@@ -65,9 +65,13 @@ def gt_labels(cfg: MapConfig, params: EnvParams) -> jnp.ndarray:
 def gt_ego_map(cfg: MapConfig, state: EnvState, cam_forward: float, far: float, smooth: bool = False) -> jnp.ndarray:
     """Ground-truth egocentric map float32[V, V, 2] from the depth image (paper IV.C.2); `smooth`: OccAnt's
     target post-processing (3x3 dilation of obstacles, closing), which fills the far-field holes of raw depth."""
-    app = state.appearance
+    return depth_ego_map(cfg, state.obs.depth, state.appearance, cam_forward, far, smooth)
+
+
+def depth_ego_map(cfg: MapConfig, depth, app, cam_forward: float, far: float, smooth: bool = False):
+    """`gt_ego_map` of a depth image float32[S, S] taken with appearance `app` (sim.env.Appearance)."""
     return ego_map_from_depth(
-        state.obs.depth, app.hfov, app.cam_height, cam_forward, cfg.ego, OBSTACLE_LOW_M, OBSTACLE_HIGH_M,
+        depth, app.hfov, app.cam_height, cam_forward, cfg.ego, OBSTACLE_LOW_M, OBSTACLE_HIGH_M,
         far=far - 1e-3, smooth=smooth, rays=app.ray_table,  # a calibrated camera's rays (EnvConfig.camera)
     )
 
