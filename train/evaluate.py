@@ -373,7 +373,8 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
         for b, e in enumerate(chunk):
             scene = scenes[e % len(scenes)]
             final = {k: float(np.asarray(getattr(res.metrics, k))[-1, b]) for k in METRICS}
-            lay = map_metrics(np.asarray(maps.global_map[b]), layouts[e % len(scenes)], map_cfg.res)
+            pred_map = np.asarray(maps.global_map[b])
+            lay = map_metrics(pred_map, layouts[e % len(scenes)], map_cfg.res)
             final.update(layout_iou_mean=float(lay.iou_mean), layout_iou_free=float(lay.iou_free),
                          layout_iou_occ=float(lay.iou_occ))
             row = {"episode": e, "scene": scene.name, "scene_path": str(scene.path), "agent": agent.name,
@@ -382,7 +383,7 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
                    "forward_steps": int(np.sum(res.actions[:, b] == 0))}
             curve = np.stack([np.asarray(getattr(res.metrics, k))[:, b] for k in METRICS], -1)
             outs.append(EpisodeOut(row=row, curve=curve, first_rgb=res.first_rgb[b], last_rgb=res.last_rgb[b],
-                                   labels=res.labels[b], pred_map=np.asarray(maps.global_map[b]),
+                                   labels=res.labels[b], pred_map=pred_map,
                                    trajectory=np.concatenate([res.trajectory[:, b], res.final_pose[b][None]]),
                                    center=np.asarray(p.center[b])))
     return outs, timing

@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.agents import base
+from tvenet_jax.agents.rollout import EnvKey
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED, UNKNOWN
 from tvenet_jax.maps.registration import ego_to_allocentric_window
-from tvenet_jax.render import render_view
 from tvenet_jax.sim.env import EnvParams, JetbotEnv
 
 SPACING_M = 1.0  # OccAnt: one view point per metre
@@ -53,52 +53,47 @@ def viewpoints(params: EnvParams, spacing: float = SPACING_M, headings: int = HE
     return poses.astype(np.float32)
 
 
-def make_layout_fn(env: JetbotEnv, map_cfg: base.MapConfig):
-    """A jitted `fn(params, poses float32[N, 3], valid bool[N]) -> uint8[M, M]` (UNKNOWN / FREE / OCCUPIED, in
-    the env's map frame) for one env; N a multiple of CHUNK (pad with `valid` False)."""
-    cfg = env.cfg
-    w = map_cfg.ego.window
-    m = map_cfg.map_size
+def _layout(env_key: EnvKey, map_cfg: base.MapConfig, params: EnvParams, poses, valid):
+    """uint8[M, M] (UNKNOWN / FREE / OCCUPIED, in the env's map frame) of one env from the views poses float32[N, 3]
+    (N a multiple of CHUNK; views with `valid` False count for nothing)."""
+    env = env_key.env
+    cfg, w, m = env.cfg, map_cfg.ego.window, map_cfg.map_size
+    app = env.sample_appearance(params, jax.random.PRNGKey(0))
+    app = app.replace(cam_height=jnp.float32(cfg.robot.cam_height),
+                      hfov=jnp.float32(math.radians(cfg.robot.hfov_deg)))  # the nominal camera
 
-    def view(params: EnvParams, app, pose):
-        pos, rot = env.camera(pose, app)
-        out = render_view(params.geoms, params.lights, pos, rot, app.hfov, size=cfg.image_size, far=cfg.far,
-                          chunk=cfg.render_chunk, method=cfg.render_method, outputs="depth_seg",
-                          rays=app.ray_table)
-        ego = base.depth_ego_map(map_cfg, out.depth, app, cfg.robot.cam_forward, cfg.far, smooth=True)
+    def view(pose):
+        depth = env.render(params, pose, app, outputs="depth_seg").depth
+        ego = base.depth_ego_map(map_cfg, depth, app, cfg.robot.cam_forward, cfg.far, smooth=True)
         win, (i0, j0) = ego_to_allocentric_window(ego, base.to_map_frame(pose, params), map_cfg.mapg, map_cfg.ego)
         explored = win[..., 1] > 0.5
-        return explored, explored & (win[..., 0] > 0.5), jnp.stack([i0, j0])
+        return jnp.stack([explored, explored & (win[..., 0] > 0.5)], -1).astype(jnp.int32), jnp.stack([i0, j0])
 
-    def fn(params: EnvParams, poses, valid):
-        app = env.sample_appearance(params, jax.random.PRNGKey(0))
-        app = app.replace(cam_height=jnp.float32(cfg.robot.cam_height),
-                          hfov=jnp.float32(math.radians(cfg.robot.hfov_deg)))  # the nominal camera
+    def add(counts, x):
+        seen, corner, ok = x
+        old = jax.lax.dynamic_slice(counts, (corner[0], corner[1], 0), (w, w, 2))
+        return jax.lax.dynamic_update_slice(counts, old + ok * seen, (corner[0], corner[1], 0)), None
 
-        def add(counts, x):
-            exp, occ, corner, ok = x
-            old = jax.lax.dynamic_slice(counts, (corner[0], corner[1], 0), (w, w, 2))
-            new = old + ok * jnp.stack([exp, occ], -1).astype(jnp.int32)
-            return jax.lax.dynamic_update_slice(counts, new, (corner[0], corner[1], 0)), None
+    def chunk(counts, x):
+        p, ok = x
+        seen, corner = jax.vmap(view)(p)
+        return jax.lax.scan(add, counts, (seen, corner, ok))[0], None
 
-        def chunk(counts, x):
-            p, ok = x
-            exp, occ, corner = jax.vmap(lambda q: view(params, app, q))(p)
-            return jax.lax.scan(add, counts, (exp, occ, corner, ok))[0], None
-
-        n = poses.shape[0]
-        xs = (poses.reshape(n // CHUNK, CHUNK, 3), valid.reshape(n // CHUNK, CHUNK))
-        counts = jax.lax.scan(chunk, jnp.zeros((m, m, 2), jnp.int32), xs)[0]
-        explored, occupied = counts[..., 0] > 0, 2 * counts[..., 1] > counts[..., 0]
-        return jnp.where(explored, jnp.where(occupied, OCCUPIED, FREE), UNKNOWN).astype(jnp.uint8)
-
-    return jax.jit(fn)
+    n = poses.shape[0]
+    xs = (poses.reshape(n // CHUNK, CHUNK, 3), valid.reshape(n // CHUNK, CHUNK))
+    counts = jax.lax.scan(chunk, jnp.zeros((m, m, 2), jnp.int32), xs)[0]
+    explored, occupied = counts[..., 0] > 0, 2 * counts[..., 1] > counts[..., 0]
+    return jnp.where(explored, jnp.where(occupied, OCCUPIED, FREE), UNKNOWN).astype(jnp.uint8)
 
 
-def layout_labels(env: JetbotEnv, map_cfg: base.MapConfig, params: list[EnvParams], fn=None) -> list[np.ndarray]:
+# Equal envs and map layouts share the compiled program (as the rollouts do: `rollout.EnvKey`).
+_layout_static = jax.jit(_layout, static_argnums=(0, 1))
+
+
+def layout_labels(env: JetbotEnv, map_cfg: base.MapConfig, params: list[EnvParams]) -> list[np.ndarray]:
     """The environment layout uint8[M, M] of each scene (numpy `params`, one per scene); every scene's views are
     padded to one count, so the program compiles once."""
-    fn = fn or make_layout_fn(env, map_cfg)
+    key = EnvKey(env)
     views = [viewpoints(p) for p in params]
     n = -(-max(len(v) for v in views) // CHUNK) * CHUNK
     out = []
@@ -107,5 +102,5 @@ def layout_labels(env: JetbotEnv, map_cfg: base.MapConfig, params: list[EnvParam
         poses[: len(v)] = v
         poses[len(v):] = v[0]  # padding views repeat a real one and count for nothing
         valid = np.arange(n) < len(v)
-        out.append(np.asarray(fn(jax.tree_util.tree_map(jnp.asarray, p), jnp.asarray(poses), jnp.asarray(valid))))
+        out.append(np.asarray(_layout_static(key, map_cfg, p, poses, valid)))
     return out

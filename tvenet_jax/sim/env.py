@@ -241,7 +241,8 @@ class JetbotEnv:
         pos = jnp.stack([pose[0] + fwd * jnp.cos(pose[2]), pose[1] + fwd * jnp.sin(pose[2]), appearance.cam_height])
         return pos, yaw_camera_rot(pose[2])
 
-    def render(self, params: EnvParams, pose, appearance: Appearance) -> RenderOut:
+    def render(self, params: EnvParams, pose, appearance: Appearance, outputs: str | None = None) -> RenderOut:
+        """One view from `pose`; `outputs` overrides `EnvConfig.render_outputs` (e.g. "depth_seg")."""
         lights = params.lights.replace(diffuse=params.lights.diffuse * appearance.light_scale)
         pos, rot = self.camera(pose, appearance)
         return render_view(
@@ -255,7 +256,7 @@ class JetbotEnv:
             chunk=self.cfg.render_chunk,
             rgb_scale=appearance.rgb_scale,
             method=self.cfg.render_method,
-            outputs=self.cfg.render_outputs,
+            outputs=outputs or self.cfg.render_outputs,
             rays=appearance.ray_table,
         )
 

@@ -3,7 +3,6 @@
     python -m tvenet_jax.training.curves RUN_DIR [--out FILE.png]
     python -m tvenet_jax.training.curves --evals EVAL_DIR [EVAL_DIR ...] --out FILE.png
 
-
 Panels (x: env frames): mapper BCE, the pose estimator's error vs odometry's, coverage per episode, the local and
 global PPO returns (mean local reward per step, global return per decision); and the held-out evaluation of the run
 (`eval.json`, written by the end-of-run report): mean IoU over the episode's steps per agent (paper Fig. 9). A panel
@@ -121,11 +120,15 @@ def plot_curves(rows: list[dict], out: str | Path, report: dict | None = None) -
     panels = [draw_panel(title, [(legend, *series(rows, key)) for key, legend in keys]) for title, keys in PANELS]
     panels.append(draw_panel("held-out mean IoU over the episode", eval_lines(report), xlabel="episode step",
                              empty="no eval.json yet (end-of-run report)"))
-    grid = np.concatenate([np.concatenate(panels[i:i + 3], axis=1) for i in (0, 3)], axis=0)
+    return _write_png(out, np.concatenate([np.concatenate(panels[i:i + 3], axis=1) for i in (0, 3)], axis=0))
+
+
+def _write_png(out: str | Path, img: np.ndarray) -> Path:
+    """Write `img` to `out` atomically (a reader never sees half a PNG); returns the path."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp.png")
-    if not cv2.imwrite(str(tmp), grid):
+    if not cv2.imwrite(str(tmp), img):
         raise OSError(f"{out}: OpenCV could not write the PNG")
     tmp.replace(out)
     return out
@@ -168,13 +171,7 @@ def plot_eval_curves(folders: list[str | Path], out: str | Path, labels: list[st
                    xlabel="episode step")
         for title, key in (("mean IoU", "iou_mean"), ("occupied IoU", "iou_occ"), ("coverage (m2)", "coverage_m2"))
     ]
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp.png")
-    if not cv2.imwrite(str(tmp), np.concatenate(panels, axis=1)):
-        raise OSError(f"{out}: OpenCV could not write the PNG")
-    tmp.replace(out)
-    return out
+    return _write_png(out, np.concatenate(panels, axis=1))
 
 
 def main(argv=None) -> int:
