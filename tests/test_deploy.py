@@ -524,21 +524,26 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
     from scenes.config import GenConfig
     from scenes.generate import sample_spec, scene_seed
     from scenes.mjcf import write_scene
+    from tvenet_jax.agents.base import MapConfig
     from tvenet_jax.deploy.record import Recorder
-    from tvenet_jax.deploy.virtual import VirtualJetbot
+    from tvenet_jax.deploy.virtual import GroundTruthCoverage, VirtualJetbot
 
     cfg, _ = tiny_export
     gen = GenConfig(min_rooms=1, max_rooms=1, min_area=15.0, max_area=18.0, max_geoms=cfg.env.max_geoms)
     scene = write_scene(sample_spec(scene_seed("val", 0), "val", gen), tmp_path)
     agent.reset(seed=3)
     bot = VirtualJetbot(scene, agent.manifest["sim"], seed=0, noise_scale=0.0)
-    explored, poses = [], []
+    assert bot.coverage is None  # without the agent's settings
+    bot.coverage = GroundTruthCoverage(bot, MapConfig(map_size=160, ego_size=24))  # the tiny map cannot hold it
+    explored, poses, covered = [], [], []
 
     class Tracking:
         def read(self, timeout_s=1.0):
             explored.append(agent.explored_cells())
             poses.append(bot.true_pose())
-            return bot.camera.read(timeout_s)
+            frame = bot.camera.read(timeout_s)
+            covered.append(bot.coverage.area_m2())
+            return frame
 
     rec = Recorder(tmp_path / "run")
     result = run_loop(agent, Tracking(), bot.motors, steps=6, recorder=rec, log=None, keep_outputs=True)
@@ -546,6 +551,10 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
     poses.append(bot.true_pose())
     assert result.reason == "done" and result.steps == 6 and bot.motors.stops >= 1
     assert explored[0] == 0 and explored[-1] > explored[1] > 0  # the map grows as the robot moves
+    # ground-truth coverage: one observation per frame read, growing, within the room's floor
+    area = [a for a, _ in covered]
+    assert bot.coverage.observations == 6 and area == sorted(area) and 0.2 < area[0] < area[-1] < 18.0
+    assert 0.0 < covered[-1][1] <= 1.0
     for out, before, after in zip(result.outputs, poses[:-1], poses[1:], strict=True):
         moved = frames.relative(before, after)
         if out.action == 0:  # FORWARD: 0.25 m ahead unless it hit something

@@ -247,6 +247,9 @@ def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
                            "frontier (GT depth)"]
     rows = json.loads((s.workdir / "eval.json").read_text())["per_episode"]
     assert len(rows["gtmap"]["iou_mean"]) == cfg.eval.episodes
+    for name in table:  # the final maps are also scored against OccAnt's environment layout
+        assert len(rows[name]["layout_iou_mean"]) == cfg.eval.episodes
+        assert all(0.0 <= v <= 1.0 for v in rows[name]["layout_iou_mean"] + rows[name]["layout_iou_occ"])
     video = s.workdir / "episode.png"
     assert video.exists() and cv2.imread(str(video)).shape == (256, 3 * 256, 3)
     # The baseline row's agent registers exactly the depth projection the plain baseline registers.

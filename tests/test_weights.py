@@ -49,3 +49,22 @@ def test_every_shipped_weights_folder_loads_as_its_networks():
         assert all(np.isfinite(np.asarray(x, np.float32)).all() for x in leaves), folder
         meta = json.loads((folder / "meta.json").read_text())
         assert sum(int(np.size(x)) for x in leaves) >= meta["parameters"], folder
+
+
+def test_shift_occupied_logit_lowers_only_the_occupied_logit():
+    from tvenet_jax.training.weights import shift_occupied_logit
+
+    cfg = tiny_config()
+    nets = Nets(cfg.nets)
+    variables = jax.device_get(nets.init(jax.random.PRNGKey(0)))
+    rgb = jax.random.uniform(jax.random.PRNGKey(1), (1, 32, 32, 3))
+    before = nets.mapper.apply(variables["mapper"], rgb).logits
+    shifted = shift_occupied_logit(variables, 1.25)
+    after = nets.mapper.apply(shifted["mapper"], rgb).logits
+    np.testing.assert_allclose(after[..., 0], before[..., 0] - 1.25, atol=1e-5)
+    np.testing.assert_allclose(after[..., 1], before[..., 1], atol=1e-6)
+    # the input is untouched and every other network's variables are the same objects
+    assert nets.mapper.apply(variables["mapper"], rgb).logits[..., 0].max() == before[..., 0].max()
+    assert all(shifted[k] is variables[k] for k in variables if k != "mapper")
+    with pytest.raises(ValueError, match="head/conv2/bias"):
+        shift_occupied_logit({"mapper": {"params": {}}}, 1.0)

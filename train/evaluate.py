@@ -445,35 +445,57 @@ def print_summary(report: dict) -> None:
 # ------------------------------------------------------------------------------------------------ main
 
 
+@dataclasses.dataclass
+class Setup:
+    """What an evaluation runs on, built from the parsed arguments (`prepare`)."""
+
+    settings: dict
+    env_cfg: EnvConfig
+    env: JetbotEnv
+    map_cfg: MapConfig
+    scenes: list
+    params: list
+    agent: object
+
+
+def prepare(args) -> Setup:
+    """Scenes, env, map layout and agent of parsed arguments. Raises SceneError, ValueError or
+    AgentUnavailableError with a message naming the argument to fix."""
+    _check_args(args)
+    settings = _settings(args)
+    paths = scene_paths(args)
+    user_scenes = args.scene is not None or args.scene_dir is not None
+    if args.max_geoms is None and user_scenes:  # sized from the scenes
+        probe = [_load(p, None, args.max_triangles) for p in paths]
+        upper = max(s.geoms.capacity for s in probe)
+    else:
+        upper = args.max_geoms or DEFAULT_MAX_GEOMS
+        probe = [_load(p, upper, args.max_triangles) for p in paths]
+    env_cfg = env_config(probe, settings["image_size"], upper, args.max_triangles)
+    scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot, triangles=env_cfg.max_triangles)
+              for p in paths]
+    if user_scenes and args.map_size is None and "map_size" not in _checkpoint_defaults(
+            args.checkpoint if args.agent in NEEDS_CHECKPOINT else None):  # sized from the scenes
+        settings["map_size"] = derived_map_size(scenes, MapConfig().res, DEFAULTS["map_size"])
+    map_cfg = MapConfig(map_size=settings["map_size"], ego_size=settings["ego_size"],
+                        register_mode=settings["register_mode"])
+    check_map_fits(scenes, map_cfg)
+    env = JetbotEnv(env_cfg)
+    noise = actuation.locobot_noise(args.noise_scale)
+    params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
+    agent = make_agent(args.agent, env, map_cfg, args.checkpoint)
+    return Setup(settings, env_cfg, env, map_cfg, scenes, params, agent)
+
+
 def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     args = _parse(argv)
     try:
-        _check_args(args)
-        settings = _settings(args)
-        paths = scene_paths(args)
-        user_scenes = args.scene is not None or args.scene_dir is not None
-        if args.max_geoms is None and user_scenes:  # sized from the scenes
-            probe = [_load(p, None, args.max_triangles) for p in paths]
-            upper = max(s.geoms.capacity for s in probe)
-        else:
-            upper = args.max_geoms or DEFAULT_MAX_GEOMS
-            probe = [_load(p, upper, args.max_triangles) for p in paths]
-        env_cfg = env_config(probe, settings["image_size"], upper, args.max_triangles)
-        scenes = [load_scene(p, capacity=env_cfg.max_geoms, robot=env_cfg.robot, triangles=env_cfg.max_triangles)
-                  for p in paths]
-        if user_scenes and args.map_size is None and "map_size" not in _checkpoint_defaults(
-                args.checkpoint if args.agent in NEEDS_CHECKPOINT else None):  # sized from the scenes
-            settings["map_size"] = derived_map_size(scenes, MapConfig().res, DEFAULTS["map_size"])
-        map_cfg = MapConfig(map_size=settings["map_size"], ego_size=settings["ego_size"],
-                            register_mode=settings["register_mode"])
-        check_map_fits(scenes, map_cfg)
-        env = JetbotEnv(env_cfg)
-        noise = actuation.locobot_noise(args.noise_scale)
-        params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
-        agent = make_agent(args.agent, env, map_cfg, args.checkpoint)
+        setup = prepare(args)
     except (SceneError, ValueError, AgentUnavailableError) as e:
         return _fail(str(e))
+    settings, env_cfg, env, map_cfg = setup.settings, setup.env_cfg, setup.env, setup.map_cfg
+    scenes, params, agent = setup.scenes, setup.params, setup.agent
 
     batch = args.batch or min(args.episodes, 4)
     outs, timing = evaluate(env, agent, map_cfg, scenes, params, args.episodes, args.steps, args.every,

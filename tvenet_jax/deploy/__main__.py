@@ -181,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     if bot is not None:
         tp = bot.true_pose()
         summary += f"; true pose ({tp[0]:+.2f}, {tp[1]:+.2f}, {tp[2]:+.2f}), {bot.collisions} collisions"
+        if bot.coverage is not None:
+            area, ratio = bot.coverage.area_m2()
+            summary += f"; coverage {area:.2f} m2 ({100 * ratio:.0f} % of the floor, ground truth)"
     print(summary)
     return 0 if result.reason == "done" else 2
 

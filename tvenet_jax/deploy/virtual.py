@@ -56,6 +56,8 @@ class VirtualCamera:
 
     def read(self, timeout_s: float = 1.0) -> np.ndarray | None:
         del timeout_s  # a rendered frame is always there
+        if self.bot.coverage is not None:
+            self.bot.coverage.observe()
         return self.bot.frame()
 
     def close(self) -> None:
@@ -81,6 +83,40 @@ class VirtualMotors:
         self.stop()
 
 
+class GroundTruthCoverage:
+    """The floor area the robot's camera has seen, measured as `train.evaluate`'s coverage_m2: every observation
+    (one per frame the runtime reads) projects the true depth image at the true pose into a ground-truth seen map
+    in `maps` (the agent's map layout, centred on the scene); the area is that map's ground-truth free cells."""
+
+    def __init__(self, bot: VirtualJetbot, maps):
+        import jax
+
+        from tvenet_jax.agents import base
+        from tvenet_jax.maps.metrics import coverage
+
+        self.bot, self.maps = bot, maps
+        cam_forward, far = float(bot.cfg.robot.cam_forward), float(bot.cfg.far)
+        params = jax.device_put(bot.params)  # numpy leaves: the labels use jnp's .at
+        self._ms = base.init_map_state(maps, params, bot.state)
+        labels = base.gt_labels(maps, params)
+
+        def observe(ms, state):
+            return base.update_ground_truth(maps, ms, params, state, base.gt_ego_map(maps, state, cam_forward, far))
+
+        self._observe = jax.jit(observe)
+        self._area = jax.jit(lambda ms: coverage(ms.seen_gt, labels, maps.res))
+        self.observations = 0
+
+    def observe(self) -> None:
+        self._ms = self._observe(self._ms, self.bot.state)
+        self.observations += 1
+
+    def area_m2(self) -> tuple[float, float]:
+        """(seen free area m2, its fraction of the scene's free area)."""
+        area, ratio = self._area(self._ms)
+        return float(area), float(ratio)
+
+
 class VirtualJetbot:
     """A simulated Jetbot in `scene` (MJCF path).
 
@@ -91,7 +127,8 @@ class VirtualJetbot:
     latency_frames: the camera delivers the frame of that many actions ago (the env's camera lag,
     `JetbotEnv._lagged`: a lagging camera pipeline); the sim config's `sensor` settings apply to the frames as
     in training; agent: the exported agent's settings (`RobotAgent.config`), whose map must hold the scene
-    (checked before anything compiles).
+    (checked before anything compiles); with it, `coverage` (a `GroundTruthCoverage` in the agent's map layout)
+    measures the floor the camera has seen, else it is None.
     """
 
     def __init__(
@@ -158,6 +195,7 @@ class VirtualJetbot:
         if latency_frames < 0:
             raise ValueError(f"latency_frames={latency_frames}: must be >= 0")
         self._frames = [np.asarray(self.state.obs.rgb)] * (int(latency_frames) + 1)  # oldest first
+        self.coverage = GroundTruthCoverage(self, agent.maps) if agent is not None else None
         self.camera = VirtualCamera(self)
         self.motors = VirtualMotors(self)
 

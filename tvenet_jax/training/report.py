@@ -13,17 +13,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.agents.base import gt_ego_map
+from tvenet_jax.agents.layout import layout_labels
 from tvenet_jax.agents.registry import frontier_on_gt_depth, learned_family
-from tvenet_jax.agents.rollout import EnvKey, make_rollout
+from tvenet_jax.agents.rollout import EnvKey, agent_maps, make_rollout
 from tvenet_jax.agents.tvenet import TVENetAgent
 from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95
-from tvenet_jax.maps.metrics import classify, iou
+from tvenet_jax.maps.metrics import classify, iou, map_metrics
 from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
 from tvenet_jax.training.config import EVAL_EVERY
 
 EVERY = EVAL_EVERY
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
+# the final maps against OccAnt's environment layout (agents.layout), as train.evaluate scores them
+LAYOUT_METRICS = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ")
 
 
 def _cycled(params_list, n: int):
@@ -34,6 +37,12 @@ def _cycled(params_list, n: int):
 def _rows(metrics) -> dict[str, list[float]]:
     """Per-episode final values of each metric."""
     return {k: np.asarray(getattr(metrics, k))[-1].astype(float).tolist() for k in METRICS}
+
+
+def _layout_rows(global_maps, layouts: list, res: float) -> dict[str, list[float]]:
+    """Per-episode IoU of the final maps float[n, M, M, 2] against the layouts of the scenes they cycle through."""
+    scores = [map_metrics(m, layouts[i % len(layouts)], res) for i, m in enumerate(np.asarray(global_maps))]
+    return {k: [float(getattr(sc, k.removeprefix("layout_"))) for sc in scores] for k in LAYOUT_METRICS}
 
 
 def _inputs(session):
@@ -72,13 +81,15 @@ def evaluate_and_report(session) -> dict:
     agents = report_agents(session, trained)
     rows, curves, video = {}, {}, None
     frames = video_frames(cfg) if cfg.video else 0
+    layouts = layout_labels(session.env, cfg.maps, eval_params)
     for name, agent in agents.items():
         # The TVENet agents record video frames (one program for all four); the trained one's first episode is
         # the episode video.
         run = make_rollout(session.env, agent, cfg.maps, steps, every=EVERY,
                            frames=frames if isinstance(agent, TVENetAgent) else 0)
         out = run(params, keys)
-        rows[name] = _rows(out.metrics)
+        rows[name] = {**_rows(out.metrics),
+                      **_layout_rows(agent_maps(out.agent_state).global_map, layouts, cfg.maps.res)}
         curves[name] = np.asarray(out.metrics.iou_mean).mean(axis=1).tolist()
         if name == "tvenet (trained)" and out.frames is not None:
             video = jax.tree_util.tree_map(lambda x: np.asarray(x[:, 0]), out.frames)
@@ -107,9 +118,12 @@ def evaluate_and_report(session) -> dict:
         f"\nEvaluation on {n} held-out {split} episodes ({cfg.eval.scenes} apartments) x {steps} steps "
         f"({time.time() - t0:.0f} s); mean +- 95 % CI over episodes:"
     )
-    print(f"{'agent':22s} " + " ".join(f"{k:>15s}" for k in METRICS))
+    cols = METRICS + ("layout_iou_mean",)
+    print(f"{'agent':22s} " + " ".join(f"{k:>15s}" for k in cols))
     for name, t in table.items():
-        print(f"{name:22s} " + " ".join(f"{m:7.3f} +-{c:5.3f}" for m, c in (t[k] for k in METRICS)))
+        print(f"{name:22s} " + " ".join(f"{m:7.3f} +-{c:5.3f}" for m, c in (t[k] for k in cols)))
+    print("(iou_*: against every obstacle footprint; layout_iou_mean: against OccAnt's environment layout, the "
+          "surfaces visible from the floor)")
     print(f"trained - untrained mean IoU (paired, same episodes): {gain[0]:+.3f} +- {gain[1]:.3f}")
     print(
         f"mapper alone on {FRAMES} held-out {split} views (egocentric IoU vs the smoothed depth ground truth, "

@@ -1,0 +1,135 @@
+"""Does the exported bundle explore like the JAX agent? Coverage of both on the same episodes.
+
+    python -m train.deploy_check --checkpoint weights/small --episodes 12 --steps 500 --scenes 12 \\
+        --out runs/deploy_check
+
+1. The JAX agent runs `train.evaluate`'s episodes (split, seeds and start poses of `--seed`).
+2. The checkpoint is exported (`python -m tvenet_jax.export`, parity-checked against Flax) into <out>/export.
+3. The robot runtime (`tvenet_jax.deploy`: torch or ONNX, numpy mapping and A*, no jax) drives the virtual
+   Jetbot through `deploy.loop.run_loop` from each episode's start pose in the same scene, for the same number
+   of steps, with odometry from the commanded motion as on the robot; `deploy.virtual.GroundTruthCoverage`
+   measures what its camera saw exactly as the evaluation measures the JAX agent (coverage_m2).
+The two agents draw their actions from different random streams and the sim's noise differs, so single episodes
+differ; the comparison is the mean coverage with the 95 % CI of the paired difference (issue bar: within 10 %).
+Writes <out>/deploy_check.json and prints one row per episode.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95  # noqa: E402
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m train.deploy_check", description=__doc__.splitlines()[0])
+    p.add_argument("--checkpoint", type=Path, required=True, help="weights folder or train.run workdir")
+    p.add_argument("--out", type=Path, required=True, help="output folder (the export goes to <out>/export)")
+    p.add_argument("--split", default="test", choices=("val", "test"))
+    p.add_argument("--episodes", type=int, default=12)
+    p.add_argument("--steps", type=int, default=500)
+    p.add_argument("--scenes", help="number of generated scenes or a folder of .xml scenes (default: one per episode)")
+    p.add_argument("--scene", type=Path, help="one MJCF scene for every episode")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--engine", default="torchscript", choices=("torchscript", "torch", "onnx"))
+    p.add_argument("--noise-scale", type=float, default=1.0, help="actuation noise of both runs (0 = none)")
+    return p.parse_args(argv)
+
+
+def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
+    """The JAX agent's evaluation rows (train.evaluate) and its wall time."""
+    from train import evaluate as E
+
+    argv = ["--agent", agent_name, "--checkpoint", str(args.checkpoint), "--split", args.split,
+            "--episodes", str(args.episodes), "--steps", str(args.steps), "--every", str(args.steps),
+            "--seed", str(args.seed), "--out", str(args.out / "jax"), "--no-png",
+            "--noise-scale", str(args.noise_scale)]
+    if args.scenes is not None:
+        argv += ["--scenes", str(args.scenes)]
+    if args.scene is not None:
+        argv += ["--scene", str(args.scene)]
+    t0 = time.perf_counter()
+    if E.main(argv) != 0:
+        raise RuntimeError("train.evaluate failed (its error is printed above)")
+    rows = json.loads((args.out / "jax" / "metrics.json").read_text())["per_episode"]
+    return rows, time.perf_counter() - t0
+
+
+def robot_episode(export: Path, row: dict, steps: int, seed: int, engine: str, noise_scale: float) -> dict:
+    """One episode of the exported agent on the virtual Jetbot from the JAX episode's start."""
+    from tvenet_jax.deploy.loop import run_loop
+    from tvenet_jax.deploy.runtime import RobotAgent
+    from tvenet_jax.deploy.virtual import VirtualJetbot
+
+    agent = RobotAgent(export, engine=engine, seed=seed)
+    bot = VirtualJetbot(row["scene_path"], agent.manifest.get("sim"), seed=seed, noise_scale=noise_scale,
+                        start_pose=row["start_pose"], image_size=agent.config.image_size, agent=agent.config)
+    t0 = time.perf_counter()
+    result = run_loop(agent, bot.camera, bot.motors, steps, log=None)
+    area, ratio = bot.coverage.area_m2()
+    return {"episode": row["episode"], "scene": row["scene"], "steps": result.steps, "reason": result.reason,
+            "coverage_m2": area, "coverage_ratio": ratio, "collisions": bot.collisions,
+            "forward_steps": sum(a == 0 for a in bot.motors.actions), "seconds": time.perf_counter() - t0}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tvenet_jax.agents.registry import LEARNED
+    from tvenet_jax.export.__main__ import main as export_main
+    from tvenet_jax.training import config as C
+    from tvenet_jax.training.checkpoint import load_variables
+
+    args = _parse(argv)
+    try:
+        cfg, _ = load_variables(args.checkpoint)
+    except C.ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    agent_name = {kind: name for name, kind in LEARNED.items()}[cfg.nets.mapper.kind]
+    try:
+        jax_rows, jax_s = jax_episodes(args, agent_name)
+    except RuntimeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    export = args.out / "export"
+    if export_main(["--checkpoint", str(args.checkpoint), "--out", str(export)]) != 0:
+        print("error: the export failed (its error is printed above)", file=sys.stderr)
+        return 2
+
+    robot_rows = []
+    for row in jax_rows:
+        r = robot_episode(export, row, args.steps, args.seed * 100_003 + row["episode"], args.engine,
+                          args.noise_scale)
+        robot_rows.append(r)
+        print(f"episode {row['episode']:3d} {row['scene']:<16} coverage m2: JAX {row['coverage_m2']:6.2f}  "
+              f"robot runtime {r['coverage_m2']:6.2f}  ({r['steps']} steps, {r['collisions']} collisions, "
+              f"{r['seconds']:.0f} s)", flush=True)
+
+    jax_cov = [r["coverage_m2"] for r in jax_rows]
+    bot_cov = [r["coverage_m2"] for r in robot_rows]
+    (jm, jc), (bm, bc) = mean_ci95(jax_cov), mean_ci95(bot_cov)
+    dm, dc = paired_diff_ci95(bot_cov, jax_cov)
+    report = {
+        "checkpoint": str(args.checkpoint), "split": args.split, "episodes": args.episodes, "steps": args.steps,
+        "seed": args.seed, "engine": args.engine, "noise_scale": args.noise_scale,
+        "jax": {"coverage_m2": jm, "ci95": jc, "seconds": jax_s},
+        "robot_runtime": {"coverage_m2": bm, "ci95": bc, "seconds": sum(r["seconds"] for r in robot_rows)},
+        "paired_difference_m2": {"mean": dm, "ci95": dc, "relative": dm / jm if jm else float("nan")},
+        "per_episode": [{"jax": j, "robot_runtime": b} for j, b in zip(jax_rows, robot_rows, strict=True)],
+    }
+    (args.out / "deploy_check.json").write_text(json.dumps(report, indent=2))
+    print(f"\ncoverage over {args.episodes} episodes x {args.steps} steps (mean +- 95 % CI): JAX agent {jm:.2f} +- "
+          f"{jc:.2f} m2, exported bundle on the virtual Jetbot ({args.engine}) {bm:.2f} +- {bc:.2f} m2; "
+          f"paired difference {dm:+.2f} +- {dc:.2f} m2 ({100 * dm / jm:+.1f} % of the JAX agent's)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
