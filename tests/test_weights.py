@@ -56,7 +56,7 @@ def test_shift_occupied_logit_lowers_only_the_occupied_logit():
 
     cfg = tiny_config()
     nets = Nets(cfg.nets)
-    variables = jax.device_get(nets.init(jax.random.PRNGKey(0)))
+    variables = {"mapper": jax.device_get(nets.mapper.init(jax.random.PRNGKey(0))), "pose": {"params": {}}}
     rgb = jax.random.uniform(jax.random.PRNGKey(1), (1, 32, 32, 3))
     before = nets.mapper.apply(variables["mapper"], rgb).logits
     shifted = shift_occupied_logit(variables, 1.25)
