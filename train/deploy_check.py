@@ -69,7 +69,8 @@ def robot_episode(export: Path, row: dict, steps: int, seed: int, engine: str, n
     from tvenet_jax.deploy.runtime import RobotAgent
     from tvenet_jax.deploy.virtual import VirtualJetbot
 
-    agent = RobotAgent(export, engine=engine, seed=seed)
+    # one torch thread: with a second busy process on a 2-core machine, torch's thread barriers slow a step 100x
+    agent = RobotAgent(export, engine=engine, seed=seed, num_threads=1)
     bot = VirtualJetbot(row["scene_path"], agent.manifest.get("sim"), seed=seed, noise_scale=noise_scale,
                         start_pose=row["start_pose"], image_size=agent.config.image_size, agent=agent.config)
     t0 = time.perf_counter()

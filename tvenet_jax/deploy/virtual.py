@@ -11,6 +11,7 @@ the runtime's centre crop and resize (`core.camera.network_camera`, the crop of 
 
 from __future__ import annotations
 
+import functools
 import inspect
 from pathlib import Path
 
@@ -83,6 +84,33 @@ class VirtualMotors:
         self.stop()
 
 
+@functools.lru_cache(maxsize=8)
+def _sim_programs(cfg):
+    """(env, jitted step, reset, reset_to) of one EnvConfig, shared by every VirtualJetbot built with it (a scene
+    is an argument of the programs, so the episodes of a session compile them once)."""
+    import jax
+
+    from tvenet_jax.sim.env import JetbotEnv
+
+    env = JetbotEnv(cfg)
+    return env, jax.jit(env.step), jax.jit(env.reset), jax.jit(env.reset_to)
+
+
+@functools.lru_cache(maxsize=8)
+def _coverage_programs(maps, cam_forward: float, far: float):
+    """Jitted (labels(params), observe(map_state, params, state), area(map_state, labels)) of one map layout."""
+    import jax
+
+    from tvenet_jax.agents import base
+    from tvenet_jax.maps.metrics import coverage
+
+    def observe(ms, params, state):
+        return base.update_ground_truth(maps, ms, params, state, base.gt_ego_map(maps, state, cam_forward, far))
+
+    return (jax.jit(lambda params: base.gt_labels(maps, params)), jax.jit(observe),
+            jax.jit(lambda ms, labels: coverage(ms.seen_gt, labels, maps.res)))
+
+
 class GroundTruthCoverage:
     """The floor area the robot's camera has seen, measured as `train.evaluate`'s coverage_m2: every observation
     (one per frame the runtime reads) projects the true depth image at the true pose into a ground-truth seen map
@@ -92,28 +120,22 @@ class GroundTruthCoverage:
         import jax
 
         from tvenet_jax.agents import base
-        from tvenet_jax.maps.metrics import coverage
 
         self.bot, self.maps = bot, maps
-        cam_forward, far = float(bot.cfg.robot.cam_forward), float(bot.cfg.far)
-        params = jax.device_put(bot.params)  # numpy leaves: the labels use jnp's .at
-        self._ms = base.init_map_state(maps, params, bot.state)
-        labels = base.gt_labels(maps, params)
-
-        def observe(ms, state):
-            return base.update_ground_truth(maps, ms, params, state, base.gt_ego_map(maps, state, cam_forward, far))
-
-        self._observe = jax.jit(observe)
-        self._area = jax.jit(lambda ms: coverage(ms.seen_gt, labels, maps.res))
+        self._params = jax.device_put(bot.params)
+        labels, self._observe, self._area = _coverage_programs(maps, float(bot.cfg.robot.cam_forward),
+                                                                float(bot.cfg.far))
+        self._labels = labels(self._params)
+        self._ms = base.init_map_state(maps, self._params, bot.state)
         self.observations = 0
 
     def observe(self) -> None:
-        self._ms = self._observe(self._ms, self.bot.state)
+        self._ms = self._observe(self._ms, self._params, self.bot.state)
         self.observations += 1
 
     def area_m2(self) -> tuple[float, float]:
         """(seen free area m2, its fraction of the scene's free area)."""
-        area, ratio = self._area(self._ms)
+        area, ratio = self._area(self._ms, self._labels)
         return float(area), float(ratio)
 
 
@@ -149,7 +171,7 @@ class VirtualJetbot:
 
         from tvenet_jax.sim import actuation, spawn
         from tvenet_jax.sim.batch import make_params
-        from tvenet_jax.sim.env import EnvConfig, JetbotEnv
+        from tvenet_jax.sim.env import EnvConfig
         from tvenet_jax.sim.scene_loader import load_scene
         from tvenet_jax.training.config import from_dict
 
@@ -173,20 +195,17 @@ class VirtualJetbot:
             check_map_holds([loaded], agent.maps.map_size, agent.maps.res, map_multiple(agent.global_map_size),
                             what="the export's map_size",
                             fix="train and export with --set maps.map_size={n} for this scene, or use a smaller one")
-        self.env = JetbotEnv(cfg)
+        self.env, self._step, reset, reset_to = _sim_programs(cfg)
         self.params = make_params(loaded, cfg, noise=actuation.locobot_noise(noise_scale), seed=seed)
         self._jax = jax
-        self._step = jax.jit(self.env.step)
         key = jax.random.key(seed)
         if start_pose is None:
-            self.state = jax.jit(self.env.reset)(self.params, key)
+            self.state = reset(self.params, key)
         else:
             spawn.check_pose(loaded, start_pose, cfg.robot.radius)
             k_app, k_ep = jax.random.split(key)
             appearance = self.env.sample_appearance(self.params, k_app)
-            self.state = jax.jit(self.env.reset_to)(
-                self.params, k_ep, np.asarray(start_pose, np.float32), appearance
-            )
+            self.state = reset_to(self.params, k_ep, np.asarray(start_pose, np.float32), appearance)
         # Compile the step now (the result is discarded: the state is functional), so that the first motor
         # command takes as long as the others and the motion watchdog does not see the compilation.
         jax.block_until_ready(self._step(self.params, self.state, np.int32(0)))
