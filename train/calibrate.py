@@ -77,22 +77,9 @@ def summarize(rows: list[dict], base_rows: list[dict], metric: str) -> dict:
     return {"mean": mean, "ci95": ci, "paired_vs_first": {"metric": metric, "mean": diff, "ci95": diff_ci}}
 
 
-def _eval_argv(args, agent: str, scratch: Path) -> list[str]:
-    argv = ["--agent", agent, "--checkpoint", str(args.checkpoint), "--split", args.split,
-            "--episodes", str(args.episodes), "--steps", str(args.steps), "--every", str(args.steps),
-            "--seed", str(args.seed), "--out", str(scratch), "--no-png"]
-    if args.scenes is not None:
-        argv += ["--scenes", str(args.scenes)]
-    if args.scene is not None:
-        argv += ["--scene", str(args.scene)]
-    if args.batch is not None:
-        argv += ["--batch", str(args.batch)]
-    return argv
-
-
 def main(argv: list[str] | None = None) -> int:
     from train import evaluate as E
-    from tvenet_jax.agents.registry import LEARNED, AgentUnavailableError
+    from tvenet_jax.agents.registry import AgentUnavailableError, learned_agent_name
     from tvenet_jax.sim.scene_loader import SceneError
     from tvenet_jax.training import config as C
     from tvenet_jax.training.checkpoint import load_variables
@@ -106,8 +93,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.out.resolve() == args.checkpoint.resolve():
             raise ValueError(f"--out {args.out}: is the --checkpoint folder; write the calibrated weights elsewhere")
         cfg, variables = load_variables(args.checkpoint)
-        agent_name = {kind: name for name, kind in LEARNED.items()}[cfg.nets.mapper.kind]
-        eargs = E._parse(_eval_argv(args, agent_name, args.out / "scenes_eval"))
+        agent_name = learned_agent_name(cfg.nets.mapper.kind)
+        batch_arg = [] if args.batch is None else ["--batch", str(args.batch)]
+        eargs = E._parse(E.final_map_argv(agent_name, args, args.out / "scenes_eval", *batch_arg))
         setup = E.prepare(eargs)
     except (SceneError, ValueError, AgentUnavailableError, C.ConfigError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -48,14 +48,7 @@ def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
     """The JAX agent's evaluation rows (train.evaluate) and its wall time."""
     from train import evaluate as E
 
-    argv = ["--agent", agent_name, "--checkpoint", str(args.checkpoint), "--split", args.split,
-            "--episodes", str(args.episodes), "--steps", str(args.steps), "--every", str(args.steps),
-            "--seed", str(args.seed), "--out", str(args.out / "jax"), "--no-png",
-            "--noise-scale", str(args.noise_scale)]
-    if args.scenes is not None:
-        argv += ["--scenes", str(args.scenes)]
-    if args.scene is not None:
-        argv += ["--scene", str(args.scene)]
+    argv = E.final_map_argv(agent_name, args, args.out / "jax", "--noise-scale", str(args.noise_scale))
     t0 = time.perf_counter()
     if E.main(argv) != 0:
         raise RuntimeError("train.evaluate failed (its error is printed above)")
@@ -63,14 +56,13 @@ def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
     return rows, time.perf_counter() - t0
 
 
-def robot_episode(export: Path, row: dict, steps: int, seed: int, engine: str, noise_scale: float) -> dict:
-    """One episode of the exported agent on the virtual Jetbot from the JAX episode's start."""
+def robot_episode(agent, row: dict, steps: int, seed: int, noise_scale: float) -> dict:
+    """One episode of the exported agent (a `deploy.runtime.RobotAgent`) on the virtual Jetbot from the JAX
+    episode's start."""
     from tvenet_jax.deploy.loop import run_loop
-    from tvenet_jax.deploy.runtime import RobotAgent
     from tvenet_jax.deploy.virtual import VirtualJetbot
 
-    # one torch thread: with a second busy process on a 2-core machine, torch's thread barriers slow a step 100x
-    agent = RobotAgent(export, engine=engine, seed=seed, num_threads=1)
+    agent.reset(seed=seed)
     bot = VirtualJetbot(row["scene_path"], agent.manifest.get("sim"), seed=seed, noise_scale=noise_scale,
                         start_pose=row["start_pose"], image_size=agent.config.image_size, agent=agent.config)
     t0 = time.perf_counter()
@@ -82,7 +74,7 @@ def robot_episode(export: Path, row: dict, steps: int, seed: int, engine: str, n
 
 
 def main(argv: list[str] | None = None) -> int:
-    from tvenet_jax.agents.registry import LEARNED
+    from tvenet_jax.agents.registry import learned_agent_name
     from tvenet_jax.export.__main__ import main as export_main
     from tvenet_jax.training import config as C
     from tvenet_jax.training.checkpoint import load_variables
@@ -93,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     except C.ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    agent_name = {kind: name for name, kind in LEARNED.items()}[cfg.nets.mapper.kind]
+    agent_name = learned_agent_name(cfg.nets.mapper.kind)
     try:
         jax_rows, jax_s = jax_episodes(args, agent_name)
     except RuntimeError as e:
@@ -104,10 +96,13 @@ def main(argv: list[str] | None = None) -> int:
         print("error: the export failed (its error is printed above)", file=sys.stderr)
         return 2
 
+    from tvenet_jax.deploy.runtime import RobotAgent
+
+    # one torch thread: with a second busy process on a 2-core machine, torch's thread barriers slow a step 100x
+    robot = RobotAgent(export, engine=args.engine, num_threads=1)
     robot_rows = []
     for row in jax_rows:
-        r = robot_episode(export, row, args.steps, args.seed * 100_003 + row["episode"], args.engine,
-                          args.noise_scale)
+        r = robot_episode(robot, row, args.steps, args.seed * 100_003 + row["episode"], args.noise_scale)
         robot_rows.append(r)
         print(f"episode {row['episode']:3d} {row['scene']:<16} coverage m2: JAX {row['coverage_m2']:6.2f}  "
               f"robot runtime {r['coverage_m2']:6.2f}  ({r['steps']} steps, {r['collisions']} collisions, "

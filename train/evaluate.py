@@ -34,12 +34,11 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tvenet_jax.agents.base import MapConfig  # noqa: E402
-from tvenet_jax.agents.layout import layout_labels  # noqa: E402
+from tvenet_jax.agents.layout import LAYOUT_METRICS, layout_labels, layout_scores  # noqa: E402
 from tvenet_jax.agents.registry import AGENTS, NEEDS_CHECKPOINT, AgentUnavailableError, describe, make_agent  # noqa: E402,E501
 from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
 from tvenet_jax.core.stats import mean_ci95  # noqa: E402
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
-from tvenet_jax.maps.metrics import map_metrics  # noqa: E402
 from tvenet_jax.sim import actuation  # noqa: E402
 from tvenet_jax.sim import geoms as G  # noqa: E402
 from tvenet_jax.sim.batch import make_params, stack_params  # noqa: E402
@@ -49,8 +48,6 @@ from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, LoadedScene, SceneError, l
 from tvenet_jax.training.scene_set import map_fit_problem  # noqa: E402
 
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
-# the final map against OccAnt's environment layout (agents.layout): what a camera can see from the floor
-LAYOUT_METRICS = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ")
 DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": MapConfig().register_mode}
 DEFAULT_MAX_GEOMS = 96
 
@@ -98,6 +95,18 @@ def _parse(argv):
                 p.error("give the scene folder once: --scenes DIR or --scene-dir DIR")
             args.scene_dir, args.scenes = Path(args.scenes), None
     return args
+
+
+def final_map_argv(agent: str, args, out: Path, *extra: str) -> list[str]:
+    """Arguments of an evaluation that scores only the final maps (one curve point, no figures) of `agent` on
+    the episodes another tool's `args` name (checkpoint, split, episodes, steps, seed, and scenes/scene if set)."""
+    argv = ["--agent", agent, "--checkpoint", str(args.checkpoint), "--split", args.split,
+            "--episodes", str(args.episodes), "--steps", str(args.steps), "--every", str(args.steps),
+            "--seed", str(args.seed), "--out", str(out), "--no-png", *extra]
+    for name in ("scenes", "scene"):
+        if getattr(args, name) is not None:
+            argv += [f"--{name}", str(getattr(args, name))]
+    return argv
 
 
 def _fail(msg: str) -> int:
@@ -374,9 +383,7 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
             scene = scenes[e % len(scenes)]
             final = {k: float(np.asarray(getattr(res.metrics, k))[-1, b]) for k in METRICS}
             pred_map = np.asarray(maps.global_map[b])
-            lay = map_metrics(pred_map, layouts[e % len(scenes)], map_cfg.res)
-            final.update(layout_iou_mean=float(lay.iou_mean), layout_iou_free=float(lay.iou_free),
-                         layout_iou_occ=float(lay.iou_occ))
+            final.update(layout_scores(pred_map, layouts[e % len(scenes)], map_cfg.res))
             row = {"episode": e, "scene": scene.name, "scene_path": str(scene.path), "agent": agent.name,
                    "start_pose": [round(float(v), 4) for v in res.trajectory[0, b]], **final,
                    "collisions": int(np.sum(res.collided[:, b])),

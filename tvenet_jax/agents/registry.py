@@ -35,6 +35,11 @@ NEEDS_CHECKPOINT = tuple(LEARNED) + tuple(DIAGNOSTICS)
 _TRAIN_HINT = "train one first (`python -m train.run ...`) and pass its directory with --checkpoint DIR"
 
 
+def learned_agent_name(mapper_kind: str) -> str:
+    """The learned agent ('tvenet' or 'occant') of a checkpoint whose mapper is `mapper_kind`."""
+    return {kind: name for name, kind in LEARNED.items()}[mapper_kind]
+
+
 class AgentUnavailableError(RuntimeError):
     """A learned agent cannot be built (no checkpoint)."""
 

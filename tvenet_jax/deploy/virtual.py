@@ -121,7 +121,7 @@ class GroundTruthCoverage:
 
         from tvenet_jax.agents import base
 
-        self.bot, self.maps = bot, maps
+        self.bot = bot
         self._params = jax.device_put(bot.params)
         labels, self._observe, self._area = _coverage_programs(maps, float(bot.cfg.robot.cam_forward),
                                                                 float(bot.cfg.far))

@@ -13,20 +13,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from tvenet_jax.agents.base import gt_ego_map
-from tvenet_jax.agents.layout import layout_labels
+from tvenet_jax.agents.layout import LAYOUT_METRICS, layout_labels, layout_scores
 from tvenet_jax.agents.registry import frontier_on_gt_depth, learned_family
 from tvenet_jax.agents.rollout import EnvKey, agent_maps, make_rollout
 from tvenet_jax.agents.tvenet import TVENetAgent
 from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95
-from tvenet_jax.maps.metrics import classify, iou, map_metrics
+from tvenet_jax.maps.metrics import classify, iou
 from tvenet_jax.sim.batch import stack_params
 from tvenet_jax.training.checkpoint import write_json
 from tvenet_jax.training.config import EVAL_EVERY
 
 EVERY = EVAL_EVERY
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2")
-# the final maps against OccAnt's environment layout (agents.layout), as train.evaluate scores them
-LAYOUT_METRICS = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ")
 
 
 def _cycled(params_list, n: int):
@@ -41,8 +39,8 @@ def _rows(metrics) -> dict[str, list[float]]:
 
 def _layout_rows(global_maps, layouts: list, res: float) -> dict[str, list[float]]:
     """Per-episode IoU of the final maps float[n, M, M, 2] against the layouts of the scenes they cycle through."""
-    scores = [map_metrics(m, layouts[i % len(layouts)], res) for i, m in enumerate(np.asarray(global_maps))]
-    return {k: [float(getattr(sc, k.removeprefix("layout_"))) for sc in scores] for k in LAYOUT_METRICS}
+    scores = [layout_scores(m, layouts[i % len(layouts)], res) for i, m in enumerate(np.asarray(global_maps))]
+    return {k: [sc[k] for sc in scores] for k in LAYOUT_METRICS}
 
 
 def _inputs(session):

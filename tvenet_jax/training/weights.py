@@ -18,31 +18,21 @@ import numpy as np
 from tvenet_jax.training import config as C
 
 WEIGHTS_FILE = "weights.npz"
-# The mapper's last conv (both mappers end in `MapHead`): its bias holds one offset per output logit.
-MAPPER_HEAD_BIAS = ("params", "head", "conv2", "bias")
-
-
 def shift_occupied_logit(variables: dict, shift: float) -> dict:
     """Agent variables (with a "mapper" entry) whose mapper predicts occupied logit - `shift` (the explored
-    channel unchanged), by folding the shift into the head's bias. A positive shift raises the evidence a cell
-    needs to count as occupied: the occupied-weighted BCE (`mapper.occupied_pos_weight` w) trains the logit to
-    overshoot by log w, and `train.calibrate` picks the shift on held-out val scenes."""
+    channel unchanged), by folding the shift into the bias of the head's last conv (both mappers end in
+    `MapHead`). A positive shift raises the evidence a cell needs to count as occupied: the occupied-weighted BCE
+    (`mapper.occupied_pos_weight` w) trains the logit to overshoot by log w, and `train.calibrate` picks the shift
+    on held-out val scenes."""
     mapper = variables["mapper"]
-    node = mapper
-    for k in MAPPER_HEAD_BIAS[:-1]:
-        if k not in node:
-            raise ValueError(f"mapper variables have no {'/'.join(MAPPER_HEAD_BIAS)}: not a TFPM/ResNet mapper")
-        node = node[k]
-    bias = np.asarray(node[MAPPER_HEAD_BIAS[-1]])
-    new_bias = bias.copy()
-    new_bias[0] -= np.asarray(shift, bias.dtype)
-
-    def rebuild(tree, path):
-        if not path:
-            return new_bias
-        return {**tree, path[0]: rebuild(tree[path[0]], path[1:])}
-
-    return {**variables, "mapper": rebuild(mapper, MAPPER_HEAD_BIAS)}
+    try:
+        head = mapper["params"]["head"]
+        bias = np.asarray(head["conv2"]["bias"])
+    except KeyError:
+        raise ValueError("mapper variables have no params/head/conv2/bias: not a TFPM/ResNet mapper") from None
+    bias = bias - np.asarray([shift, 0.0], bias.dtype)
+    head = {**head, "conv2": {**head["conv2"], "bias": bias}}
+    return {**variables, "mapper": {**mapper, "params": {**mapper["params"], "head": head}}}
 
 
 def flatten(tree, sep: str = "/", prefix: str = "") -> dict:
