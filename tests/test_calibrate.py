@@ -50,6 +50,9 @@ def test_cli_writes_the_chosen_shift_into_loadable_weights(tmp_path, capsys):
     best = record["occupied_logit_shift"]
     assert table[f"{best:g}"]["mean"]["layout_iou_mean"] == max(t["mean"]["layout_iou_mean"] for t in table.values())
     assert table["0"]["paired_vs_first"]["mean"] == 0.0
+    rows = table["4"]["per_episode"]  # every episode's scores, for paired comparisons with other weights
+    assert rows["episode"] == [0, 1] and len(rows["layout_iou_mean"]) == 2
+    assert np.mean(rows["layout_iou_mean"]) == pytest.approx(table["4"]["mean"]["layout_iou_mean"])
     # the winner is folded into the mapper's head bias; everything else is unchanged
     cfg2, cal = load_variables(out)
     assert cfg2 == cfg

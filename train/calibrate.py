@@ -10,8 +10,9 @@ logit lowered by s, folded into the head's bias (`training.weights.shift_occupie
 best mean IoU against OccAnt's environment layout wins (`--metric`; ties go to the smaller shift). The winner is
 written as a weights folder (weights.npz, config.json, meta.json with a "calibration" entry) that every consumer
 of weights reads unchanged: `train.evaluate`, `tvenet_jax.export` and the robot runtime, `--init-from`. Every
-shift's val means (95 % CIs) and its paired difference to the first shift go to <out>/calibration.json and are
-printed. Report test-split numbers of the result with `train.evaluate --split test`, never these.
+shift's val means (95 % CIs) and its paired difference to the first shift go to <out>/calibration.json (with
+every episode's scores, for paired comparisons of other weights on the same episodes) and are printed. Report
+test-split numbers of the result with `train.evaluate --split test`, never these.
 """
 
 from __future__ import annotations
@@ -123,7 +124,11 @@ def main(argv: list[str] | None = None) -> int:
         "shifts": {f"{s:g}": table[s] for s in shifts},
     }
     save_weights(shift_occupied_logit(variables, best), cfg, args.out, {**meta, "calibration": record})
-    (args.out / "calibration.json").write_text(json.dumps(record, indent=2))
+    # calibration.json also keeps every episode's scores (meta.json only the means): another mapper evaluated on the
+    # same val episodes can then be compared paired.
+    per_episode = {f"{s:g}": {k: [r[k] for r in per_shift[s]] for k in ("episode", *REPORTED)} for s in shifts}
+    full = {**record, "shifts": {k: {**v, "per_episode": per_episode[k]} for k, v in record["shifts"].items()}}
+    (args.out / "calibration.json").write_text(json.dumps(full, indent=2))
     _print(record, shifts, best, time.perf_counter() - t_start)
     return 0
 
