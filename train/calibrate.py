@@ -126,8 +126,10 @@ def main(argv: list[str] | None = None) -> int:
     save_weights(shift_occupied_logit(variables, best), cfg, args.out, {**meta, "calibration": record})
     # calibration.json also keeps every episode's scores (meta.json only the means): another mapper evaluated on the
     # same val episodes can then be compared paired.
-    per_episode = {f"{s:g}": {k: [r[k] for r in per_shift[s]] for k in ("episode", *REPORTED)} for s in shifts}
-    full = {**record, "shifts": {k: {**v, "per_episode": per_episode[k]} for k, v in record["shifts"].items()}}
+    def episodes(rows):
+        return {k: [r[k] for r in rows] for k in ("episode", *REPORTED)}
+
+    full = {**record, "shifts": {f"{s:g}": {**table[s], "per_episode": episodes(per_shift[s])} for s in shifts}}
     (args.out / "calibration.json").write_text(json.dumps(full, indent=2))
     _print(record, shifts, best, time.perf_counter() - t_start)
     return 0

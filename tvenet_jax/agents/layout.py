@@ -31,10 +31,10 @@ from tvenet_jax.maps.registration import ego_to_allocentric_window
 from tvenet_jax.sim.env import EnvParams, JetbotEnv
 
 SPACING_M = 1.0  # OccAnt: one view point per metre
-# a final map's IoU against the layout, as train.evaluate and the end-of-run report name them
-LAYOUT_METRICS = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ")
 HEADINGS = 6  # OccAnt: -pi to pi in steps of pi / 3
 CHUNK = 16  # views rendered together
+# a final map's IoU against the layout, as train.evaluate and the end-of-run report name them
+LAYOUT_METRICS = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ")
 
 
 def viewpoints(params: EnvParams, spacing: float = SPACING_M, headings: int = HEADINGS) -> np.ndarray:
@@ -112,5 +112,4 @@ def layout_labels(env: JetbotEnv, map_cfg: base.MapConfig, params: list[EnvParam
 def layout_scores(pred_map: np.ndarray, layout: np.ndarray, res: float) -> dict[str, float]:
     """LAYOUT_METRICS of a predicted map float[M, M, 2] against a scene's layout uint8[M, M]."""
     m = map_metrics(pred_map, layout, res)
-    return {"layout_iou_mean": float(m.iou_mean), "layout_iou_free": float(m.iou_free),
-            "layout_iou_occ": float(m.iou_occ)}
+    return {k: float(getattr(m, k.removeprefix("layout_"))) for k in LAYOUT_METRICS}

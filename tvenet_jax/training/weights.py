@@ -18,6 +18,8 @@ import numpy as np
 from tvenet_jax.training import config as C
 
 WEIGHTS_FILE = "weights.npz"
+
+
 def shift_occupied_logit(variables: dict, shift: float) -> dict:
     """Agent variables (with a "mapper" entry) whose mapper predicts occupied logit - `shift` (the explored
     channel unchanged), by folding the shift into the bias of the head's last conv (both mappers end in
