@@ -157,3 +157,27 @@ def test_bad_arguments_are_clear_errors(setup):
         make_agent("occant", env, MAP, checkpoint="/nonexistent/ckpt")
     with pytest.raises(ValueError, match="batch of 2"):
         run_episodes(env, make_agent("random", env, MAP), params, keys[:1], STEPS, MAP, EVERY)
+
+
+def test_frontier_with_map_matching_registers_at_the_matched_pose(setup):
+    """`--localize on`: the frontier agent moves its last pose by the step's odometry and corrects it with
+    `core.localize.match_pose` before registering (the learned agent does the same in `tvenet.perceive`)."""
+    from tvenet_jax.agents import base
+    from tvenet_jax.agents.frontier import observe_gt_depth
+    from tvenet_jax.core.localize import match_pose
+
+    env, params, keys = setup
+    agent = make_agent("frontier", env, MAP, localize=True)
+    assert agent.cfg.localize.enabled and not make_agent("frontier", env, MAP).cfg.localize.enabled
+    p = jax.tree_util.tree_map(lambda x: x[0], params)
+    state = env.reset(p, keys[0])
+    maps = base.init_map_state(MAP, p, state)
+    maps = observe_gt_depth(MAP, agent.cam_forward, agent.far, p, state, maps, localize=agent.cfg.localize)
+    step = jax.jit(env.step)
+    for action in (TURN_LEFT, FORWARD, TURN_LEFT):
+        state = step(p, state, jnp.int32(action))
+        view = base.gt_ego_map(MAP, state, agent.cam_forward, agent.far)
+        want = match_pose(maps.global_map, view, compose(maps.pose, state.obs.odom_delta), MAP.mapg, MAP.ego,
+                          agent.cfg.localize)
+        maps = observe_gt_depth(MAP, agent.cam_forward, agent.far, p, state, maps, localize=agent.cfg.localize)
+        np.testing.assert_allclose(maps.pose, want, atol=1e-5)

@@ -18,6 +18,7 @@ from tvenet_jax.core import frames  # noqa: E402
 from tvenet_jax.core.astar import plan_on_map  # noqa: E402
 from tvenet_jax.core.config import AgentConfig, MapConfig, NetworksConfig  # noqa: E402
 from tvenet_jax.core.grid import clear_around, inflation_cells, planning_grid  # noqa: E402
+from tvenet_jax.core.localize import LocalizeConfig  # noqa: E402
 from tvenet_jax.deploy import mapping  # noqa: E402
 from tvenet_jax.deploy.hardware import CameraLost, JetbotMotors, MotionCalibration, SafetyStop  # noqa: E402
 from tvenet_jax.deploy.loop import run_loop  # noqa: E402
@@ -389,7 +390,8 @@ def test_exceptions_and_overrunning_motions_stop_the_motors(agent, monkeypatch):
 
 
 def test_runtime_pose_follows_the_shared_rule(agent, monkeypatch):
-    """The pose estimator's correction is bounded and weighted by `core.pose_rule`, as in `tvenet.perceive`."""
+    """The pose estimator's correction is bounded and weighted by `core.pose_rule`, as in `tvenet.perceive` (map
+    matching off: `test_runtime_steps_like_the_jax_agent` covers it)."""
     import jax
     import jax.numpy as jnp
 
@@ -402,7 +404,8 @@ def test_runtime_pose_follows_the_shared_rule(agent, monkeypatch):
     delta = np.array([0.25, 0.0, 0.05])
     compose = jax.jit(frames.compose)
     for mode, gate in (("gated", 0.0), ("gated", 1.0), ("estimated", 0.0), ("odometry", 1.0)):
-        variant = dataclasses.replace(settings.replace(register_pose=mode), pose_gate=gate)
+        variant = dataclasses.replace(settings.replace(register_pose=mode, localize=LocalizeConfig(enabled=False)),
+                                      pose_gate=gate)
         monkeypatch.setattr(agent, "settings", variant)
         agent.reset()
         first = agent.step(rgb, delta)
@@ -415,6 +418,32 @@ def test_runtime_pose_follows_the_shared_rule(agent, monkeypatch):
         ref = compose(compose(jnp.asarray(before, jnp.float32), jnp.asarray(delta, jnp.float32)),
                       w * bounded_correction(jnp.asarray(raw[0])))
         np.testing.assert_allclose(agent.pose, np.asarray(ref), atol=1e-5)
+
+
+def test_runtime_map_matching_is_the_jax_agents(agent, monkeypatch):
+    """With map matching on, the runtime registers each frame at `core.localize.match_pose` (run here by JAX) of
+    its map so far, its predicted ego map and the odometry pose, as `tvenet.perceive` does."""
+    import jax.numpy as jnp
+
+    from tvenet_jax.core.localize import match_pose
+
+    a = agent.settings.replace(register_pose="odometry", localize=LocalizeConfig(enabled=True, min_overlap=1))
+    monkeypatch.setattr(agent, "settings", a)
+    cfg = agent.config
+    agent.reset(seed=1)
+    rgb = np.full((40, 52, 3), 100, np.uint8)
+    delta = np.array([0.1, 0.02, 0.05])
+    agent.step(rgb, delta)
+    moved = 0
+    for _ in range(3):
+        gmap, before = agent.global_map.copy(), agent.pose.copy()
+        out = agent.step(rgb, delta)
+        odom = frames.compose(before, delta)
+        ref = match_pose(jnp.asarray(gmap), jnp.asarray(out.ego), jnp.asarray(odom, jnp.float32), cfg.maps.mapg,
+                         cfg.maps.ego, cfg.localize)
+        np.testing.assert_allclose(out.pose, np.asarray(ref), atol=1e-4)
+        moved += not np.allclose(out.pose, odom, atol=1e-6)
+    assert moved  # the matching did correct some frame (else this compares odometry with odometry)
 
 
 def test_runtime_steps_like_the_jax_agent(tiny_export, agent, monkeypatch):

@@ -77,6 +77,8 @@ def _parse(argv):
     p.add_argument("--ego-size", type=int, help=f"ego map side V, cells (default {DEFAULTS['ego_size']})")
     p.add_argument("--register-mode", choices=("max", "avg"), help="map aggregation (default avg)")
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation/odometry noise (0 = none)")
+    p.add_argument("--localize", choices=("on", "off"), help="map matching of the pose (core.localize; default: "
+                   "the checkpoint's setting, on for the baselines)")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
     p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")
@@ -490,7 +492,8 @@ def prepare(args) -> Setup:
     env = JetbotEnv(env_cfg)
     noise = actuation.locobot_noise(args.noise_scale)
     params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
-    agent = make_agent(args.agent, env, map_cfg, args.checkpoint)
+    localize = None if args.localize is None else args.localize == "on"
+    agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize)
     return Setup(settings, env_cfg, env, map_cfg, scenes, params, agent)
 
 
@@ -524,8 +527,8 @@ def main(argv: list[str] | None = None) -> int:
         "split": None if (args.scene or args.scene_dir) else args.split, "scene_source": source,
         "scenes": [s.name for s in scenes], "episodes": args.episodes, "steps": args.steps,
         "every": args.every, "seed": args.seed, "batch": batch,
-        "settings": {**settings, "noise_scale": args.noise_scale, "max_geoms": env_cfg.max_geoms,
-                     "max_triangles": env_cfg.max_triangles,
+        "settings": {**settings, "noise_scale": args.noise_scale, "localize": args.localize or "default",
+                     "max_geoms": env_cfg.max_geoms, "max_triangles": env_cfg.max_triangles,
                      "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
                                        env_cfg.physics.sphere_slots]},
         "runtime": {**timing, "env_steps_per_s": args.episodes * args.steps / run_s,

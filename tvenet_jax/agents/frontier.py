@@ -28,7 +28,8 @@ import jax.numpy as jnp
 from tvenet_jax.agents import base
 from tvenet_jax.constants import FORWARD, FORWARD_STEP_M, TURN_LEFT, TURN_RIGHT, TURN_STEP_RAD
 from tvenet_jax.core.grid import clear_around, inflation_cells
-from tvenet_jax.maps.frames import body_to_world, world_to_cell_index, wrap_angle
+from tvenet_jax.core.localize import LocalizeConfig, match_pose
+from tvenet_jax.maps.frames import body_to_world, compose, world_to_cell_index, wrap_angle
 from tvenet_jax.planning.distance_field import geodesic_distance, inflate, plan_step
 from tvenet_jax.sim.env import EnvParams, EnvState, JetbotEnv
 
@@ -37,13 +38,20 @@ _WANDER_STEPS = 12
 
 
 def observe_gt_depth(cfg: base.MapConfig, cam_forward: float, far: float, params: EnvParams, state: EnvState,
-                     maps: base.MapState, ego=None) -> base.MapState:
+                     maps: base.MapState, ego=None, localize: LocalizeConfig | None = None) -> base.MapState:
     """Fold the current view into the maps: an ego map (by default the ground-truth projection of the depth
     image; else `ego` float[V, V, 2], e.g. a learned mapper's prediction) registered with the odometry pose (the
-    agent's map), and the depth projection with the true pose into the ground-truth seen map (metrics)."""
+    agent's map) — with `localize` enabled, the last pose moved by this step's odometry and corrected by map
+    matching (`core.localize`) — and the depth projection with the true pose into the ground-truth seen map
+    (metrics)."""
     ego_gt = base.gt_ego_map(cfg, state, cam_forward, far)
-    pose = base.to_map_frame(state.odom_pose, params)
-    gmap = base.register(cfg, maps.global_map, ego_gt if ego is None else ego, pose)
+    view = ego_gt if ego is None else ego
+    if localize is not None and localize.enabled:  # (the first step's delta is zero and its map empty: no change)
+        pose = match_pose(maps.global_map, view, compose(maps.pose, state.obs.odom_delta), cfg.mapg, cfg.ego,
+                          localize)
+    else:
+        pose = base.to_map_frame(state.odom_pose, params)
+    gmap = base.register(cfg, maps.global_map, view, pose)
     maps = base.mark_visited(cfg, maps.replace(global_map=gmap, pose=pose))
     return base.update_ground_truth(cfg, maps, params, state, ego_gt)
 
@@ -78,6 +86,7 @@ class FrontierConfig:
     max_collisions: int = 3  # consecutive collisions before giving up a goal
     exclude_m: float = 0.4  # radius excluded around a goal given up on
     num_iters: int = 0  # wavefront sweeps (0: enough for an exact field)
+    localize: LocalizeConfig = LocalizeConfig()  # map matching of the odometry pose (as the learned agent)
 
     def __post_init__(self):
         if int(self.downsample) != self.downsample or self.downsample < 1:
@@ -205,7 +214,8 @@ class FrontierAgent:
         k = c.downsample
         cell_m = mc.res * k
         p = self.plan_size
-        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, agent_state.maps, self.ego_map(state))
+        maps = observe_gt_depth(mc, self.cam_forward, self.far, params, state, agent_state.maps, self.ego_map(state),
+                                c.localize)
         pose = maps.pose
         hit = state.collided & (agent_state.last_action == FORWARD)
         bumps = self._mark_bumps(agent_state.bumps, pose, hit)

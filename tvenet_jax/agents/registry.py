@@ -62,7 +62,8 @@ def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: 
         "randomgoal": dataclasses.replace(agent, variables=with_diagnostics(v, random_goal=True), name="randomgoal"),
         "untrained": dataclasses.replace(agent, variables=with_diagnostics(untrained_variables), name="untrained"),
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
-                                          mapper=agent.nets.mapper, variables=mapper_variables(v["mapper"])),
+                                          cfg=FrontierConfig(localize=agent.cfg.localize), mapper=agent.nets.mapper,
+                                          variables=mapper_variables(v["mapper"])),
     }
 
 
@@ -92,14 +93,18 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
 
 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
-               frontier: FrontierConfig | None = None) -> Agent:
+               frontier: FrontierConfig | None = None, localize: bool | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
 
     `checkpoint` is required for the learned agents ('tvenet': TFPM mapper, 'occant': ResNet-18 mapper) and
-    their diagnostics (DIAGNOSTICS), and ignored by the baselines; `frontier` overrides the frontier settings.
+    their diagnostics (DIAGNOSTICS), and ignored by the baselines; `frontier` overrides the frontier settings;
+    `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting).
     """
     if name == "frontier":
-        return make_frontier_agent(env, map_cfg, frontier or FrontierConfig())
+        frontier = frontier or FrontierConfig()
+        if localize is not None:
+            frontier = dataclasses.replace(frontier, localize=dataclasses.replace(frontier.localize, enabled=localize))
+        return make_frontier_agent(env, map_cfg, frontier)
     if name == "random":
         return make_random_agent(env, map_cfg)
     if name not in NEEDS_CHECKPOINT:
@@ -110,6 +115,9 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     if not path.exists():
         raise AgentUnavailableError(f"checkpoint {str(path)!r} of agent {name!r} is missing: {_TRAIN_HINT}")
     agent = load_agent(path, env, map_cfg, LEARNED.get(name))
+    if localize is not None:
+        agent = dataclasses.replace(agent, cfg=dataclasses.replace(
+            agent.cfg, localize=dataclasses.replace(agent.cfg.localize, enabled=localize)))
     if name in LEARNED:
         return agent
     untrained = jax.device_get(agent.nets.init(jax.random.PRNGKey(0)))

@@ -28,6 +28,7 @@ from tvenet_jax.agents import base
 from tvenet_jax.agents.frontier import frontier_cells
 from tvenet_jax.constants import NUM_ACTIONS, STOP
 from tvenet_jax.core.config import AgentConfig  # noqa: F401  (re-exported)
+from tvenet_jax.core.localize import match_pose
 from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported)
 from tvenet_jax.core.pose_rule import bounded_correction, correction_weight
 from tvenet_jax.maps.frames import compose, world_to_cell_index, wrap_angle
@@ -224,6 +225,9 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     weight = correction_weight(cfg.register_pose, variables.get("pose_gate", jnp.float32(0.0)))
     first = agent_state.t == 0
     pose_est = compose(compose(agent_state.maps.pose, delta), weight * correction)
+    if cfg.localize.enabled:  # map matching against the map so far (no map at the first step)
+        matched = match_pose(agent_state.maps.global_map, ego, pose_est, cfg.maps.mapg, cfg.maps.ego, cfg.localize)
+        pose_est = jnp.where(first, pose_est, matched)
     pose_est = jnp.where(first, agent_state.maps.pose, pose_est)
     gmap = base.register(cfg.maps, agent_state.maps.global_map, ego, pose_est)
     maps = base.mark_visited(cfg.maps, agent_state.maps.replace(global_map=gmap, pose=pose_est))

@@ -17,6 +17,7 @@ import typing
 
 from tvenet_jax.constants import MAP_RES_M, NUM_ACTIONS, NUM_SEMANTIC_CLASSES
 from tvenet_jax.core.frames import EgoGeometry, MapGeometry, array_namespace
+from tvenet_jax.core.localize import LocalizeConfig
 from tvenet_jax.core.modes import GOAL_MASKS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 
@@ -504,6 +505,7 @@ class AgentConfig:
     goal_mask: str = "frontier"
     frontier_min_unknown: int = 8
     marker_radius: float = 2.0
+    localize: LocalizeConfig = LocalizeConfig()
 
     def __post_init__(self):
         def need(ok, field, fix):
@@ -574,6 +576,7 @@ def agent_config(cfg) -> AgentConfig:
         success_radius=cfg.rewards.success_radius,
         stg_timeout=cfg.planner.stg_timeout,
         goal_mask=cfg.goal_mask,
+        localize=cfg.localize,
     )
 
 

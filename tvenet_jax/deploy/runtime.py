@@ -5,9 +5,10 @@ Mirrors `tvenet_jax.agents.tvenet` (the JAX agent's `TVENetAgent.act`) step by s
 1. perceive: the mapper predicts the ego map from RGB; odometry (here: the commanded motion of the last action,
    0.25 m / 10 deg, unless measured odometry is given) composes the pose, and the pose estimator's correction
    (from the current ego map and the previous one warped by odometry) is bounded and weighted by the shared rule
-   of `core.pose_rule` (`bounded_correction`, `correction_weight` of the exported register_pose / pose_gate);
-   the ego map is registered into the global map with that pose; the held short-term goal counts as reached if
-   the new pose is within `success_radius` of it;
+   of `core.pose_rule` (`bounded_correction`, `correction_weight` of the exported register_pose / pose_gate),
+   then map matching against the map so far (`core.localize`, where the agent config enables it); the ego map
+   is registered into the global map with that pose; the held short-term goal counts as reached if the new pose
+   is within `success_radius` of it;
 2. every `local_steps` steps the Global Policy samples a long-term goal cell from the G x G view of the
    *updated* maps, masked to goal cells holding frontier of the map (`mapping.goal_mask`);
 3. the host A* (`core.astar.plan_on_map`) on the global map gives a short-term goal `step_m` along the path, held
@@ -31,6 +32,7 @@ from tvenet_jax.core.astar import MapPlan, plan_on_map
 from tvenet_jax.core.camera import center_square
 from tvenet_jax.core.config import AgentConfig
 from tvenet_jax.core.frames import compose, world_to_cell_index
+from tvenet_jax.core.localize import match_pose
 from tvenet_jax.core.pose_rule import bounded_correction
 from tvenet_jax.deploy import mapping
 from tvenet_jax.deploy.engines import load_engine, read_manifest
@@ -199,7 +201,8 @@ class RobotAgent:
 
     def _perceive(self, ego: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The pose of this frame (`tvenet.perceive`): odometry composed with the estimator's correction,
-        bounded to 3 sigma of odometry noise and weighted by the exported rule. Returns (pose, correction)."""
+        bounded to 3 sigma of odometry noise and weighted by the exported rule, then map matching. Returns (pose,
+        correction)."""
         correction = np.zeros(3)
         if self.t == 0:
             return self.pose, correction
@@ -209,7 +212,12 @@ class RobotAgent:
             nchw = lambda x: x.transpose(2, 0, 1)[None]  # noqa: E731
             raw = np.asarray(self.pose_net(nchw(ego), nchw(warped))[0][0], np.float32)
             correction = weight * bounded_correction(raw).astype(np.float64)
-        return compose(compose(self.pose, delta), correction), correction
+        pose = compose(compose(self.pose, delta), correction)
+        a = self.config
+        if a.localize.enabled:  # map matching against the map so far (`core.localize`, as the JAX agent)
+            pose = match_pose(self.global_map, ego.astype(np.float32), pose.astype(np.float32), a.maps.mapg,
+                              a.maps.ego, a.localize).astype(np.float64)
+        return pose, correction
 
     def _track_short_term_goal(self, new_pose: np.ndarray) -> bool:
         """Whether the move to new_pose reached the held short-term goal (`tvenet.track_short_term_goal`): it

@@ -29,6 +29,7 @@ from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig
     from_dict,
     to_dict,
 )
+from tvenet_jax.core.localize import LocalizeConfig
 from tvenet_jax.core.modes import GOAL_MASKS, PRECISIONS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 from tvenet_jax.sim.env import EnvConfig
@@ -53,6 +54,7 @@ class TrainConfig:
     # 'estimated': always; 'odometry': never
     register_pose: str = "gated"
     goal_mask: str = "frontier"  # long-term goals: 'frontier' cells of the agent's map, or 'none' (any cell)
+    localize: LocalizeConfig = LocalizeConfig()  # map matching of the pose before registration (core.localize)
     # Network compute: 'bfloat16' (float32 parameters, gradients and optimizer state; bf16 convolutions, attention
     # and matmuls), 'float32', or 'auto' = bfloat16 on a GPU/TPU and float32 on the CPU.
     precision: str = "auto"
