@@ -78,7 +78,7 @@ def _parse(argv):
     p.add_argument("--register-mode", choices=("max", "avg"), help="map aggregation (default avg)")
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation/odometry noise (0 = none)")
     p.add_argument("--localize", choices=("on", "off"), help="map matching of the pose (core.localize; default: "
-                   "the checkpoint's setting, on for the baselines)")
+                   "the checkpoint's setting, off for the baselines)")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
     p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")

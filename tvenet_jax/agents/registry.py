@@ -92,6 +92,13 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
     return TVENetAgent(agent_config(cfg), Nets(cfg.nets), variables, name=f"tvenet[{cfg.nets.mapper.kind}]")
 
 
+def _with_localize(cfg, enabled: bool | None):
+    """`cfg` (a config with a `localize` field) with map matching switched on/off; unchanged for None."""
+    if enabled is None:
+        return cfg
+    return dataclasses.replace(cfg, localize=dataclasses.replace(cfg.localize, enabled=enabled))
+
+
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
                frontier: FrontierConfig | None = None, localize: bool | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
@@ -101,10 +108,7 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting).
     """
     if name == "frontier":
-        frontier = frontier or FrontierConfig()
-        if localize is not None:
-            frontier = dataclasses.replace(frontier, localize=dataclasses.replace(frontier.localize, enabled=localize))
-        return make_frontier_agent(env, map_cfg, frontier)
+        return make_frontier_agent(env, map_cfg, _with_localize(frontier or FrontierConfig(), localize))
     if name == "random":
         return make_random_agent(env, map_cfg)
     if name not in NEEDS_CHECKPOINT:
@@ -115,9 +119,7 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     if not path.exists():
         raise AgentUnavailableError(f"checkpoint {str(path)!r} of agent {name!r} is missing: {_TRAIN_HINT}")
     agent = load_agent(path, env, map_cfg, LEARNED.get(name))
-    if localize is not None:
-        agent = dataclasses.replace(agent, cfg=dataclasses.replace(
-            agent.cfg, localize=dataclasses.replace(agent.cfg.localize, enabled=localize)))
+    agent = dataclasses.replace(agent, cfg=_with_localize(agent.cfg, localize))
     if name in LEARNED:
         return agent
     untrained = jax.device_get(agent.nets.init(jax.random.PRNGKey(0)))

@@ -225,9 +225,8 @@ def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: 
     weight = correction_weight(cfg.register_pose, variables.get("pose_gate", jnp.float32(0.0)))
     first = agent_state.t == 0
     pose_est = compose(compose(agent_state.maps.pose, delta), weight * correction)
-    if cfg.localize.enabled:  # map matching against the map so far (no map at the first step)
-        matched = match_pose(agent_state.maps.global_map, ego, pose_est, cfg.maps.mapg, cfg.maps.ego, cfg.localize)
-        pose_est = jnp.where(first, pose_est, matched)
+    if cfg.localize.enabled:  # map matching against the map so far (the first step keeps the start pose below)
+        pose_est = match_pose(agent_state.maps.global_map, ego, pose_est, cfg.maps.mapg, cfg.maps.ego, cfg.localize)
     pose_est = jnp.where(first, agent_state.maps.pose, pose_est)
     gmap = base.register(cfg.maps, agent_state.maps.global_map, ego, pose_est)
     maps = base.mark_visited(cfg.maps, agent_state.maps.replace(global_map=gmap, pose=pose_est))

@@ -9,8 +9,8 @@ as fine around the best, scored on all cells. The cost of a candidate is the mea
 occupied probabilities over the cells both have explored (occupied cells counted `occupied_weight` times, as
 they carry the shape). A correction must lower that cost relative to the uncorrected estimate's by `step_cost`
 per grid step squared (a prior towards no correction, so noisy learned maps do not push the pose around: without
-it the learned agent's map IoU fell by 0.08), and none is made while the two overlap in fewer than `min_overlap`
-cells.
+it the learned agent's map IoU fell by 0.05 against odometry alone), and none is made while the two overlap in
+fewer than `min_overlap` cells.
 
 An addition to the paper's agent (which corrects odometry with its learned pose estimator alone), off by default
 (`localize.enabled`, `train.evaluate --localize on`); docs/RESULTS.md measures it.
