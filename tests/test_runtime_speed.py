@@ -5,6 +5,7 @@ import pytest
 
 from tvenet_jax.core.config import MapConfig
 from tvenet_jax.core.frames import body_to_ego_cell, cell_to_world, world_to_body, world_to_cell_index
+from tvenet_jax.core.sampling import sample_bilinear
 from tvenet_jax.deploy import mapping
 
 
@@ -29,7 +30,21 @@ def test_sample_bilinear_is_the_masked_formula():
     img = rng.random((20, 24, 2)).astype(np.float32)
     ij = rng.uniform(-5, 30, (300, 2))
     ij[:10] = np.floor(ij[:10])  # on cell centres
-    np.testing.assert_array_equal(mapping.sample_bilinear(img, ij), _bilinear_reference(img, ij))
+    np.testing.assert_array_equal(sample_bilinear(img, ij), _bilinear_reference(img, ij))
+
+
+def test_sample_bilinear_on_jax_arrays_is_the_numpy_one_and_keeps_the_dtype():
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(1)
+    img = rng.random((20, 24, 2)).astype(np.float32)
+    ij = rng.uniform(-5, 30, (300, 2)).astype(np.float32)
+    out = sample_bilinear(jnp.asarray(img), jnp.asarray(ij))
+    assert out.dtype == jnp.float32 and out.shape == (300, 2)
+    np.testing.assert_allclose(np.asarray(out), _bilinear_reference(img, ij), atol=1e-6)
+    half = sample_bilinear(jnp.asarray(img, jnp.bfloat16), jnp.asarray(ij))
+    assert half.dtype == jnp.bfloat16
+    np.testing.assert_allclose(np.asarray(half, np.float32), _bilinear_reference(img, ij), atol=2e-2)
 
 
 @pytest.mark.parametrize("ego_size", [32, 64])

@@ -31,6 +31,7 @@ from tvenet_jax.core.frames import (
     ego_cell_centers,
     world_to_cell,
 )
+from tvenet_jax.core.sampling import sample_bilinear
 
 EXPLORED, OCCUPIED = 1, 0  # map channels
 
@@ -60,23 +61,6 @@ class LocalizeConfig:
                                  f"got {getattr(self, name)!r}")
         if not self.step_cost >= 0.0:
             raise ValueError(f"LocalizeConfig.step_cost must be >= 0, got {self.step_cost!r}")
-
-
-def sample_bilinear(img, ij):
-    """Bilinear samples [..., C] of img[H, W, C] at continuous cells ij[..., 2]; outside taps count as 0."""
-    xp = array_namespace(img, ij)
-    h, w = img.shape[:2]
-    i0, j0 = xp.floor(ij[..., 0]), xp.floor(ij[..., 1])
-    fi, fj = ij[..., 0] - i0, ij[..., 1] - j0
-    i0, j0 = i0.astype(xp.int32), j0.astype(xp.int32)
-    out = 0.0
-    for di, wi in ((0, 1.0 - fi), (1, fi)):
-        for dj, wj in ((0, 1.0 - fj), (1, fj)):
-            ii, jj = i0 + di, j0 + dj
-            ok = (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w)
-            val = img[ii.clip(0, h - 1), jj.clip(0, w - 1)]
-            out = out + xp.where(ok, wi * wj, 0.0)[..., None] * val
-    return out
 
 
 def _grid(steps: int, step: float, xp):

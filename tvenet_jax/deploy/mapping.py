@@ -24,28 +24,9 @@ from tvenet_jax.core.frames import (
     wrap_angle,
 )
 from tvenet_jax.core.modes import GOAL_MASKS
+from tvenet_jax.core.sampling import sample_bilinear
 
 EXPLORED = 1  # channel of the explored probability
-
-
-def sample_bilinear(img: np.ndarray, ij: np.ndarray) -> np.ndarray:
-    """Bilinear samples float32[..., C] of img[H, W, C] at continuous cells ij[..., 2]; outside taps are 0."""
-    h, w = img.shape[:2]
-    i0, j0 = np.floor(ij[..., 0]), np.floor(ij[..., 1])
-    fi, fj = (ij[..., 0] - i0).astype(np.float32), (ij[..., 1] - j0).astype(np.float32)
-    i0, j0 = i0.astype(np.int64), j0.astype(np.int64)
-    # One ring of zero cells around the image: a tap outside it is clipped onto the ring and reads 0, so no masks
-    # are needed, and each tap is one gather from the flat image.
-    pad = np.zeros((h + 2, w + 2) + img.shape[2:], np.float32)
-    pad[1:-1, 1:-1] = img
-    flat = pad.reshape((h + 2) * (w + 2), -1)
-    rows = [np.clip(i0 + 1 + di, 0, h + 1) * (w + 2) for di in (0, 1)]
-    cols = [np.clip(j0 + 1 + dj, 0, w + 1) for dj in (0, 1)]
-    out = np.zeros(ij.shape[:-1] + (flat.shape[1],), np.float32)
-    for r, wi in zip(rows, (1.0 - fi, fi), strict=True):
-        for c, wj in zip(cols, (1.0 - fj, fj), strict=True):
-            out += (wi * wj)[..., None] * np.take(flat, r + c, axis=0)
-    return out.reshape(ij.shape[:-1] + img.shape[2:])
 
 
 def ego_window(ego_map: np.ndarray, pose: np.ndarray, maps: MapConfig) -> tuple[np.ndarray, tuple[int, int]]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from tvenet_jax.core.sampling import sample_bilinear
 from tvenet_jax.maps.frames import (
     EgoGeometry,
     MapGeometry,
@@ -21,24 +22,6 @@ from tvenet_jax.maps.frames import (
 )
 
 EXPLORED = 1  # channel index of the explored probability
-
-
-def sample_bilinear(img, ij):
-    """Bilinear samples float[..., C] of img float[H, W, C] at continuous cell coordinates ij[..., 2]
-    (cell centres at integers); taps outside the image count as 0."""
-    h, w = img.shape[:2]
-    i, j = ij[..., 0], ij[..., 1]
-    i0, j0 = jnp.floor(i), jnp.floor(j)
-    fi, fj = i - i0, j - j0
-    i0, j0 = i0.astype(jnp.int32), j0.astype(jnp.int32)
-    out = jnp.zeros(ij.shape[:-1] + img.shape[2:], img.dtype)
-    for di, wi in ((0, 1.0 - fi), (1, fi)):
-        for dj, wj in ((0, 1.0 - fj), (1, fj)):
-            ii, jj = i0 + di, j0 + dj
-            ok = (ii >= 0) & (ii < h) & (jj >= 0) & (jj < w)
-            val = img[jnp.clip(ii, 0, h - 1), jnp.clip(jj, 0, w - 1)]
-            out = out + (jnp.where(ok, wi * wj, 0.0)[..., None] * val).astype(img.dtype)
-    return out
 
 
 def _window_corner(pose, mapg: MapGeometry, w: int):
