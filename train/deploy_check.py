@@ -21,6 +21,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -41,6 +42,8 @@ def _parse(argv):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--engine", default="torchscript", choices=("torchscript", "torch", "onnx"))
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation noise of both runs (0 = none)")
+    p.add_argument("--localize", choices=("on", "off"),
+                   help="map matching of the pose in both runs (core.localize; default: the checkpoint's setting)")
     return p.parse_args(argv)
 
 
@@ -48,7 +51,8 @@ def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
     """The JAX agent's evaluation rows (train.evaluate) and its wall time."""
     from train import evaluate as E
 
-    argv = E.final_map_argv(agent_name, args, args.out / "jax", "--noise-scale", str(args.noise_scale))
+    extra = ("--localize", args.localize) if args.localize else ()
+    argv = E.final_map_argv(agent_name, args, args.out / "jax", "--noise-scale", str(args.noise_scale), *extra)
     t0 = time.perf_counter()
     if E.main(argv) != 0:
         raise RuntimeError("train.evaluate failed (its error is printed above)")
@@ -100,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
 
     # one torch thread: with a second busy process on a 2-core machine, torch's thread barriers slow a step 100x
     robot = RobotAgent(export, engine=args.engine, num_threads=1)
+    if args.localize:
+        localize = dataclasses.replace(robot.config.localize, enabled=args.localize == "on")
+        robot.settings = robot.settings.replace(localize=localize)
     robot_rows = []
     for row in jax_rows:
         r = robot_episode(robot, row, args.steps, args.seed * 100_003 + row["episode"], args.noise_scale)
@@ -115,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     report = {
         "checkpoint": str(args.checkpoint), "split": args.split, "episodes": args.episodes, "steps": args.steps,
         "seed": args.seed, "engine": args.engine, "noise_scale": args.noise_scale,
+        "localize": robot.config.localize.enabled,
         "jax": {"coverage_m2": jm, "ci95": jc, "seconds": jax_s},
         "robot_runtime": {"coverage_m2": bm, "ci95": bc, "seconds": sum(r["seconds"] for r in robot_rows)},
         "paired_difference_m2": {"mean": dm, "ci95": dc, "relative": dm / jm if jm else float("nan")},
