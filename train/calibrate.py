@@ -49,6 +49,9 @@ def _parse(argv):
     p.add_argument("--scenes", help="number of generated scenes, or a folder of .xml scenes (default: one per episode)")
     p.add_argument("--scene", type=Path, help="calibrate on this MJCF scene")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--localize", choices=("on", "off"),
+                   help="map matching of the pose while calibrating (default: the checkpoint's setting, which the "
+                        "calibrated weights keep)")
     p.add_argument("--batch", type=int, help="episodes run together (default: min(episodes, 4))")
     return p.parse_args(argv)
 
@@ -95,8 +98,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--out {args.out}: is the --checkpoint folder; write the calibrated weights elsewhere")
         cfg, variables = load_variables(args.checkpoint)
         agent_name = learned_agent_name(cfg.nets.mapper.kind)
-        batch_arg = [] if args.batch is None else ["--batch", str(args.batch)]
-        eargs = E._parse(E.final_map_argv(agent_name, args, args.out / "scenes_eval", *batch_arg))
+        extra = [] if args.batch is None else ["--batch", str(args.batch)]
+        extra += [] if args.localize is None else ["--localize", args.localize]
+        eargs = E._parse(E.final_map_argv(agent_name, args, args.out / "scenes_eval", *extra))
         setup = E.prepare(eargs)
     except (SceneError, ValueError, AgentUnavailableError, C.ConfigError) as e:
         print(f"error: {e}", file=sys.stderr)
