@@ -79,6 +79,7 @@ def robot_episode(agent, row: dict, steps: int, seed: int, noise_scale: float) -
 
 def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.agents.registry import learned_agent_name
+    from tvenet_jax.core.localize import with_localize
     from tvenet_jax.export.__main__ import main as export_main
     from tvenet_jax.training import config as C
     from tvenet_jax.training.checkpoint import load_variables
@@ -105,8 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     # one torch thread: with a second busy process on a 2-core machine, torch's thread barriers slow a step 100x
     robot = RobotAgent(export, engine=args.engine, num_threads=1)
     if args.localize:
-        localize = dataclasses.replace(robot.config.localize, enabled=args.localize == "on")
-        robot.settings = robot.settings.replace(localize=localize)
+        robot.settings = dataclasses.replace(robot.settings, agent=with_localize(robot.config, args.localize == "on"))
     robot_rows = []
     for row in jax_rows:
         r = robot_episode(robot, row, args.steps, args.seed * 100_003 + row["episode"], args.noise_scale)

@@ -17,6 +17,7 @@ from tvenet_jax.agents.frontier import FrontierAgent, FrontierConfig, make_front
 from tvenet_jax.agents.random_agent import make_random_agent
 from tvenet_jax.agents.tvenet import Nets, TVENetAgent, with_diagnostics
 from tvenet_jax.core.config import agent_config
+from tvenet_jax.core.localize import with_localize
 from tvenet_jax.sim.env import JetbotEnv
 from tvenet_jax.training.checkpoint import load_variables
 from tvenet_jax.training.config import ConfigError
@@ -92,13 +93,6 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
     return TVENetAgent(agent_config(cfg), Nets(cfg.nets), variables, name=f"tvenet[{cfg.nets.mapper.kind}]")
 
 
-def _with_localize(cfg, enabled: bool | None):
-    """`cfg` (a config with a `localize` field) with map matching switched on/off; unchanged for None."""
-    if enabled is None:
-        return cfg
-    return dataclasses.replace(cfg, localize=dataclasses.replace(cfg.localize, enabled=enabled))
-
-
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
                frontier: FrontierConfig | None = None, localize: bool | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
@@ -108,7 +102,7 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting).
     """
     if name == "frontier":
-        return make_frontier_agent(env, map_cfg, _with_localize(frontier or FrontierConfig(), localize))
+        return make_frontier_agent(env, map_cfg, with_localize(frontier or FrontierConfig(), localize))
     if name == "random":
         return make_random_agent(env, map_cfg)
     if name not in NEEDS_CHECKPOINT:
@@ -119,7 +113,7 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     if not path.exists():
         raise AgentUnavailableError(f"checkpoint {str(path)!r} of agent {name!r} is missing: {_TRAIN_HINT}")
     agent = load_agent(path, env, map_cfg, LEARNED.get(name))
-    agent = dataclasses.replace(agent, cfg=_with_localize(agent.cfg, localize))
+    agent = dataclasses.replace(agent, cfg=with_localize(agent.cfg, localize))
     if name in LEARNED:
         return agent
     untrained = jax.device_get(agent.nets.init(jax.random.PRNGKey(0)))

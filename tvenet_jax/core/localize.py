@@ -20,7 +20,7 @@ Array-generic (numpy for the robot runtime, jax.numpy under jit for the agent), 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from tvenet_jax.core.frames import (
     EgoGeometry,
@@ -61,6 +61,14 @@ class LocalizeConfig:
                                  f"got {getattr(self, name)!r}")
         if not self.step_cost >= 0.0:
             raise ValueError(f"LocalizeConfig.step_cost must be >= 0, got {self.step_cost!r}")
+
+
+def with_localize(cfg, enabled: bool | None):
+    """`cfg` (any config with a `localize: LocalizeConfig` field) with map matching switched on or off; `cfg`
+    itself for None."""
+    if enabled is None:
+        return cfg
+    return replace(cfg, localize=replace(cfg.localize, enabled=enabled))
 
 
 def _grid(steps: int, step: float, xp):
