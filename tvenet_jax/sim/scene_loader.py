@@ -558,8 +558,9 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
     `maps.ground_truth.floor_and_occupancy`.
 
     The raster covers every finite geom plus `margin` cells, so that its border is outside the apartment (a plane
-    floor's navigable area is what obstacles enclose); its origin is a multiple of `res` (cell centres at
-    (k + 0.5) res) and its size a multiple of 16 cells (the geoms are shifted, not the map: few compilations)."""
+    floor's navigable area is what obstacles enclose), centred on the geoms; its origin is a multiple of `res`
+    (cell centres at (k + 0.5) res, whatever the size) and its size a power of two (`raster_size`; the geoms are
+    shifted, not the map, so scenes share a few compiled rasters)."""
     import jax
 
     from tvenet_jax.maps.frames import MapGeometry
@@ -576,9 +577,8 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
         lo = hi = np.zeros(2)
     else:
         lo, hi = lows.min(0), highs.max(0)
-    origin = np.floor(lo / res) * res - margin * res
-    size = int(math.ceil(float(np.max(hi - origin)) / res)) + margin
-    size = -(-size // 16) * 16
+    size = raster_size(int(math.ceil(float(np.max(hi - lo)) / res)) + 2 * margin + 2)
+    origin = (np.floor(0.5 * (lo + hi) / res) - size // 2) * res
     shift = np.array([origin[0], origin[1], 0.0])
     shifted = table.replace(pos=(pos - shift).astype(np.float32))
     if table.mesh is not None:
@@ -586,6 +586,14 @@ def floor_region(table: G.SceneGeoms, res: float = 0.05, margin: int = 4):
         shifted = shifted.replace(mesh=table.mesh.replace(vert=vert))
     floor, occ = _floor_fn(size, res)(jax.tree_util.tree_map(np.asarray, shifted))
     return np.asarray(floor), np.asarray(occ), MapGeometry(size, res, (float(origin[0]), float(origin[1])))
+
+
+def raster_size(cells: int, parity: bool = False) -> int:
+    """The raster size used for a scene that needs `cells` cells: the next power of two (at least 64), or with
+    `parity` the next 2^k or 2^k + 1 of the same parity as `cells` (padding then adds whole cells on each side of a
+    centred map, so its cell centres stay put). Few sizes, so scenes of different extents share compilations."""
+    size = max(64, 1 << max(int(cells) - 1, 1).bit_length())
+    return size + (cells % 2 if parity else 0)
 
 
 _FLOOR_FNS: dict = {}

@@ -12,7 +12,7 @@ from tvenet_jax.constants import CLASS_ID
 from tvenet_jax.maps.frames import MapGeometry
 from tvenet_jax.maps.ground_truth import FREE, allocentric_gt
 from tvenet_jax.sim.geoms import BOX, CYLINDER, SceneGeoms
-from tvenet_jax.sim.scene_loader import ROBOT_TOP_M, LoadedScene, SceneError
+from tvenet_jax.sim.scene_loader import ROBOT_TOP_M, LoadedScene, SceneError, raster_size
 
 SPAWN_RES = 0.05
 _CLEARANCE_EXTRA = 0.05  # beyond the collision radius
@@ -31,17 +31,11 @@ def _raster_fn(size: int, res: float):
     return _RASTER_FNS[size, res]
 
 
-def _padded_size(size: int) -> int:
-    """The smallest of 64k, 64k + 1 that is >= size and has its parity, so that padding adds whole cells on each
-    side (the cell centres of a centred map stay where they were) and few sizes, hence compilations, occur."""
-    return size if size % 64 in (0, 1) else -(-size // 64) * 64 + size % 2
-
-
 def _collision_raster(table: SceneGeoms, bounds, res: float, meshes: tuple = ()) -> tuple[np.ndarray, MapGeometry]:
     """Free cells bool[M, M] where the robot body fits (robot-height obstacles removed), and the map layout.
     Mesh geoms block as what the physics collides with: their shapes (`LoadedScene.mesh_colliders`)."""
     x0, y0, x1, y1 = bounds
-    size = _padded_size(int(math.ceil(max(x1 - x0, y1 - y0) / res)) + 8)
+    size = raster_size(int(math.ceil(max(x1 - x0, y1 - y0) / res)) + 8, parity=True)
     center = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
     mapg = MapGeometry.centered(size, res, center)
     floor = np.asarray(table.seg) == CLASS_ID["floor"]
