@@ -564,12 +564,13 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
     bot = VirtualJetbot(scene, agent.manifest["sim"], seed=0, noise_scale=0.0)
     assert bot.coverage is None  # without the agent's settings
     bot.coverage = GroundTruthCoverage(bot, MapConfig(map_size=160, ego_size=24))  # the tiny map cannot hold it
-    explored, poses, covered = [], [], []
+    explored, poses, covered, odometry = [], [], [], []
 
     class Tracking:
         def read(self, timeout_s=1.0):
             explored.append(agent.explored_cells())
             poses.append(bot.true_pose())
+            odometry.append(bot.odometry())
             frame = bot.camera.read(timeout_s)
             covered.append(bot.coverage.area_m2())
             return frame
@@ -592,6 +593,11 @@ def test_virtual_jetbot_moves_and_the_map_grows(tiny_export, agent, tmp_path):
             sign = 1.0 if out.action == 1 else -1.0
             assert moved[2] == pytest.approx(sign * math.radians(10), abs=math.radians(1.5))
             assert np.hypot(*moved[:2]) < 0.02
+    # The sim's measured odometry (`--odometry sensor` of train.deploy_check): without noise, the true motion of the
+    # last action (none before the first).
+    np.testing.assert_array_equal(odometry[0], 0.0)
+    for odo, before, after in zip(odometry[1:], poses[:-2], poses[1:-1], strict=True):
+        np.testing.assert_allclose(odo, frames.relative(before, after), atol=1e-4)
     # Odometry from the commanded motion tracks the noise-free robot.
     if bot.collisions == 0:  # the agent's last estimate is for the last frame, before the last action
         np.testing.assert_allclose(agent.pose, poses[-2], atol=0.03)

@@ -7,7 +7,9 @@
 2. The checkpoint is exported (`python -m tvenet_jax.export`, parity-checked against Flax) into <out>/export.
 3. The robot runtime (`tvenet_jax.deploy`: torch or ONNX, numpy mapping and A*, no jax) drives the virtual
    Jetbot through `deploy.loop.run_loop` from each episode's start pose in the same scene, for the same number
-   of steps, with odometry from the commanded motion as on the robot; `deploy.virtual.GroundTruthCoverage`
+   of steps, with odometry from the commanded motion as on the robot (`--odometry commanded`, the default: a
+   Jetbot has no wheel encoders) or the sim's measured odometry that the JAX agent gets (`--odometry sensor`:
+   the like-for-like comparison); `deploy.virtual.GroundTruthCoverage`
    measures what its camera saw exactly as the evaluation measures the JAX agent (coverage_m2).
 The two agents draw their actions from different random streams and the sim's noise differs, so single episodes
 differ; the comparison is the mean coverage with the 95 % CI of the paired difference (issue bar: within 10 %).
@@ -42,6 +44,9 @@ def _parse(argv):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--engine", default="torchscript", choices=("torchscript", "torch", "onnx"))
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation noise of both runs (0 = none)")
+    p.add_argument("--odometry", default="commanded", choices=("commanded", "sensor"),
+                   help="the exported agent's odometry: the commanded motion (as on a Jetbot) or the sim's measured "
+                        "odometry (as the JAX agent gets)")
     p.add_argument("--localize", choices=("on", "off"),
                    help="map matching of the pose in both runs (core.localize; default: the checkpoint's setting)")
     return p.parse_args(argv)
@@ -60,9 +65,9 @@ def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
     return rows, time.perf_counter() - t0
 
 
-def robot_episode(agent, row: dict, steps: int, seed: int, noise_scale: float) -> dict:
+def robot_episode(agent, row: dict, steps: int, seed: int, noise_scale: float, odometry: str = "commanded") -> dict:
     """One episode of the exported agent (a `deploy.runtime.RobotAgent`) on the virtual Jetbot from the JAX
-    episode's start."""
+    episode's start; odometry "commanded" (the agent's own) or "sensor" (the sim's measured odometry)."""
     from tvenet_jax.deploy.loop import run_loop
     from tvenet_jax.deploy.virtual import VirtualJetbot
 
@@ -70,7 +75,8 @@ def robot_episode(agent, row: dict, steps: int, seed: int, noise_scale: float) -
     bot = VirtualJetbot(row["scene_path"], agent.manifest.get("sim"), seed=seed, noise_scale=noise_scale,
                         start_pose=row["start_pose"], image_size=agent.config.image_size, agent=agent.config)
     t0 = time.perf_counter()
-    result = run_loop(agent, bot.camera, bot.motors, steps, log=None)
+    result = run_loop(agent, bot.camera, bot.motors, steps, log=None,
+                      odometry=bot.odometry if odometry == "sensor" else None)
     area, ratio = bot.coverage.area_m2()
     return {"episode": row["episode"], "scene": row["scene"], "steps": result.steps, "reason": result.reason,
             "coverage_m2": area, "coverage_ratio": ratio, "collisions": bot.collisions,
@@ -109,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         robot.settings = dataclasses.replace(robot.settings, agent=with_localize(robot.config, args.localize == "on"))
     robot_rows = []
     for row in jax_rows:
-        r = robot_episode(robot, row, args.steps, args.seed * 100_003 + row["episode"], args.noise_scale)
+        r = robot_episode(robot, row, args.steps, args.seed * 100_003 + row["episode"], args.noise_scale,
+                          args.odometry)
         robot_rows.append(r)
         print(f"episode {row['episode']:3d} {row['scene']:<16} coverage m2: JAX {row['coverage_m2']:6.2f}  "
               f"robot runtime {r['coverage_m2']:6.2f}  ({r['steps']} steps, {r['collisions']} collisions, "
@@ -121,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     dm, dc = paired_diff_ci95(bot_cov, jax_cov)
     report = {
         "checkpoint": str(args.checkpoint), "split": args.split, "episodes": args.episodes, "steps": args.steps,
-        "seed": args.seed, "engine": args.engine, "noise_scale": args.noise_scale,
+        "seed": args.seed, "engine": args.engine, "noise_scale": args.noise_scale, "odometry": args.odometry,
         "localize": robot.config.localize.enabled,
         "jax": {"coverage_m2": jm, "ci95": jc, "seconds": jax_s},
         "robot_runtime": {"coverage_m2": bm, "ci95": bc, "seconds": sum(r["seconds"] for r in robot_rows)},
@@ -130,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     (args.out / "deploy_check.json").write_text(json.dumps(report, indent=2))
     print(f"\ncoverage over {args.episodes} episodes x {args.steps} steps (mean +- 95 % CI): JAX agent {jm:.2f} +- "
-          f"{jc:.2f} m2, exported bundle on the virtual Jetbot ({args.engine}) {bm:.2f} +- {bc:.2f} m2; "
+          f"{jc:.2f} m2, exported bundle on the virtual Jetbot ({args.engine}, {args.odometry} odometry) {bm:.2f} +- "
+          f"{bc:.2f} m2; "
           f"paired difference {dm:+.2f} +- {dc:.2f} m2 ({100 * dm / jm:+.1f} % of the JAX agent's)")
     return 0
 

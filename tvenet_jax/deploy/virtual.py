@@ -226,6 +226,11 @@ class VirtualJetbot:
         self.collisions += int(bool(self.state.collided))
         self._frames = self._frames[1:] + [np.asarray(self.state.obs.rgb)]
 
+    def odometry(self) -> np.ndarray:
+        """float64[3] body-frame motion of the last action as the sim's odometry measured it (the LoCoBot noise
+        model; what the JAX agent receives in training and evaluation): `deploy.loop.run_loop`'s `odometry`."""
+        return np.asarray(self.state.obs.odom_delta, np.float64)
+
     def world_pose(self) -> np.ndarray:
         return np.asarray(self.state.pose, np.float64)
 
