@@ -138,8 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "deploy_check.json").write_text(json.dumps(report, indent=2))
     print(f"\ncoverage over {args.episodes} episodes x {args.steps} steps (mean +- 95 % CI): JAX agent {jm:.2f} +- "
           f"{jc:.2f} m2, exported bundle on the virtual Jetbot ({args.engine}, {args.odometry} odometry) {bm:.2f} +- "
-          f"{bc:.2f} m2; "
-          f"paired difference {dm:+.2f} +- {dc:.2f} m2 ({100 * dm / jm:+.1f} % of the JAX agent's)")
+          f"{bc:.2f} m2; paired difference {dm:+.2f} +- {dc:.2f} m2 ({100 * dm / jm:+.1f} % of the JAX agent's)")
     return 0
 
 
