@@ -47,6 +47,9 @@ def test_paper_preset_scales_its_batch_with_the_env_count():
     assert m.batch_size * m.tmf.start_updates == 180 * 400  # same samples per mapper phase
     assert (big.ppo_local.minibatches, big.ppo_global.minibatches) == (16, 16)
     assert (big.local_steps, big.mapper_every, big.global_segments) == (25, 4, 20)
+    huge = load_config("paper", ["num_envs=1024"])  # minibatches stop growing at 256 envs' size (memory)
+    assert (huge.ppo_local.minibatches, huge.ppo_global.minibatches) == (64, 64)
+    assert huge.mapper == m
     assert (big.ppo_local.lr, big.mapper.lr) == (paper.ppo_local.lr, paper.mapper.lr)
     odd = load_config("paper", ["num_envs=24"])  # minibatch counts that divide the batch
     assert 24 % odd.ppo_local.minibatches == 0 and odd.ppo_local.minibatches > 4

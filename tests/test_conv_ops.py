@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tvenet_jax.networks.conv_ops import conv2d, conv_general_dilated
+from tvenet_jax.networks.conv_ops import conv2d, conv_general_dilated, cpu_conv2d
 
 DN = ("NHWC", "HWIO", "NHWC")
 
@@ -34,7 +34,7 @@ def test_gradients_equal_autodiff(shape, k, s, p, cout, dw):
         return jax.lax.conv_general_dilated(x, w, (s, s), pad, dimension_numbers=DN, feature_group_count=groups)
 
     y_ref, vjp_ref = jax.vjp(ref, x, w)
-    y, vjp = jax.vjp(lambda x, w: conv2d(x, w, (s, s), pad, groups), x, w)
+    y, vjp = jax.vjp(lambda x, w: cpu_conv2d(x, w, (s, s), pad, groups), x, w)
     dy = jax.random.normal(kd, y.shape)
     np.testing.assert_allclose(y, y_ref, rtol=1e-6, atol=1e-6)
     for got, want in zip(vjp(dy), vjp_ref(dy), strict=True):
@@ -61,3 +61,9 @@ def test_unsupported_cases_fall_back_to_lax():
     y = conv_general_dilated(x, w, (1, 1), ((1, 1), (1, 1)), dimension_numbers=DN, feature_group_count=2)
     ref = jax.lax.conv_general_dilated(x, w, (1, 1), ((1, 1), (1, 1)), dimension_numbers=DN, feature_group_count=2)
     np.testing.assert_allclose(y, ref)
+
+
+def test_the_hand_written_gradients_are_the_cpu_backends_only():
+    x, w = jnp.ones((1, 8, 8, 4)), jnp.ones((3, 3, 4, 4))
+    jaxpr = str(jax.make_jaxpr(lambda x, w: conv2d(x, w, (2, 2), ((1, 1), (1, 1)), 1))(x, w))
+    assert ("custom_vjp" in jaxpr) == (jax.default_backend() == "cpu")

@@ -10,6 +10,9 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# A GPU run holds the replay (18 GB at 160,000 frames) beside the epoch's working set: let XLA take 90 % of
+# the card instead of its default 75 % (a 512-env paper epoch ran out at 75 % of an H100).
+os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.90")
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402

@@ -5,7 +5,8 @@ The batch is not the paper's on a GPU: its 16 envs were a limit of its simulator
 GPU_ENVS = 256 envs with the batch-dependent sizes scaled by `training.config.scale_to_envs` (mapper batch 720,
 TMF 100 -> 3 updates per phase, replay 160,000, 16 local / 16 global PPO minibatches); the per-env schedule and
 learning rates stay the paper's. `--set num_envs=N` rescales the same way for N envs (`--set num_envs=16` is the
-paper's batch exactly); any explicit `--set` of a size still wins. On the CPU it stays at the paper's 16 envs.
+paper's batch exactly; past 256 envs the PPO minibatches keep their 256-env size and grow in number, for memory);
+any explicit `--set` of a size still wins. On the CPU it stays at the paper's 16 envs.
 
 One addition to the paper's training: the Local Policy starts from an imitation warm start of the planner's
 direction and keeps that label in its PPO loss, decaying over 25k steps per env (`ImitationConfig`; pure RL

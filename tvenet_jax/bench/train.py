@@ -4,7 +4,12 @@
 
 Compiles once per env count, then times `--epochs` epochs (each `local_steps * global_segments` steps per env).
 `--pieces` instead times the jitted parts of an epoch separately (env step, agent + env step, one local segment
-with its PPO update, one mapper phase with the TMF start count of updates), to show what bounds the epoch.
+with its PPO update, one mapper phase with the TMF start count of updates, the global PPO update of an epoch's
+decisions), to show what bounds the epoch.
+`--plot FILE.png` draws env frames/s against the env count for the rows measured, plus any `--known ENVS:FPS`
+rows measured in earlier calls (one GPU call rarely fits more than one paper-sized env count):
+
+    python -m tvenet_jax.bench.train --envs 0 --known 64:1216 --known 256:2620 --plot docs/img/train_scaling.png
 """
 
 from __future__ import annotations
@@ -16,6 +21,9 @@ import tempfile
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# A GPU run holds the replay (18 GB at 160,000 frames) beside the epoch's working set: let XLA take 90 % of
+# the card instead of its default 75 % (a 512-env paper epoch ran out at 75 % of an H100).
+os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.90")
 
 
 def main(argv=None) -> int:
@@ -25,7 +33,15 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--pieces", action="store_true", help="time the parts of an epoch instead of whole epochs")
+    p.add_argument("--plot", default="", help="PNG of env frames/s vs env count (measured and --known rows)")
+    p.add_argument("--known", action="append", default=[], metavar="ENVS:FPS",
+                   help="a row measured earlier, for --plot (repeatable)")
     args = p.parse_args(argv)
+    try:
+        known = [tuple(float(v) for v in k.split(":")) for k in args.known]
+        assert all(len(k) == 2 for k in known)
+    except (ValueError, AssertionError):
+        p.error(f"--known takes ENVS:FPS pairs such as 256:2620, got {args.known}")
 
     import jax
 
@@ -34,7 +50,7 @@ def main(argv=None) -> int:
 
     rows = []
     print(f"devices: {jax.devices()}  jax {jax.__version__}")
-    for n in [int(x) for x in args.envs.split(",")]:
+    for n in [int(x) for x in args.envs.split(",") if int(x) > 0]:
         cfg = load_config(args.config, args.overrides + [f"num_envs={n}", "aux.enabled=false"])
         cfg = dataclasses.replace(cfg, total_steps=cfg.epoch_steps * (args.epochs + 1))
         with tempfile.TemporaryDirectory() as tmp:
@@ -61,7 +77,25 @@ def main(argv=None) -> int:
         print("\n| envs | steps/epoch/env | setup+compile s | s/epoch | env frames/s |\n|---|---|---|---|---|")
     for n, steps, c, e, fps in rows:
         print(f"| {n} | {steps} | {c:.0f} | {e:.2f} | {fps:,.0f} |")
+    if args.plot:
+        print(f"wrote {plot_scaling(known + [(r[0], r[4]) for r in rows], args.plot)}")
     return 0
+
+
+def plot_scaling(points, out):
+    """PNG of env frames/s (y) against env count (x, log2 axis) for (envs, fps) points, beside linear scaling."""
+    import numpy as np
+
+    from tvenet_jax.training.curves import _write_png, draw_panel
+
+    if not points:
+        raise SystemExit("--plot: no rows (measure some with --envs, or pass --known ENVS:FPS)")
+    pts = sorted(points)
+    x = np.log2([n for n, _ in pts])
+    y = np.asarray([f for _, f in pts])
+    linear = y[0] * 2.0 ** (x - x[0])  # what perfect scaling from the smallest count would give
+    return _write_png(out, draw_panel("training epoch: env frames/s", [("measured", x, y), ("linear", x, linear)],
+                                      xlabel="log2(envs)"))
 
 
 def _time_pieces(s, n: int) -> None:
@@ -77,6 +111,8 @@ def _time_pieces(s, n: int) -> None:
         ("local segment + local PPO", lambda p, rr: tr._segment(p, rr, jnp.int32(0), jnp.bool_(False)), (params, r),
          n * s.cfg.local_steps),
         (f"mapper phase ({s.cfg.mapper.tmf.start_updates} updates)", lambda rr: tr._mapper_phase(rr, key), (r,), 0),
+        ("global PPO update (epoch's decisions)", lambda rr, g: tr._global_update(rr, g, jnp.bool_(False)),
+         (r, _decisions(s, n)), 0),
     ]
     for name, fn, fargs, frames in pieces:
         t = time.time()
@@ -87,7 +123,23 @@ def _time_pieces(s, n: int) -> None:
         jax.block_until_ready(compiled(*fargs))
         dt = time.time() - t
         rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
-        print(f"envs={n} {name:34s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
+        print(f"envs={n} {name:38s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
+
+
+def _decisions(s, n: int):
+    """An epoch's Global Policy decisions [global_segments, n] of the right shapes and dtypes (random maps, every
+    goal allowed), to time the global PPO update alone."""
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.training.loop import GlobalStep
+
+    gcfg, t = s.cfg.nets.global_policy, s.cfg.global_segments
+    net = s.trainer.nets.global_policy
+    maps = jax.random.uniform(jax.random.PRNGKey(1), (t, n, gcfg.map_size, gcfg.map_size, gcfg.in_channels))
+    z = jnp.zeros((t, n), jnp.float32)
+    return GlobalStep(input=maps.astype(net.compute_dtype or jnp.float32), mask=jnp.ones((t, n, gcfg.grid**2), bool),
+                      action=jnp.zeros((t, n), jnp.int32), logp=z - jnp.log(gcfg.grid**2), value=z, reward=z + 0.1)
 
 
 if __name__ == "__main__":

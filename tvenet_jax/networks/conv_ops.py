@@ -5,7 +5,12 @@ weight- and input-gradient convolutions that autodiff emits in non-canonical dim
 through its slow generic emitter: 14-28x slower than the same gradient outside a loop (a 3x3, 32-channel conv on
 [32, 32, 32, 32]: 2.1 s vs 0.08 s per gradient on 2 cores). Writing both gradients as ordinary NHWC/HWIO
 convolutions on explicitly transposed operands keeps them on the fast path. Values are identical to autodiff's
-(tests/test_networks_layers.py compares them); GPUs are unaffected either way.
+(tests/test_conv_ops.py compares them).
+
+Only on the CPU: elsewhere `conv2d` is `lax`'s convolution with autodiff's gradients, which cuDNN runs natively.
+The hand-written ones cost a GPU memory and time (the strided weight gradient's im2col materialises k^2 copies of
+the layer input): on an H200 the Global Policy's gradient at a PPO minibatch of 640 maps took 58.6 ms and 10.7 GB of
+temp memory with them against 40.2 ms and 8.2 GB with autodiff's (`python -m tvenet_jax.bench.conv_grads`).
 
 `conv_general_dilated` has `lax.conv_general_dilated`'s signature, so Flax's `nn.Conv` takes it as its
 `conv_general_dilated` argument; cases other than 2-D NHWC/HWIO without dilation and with 1 or C groups go
@@ -28,9 +33,22 @@ def _lax_conv(x, w, stride, padding, groups, lhs_dilation=(1, 1)):
     )
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4))
 def conv2d(x, w, stride: tuple[int, int], padding: tuple[tuple[int, int], tuple[int, int]], groups: int = 1):
-    """NHWC x HWIO convolution; `groups` is 1 or the input channel count (depth-wise, one filter per channel)."""
+    """NHWC x HWIO convolution; `groups` is 1 or the input channel count (depth-wise, one filter per channel).
+    Its gradients are the hand-written ones on the CPU backend, autodiff's elsewhere (module docstring)."""
+    if jax.default_backend() == "cpu":
+        return cpu_conv2d(x, w, stride, padding, groups)
+    return lax_conv2d(x, w, stride, padding, groups)
+
+
+def lax_conv2d(x, w, stride: tuple[int, int], padding: tuple[tuple[int, int], tuple[int, int]], groups: int = 1):
+    """`conv2d` with autodiff's gradients on any backend."""
+    return _lax_conv(x, w, stride, padding, groups)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2, 3, 4))
+def cpu_conv2d(x, w, stride: tuple[int, int], padding: tuple[tuple[int, int], tuple[int, int]], groups: int = 1):
+    """`conv2d` with the hand-written gradients on any backend."""
     return _lax_conv(x, w, stride, padding, groups)
 
 
@@ -117,7 +135,7 @@ def _bwd(stride, padding, groups, res, dy):
     )
 
 
-conv2d.defvjp(_fwd, _bwd)
+cpu_conv2d.defvjp(_fwd, _bwd)
 
 
 def conv_general_dilated(lhs, rhs, window_strides, padding, lhs_dilation=None, rhs_dilation=None,

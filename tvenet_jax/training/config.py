@@ -148,7 +148,8 @@ class TrainConfig:
         return self
 
 
-def scale_to_envs(cfg: TrainConfig, num_envs: int, max_replay: int = 160_000, max_factor: int = 4) -> TrainConfig:
+def scale_to_envs(cfg: TrainConfig, num_envs: int, max_replay: int = 160_000, max_factor: int = 4,
+                  max_minibatch_factor: int = 16) -> TrainConfig:
     """`cfg`, whose batch sizes were chosen for `cfg.num_envs` envs, resized for `num_envs` envs.
 
     The per-env schedule (local update every `local_steps`, mapper every `mapper_every` segments, global every
@@ -157,8 +158,11 @@ def scale_to_envs(cfg: TrainConfig, num_envs: int, max_replay: int = 160_000, ma
       fewer sequential updates;
     - the replay holds k times the frames, up to `max_replay` (about 115 kB a frame at 128^2 with V = 64:
       160,000 frames = 18 GB of GPU memory);
-    - both PPO updates split their batch into f times the minibatches (the largest count up to that which divides
-      the batch), so a minibatch holds k / f times the samples it did.
+    - both PPO updates split their batch into f * max(1, k / max_minibatch_factor) times the minibatches (the largest
+      count up to that which divides the batch), so a minibatch holds k / f times the samples it did, but no more
+      than at k = max_minibatch_factor: the activations of one minibatch's gradient grow with its size (a Global
+      Policy minibatch of 640 maps at 240^2 needs about 8 GB), and beyond 256 paper-sized envs more minibatches
+      keep them at the size that fits beside the replay.
     Fewer envs than `cfg.num_envs` change only `num_envs` (and the minibatch counts where they must divide it).
     """
     n0 = cfg.num_envs
@@ -170,7 +174,7 @@ def scale_to_envs(cfg: TrainConfig, num_envs: int, max_replay: int = 160_000, ma
         return max(1, math.ceil(updates / f))
 
     def minibatches(base: int, samples: int) -> int:
-        want = max(1, round(base * f))
+        want = max(1, round(base * f * max(1.0, k / max_minibatch_factor)))
         return max(d for d in range(1, want + 1) if samples % d == 0)
 
     tmf = dataclasses.replace(t, start_updates=fewer(t.start_updates), min_updates=fewer(t.min_updates),

@@ -101,7 +101,8 @@ class StepOut:
 
 @flax.struct.dataclass
 class GlobalStep:
-    """One Global Policy decision of all envs (leading axis B): input float32[G, G, 4], mask bool[grid^2],
+    """One Global Policy decision of all envs (leading axis B): input [G, G, 4] in the Global Policy's compute dtype
+    (float32, or bfloat16 under mixed precision), mask bool[grid^2],
     action int32, logp, value and reward float32 (eq. 14 over the segment that followed)."""
 
     input: jnp.ndarray
@@ -361,7 +362,8 @@ class Trainer:
         )
 
         gp = GlobalStep(
-            input=goal.input,
+            # Stored in the network's compute dtype, to which its apply casts it anyway (half the bytes in bf16).
+            input=goal.input.astype(self.nets.global_policy.compute_dtype or goal.input.dtype),
             mask=goal.mask,
             action=goal.action,
             logp=goal.logp,
@@ -414,20 +416,15 @@ class Trainer:
         return runner.replace(variables=variables, opt_mapper=opt_state, loss0=loss0, loss_ema=ema), stats
 
     # -- epoch: segments + GP PPO -------------------------------------------------------------------------
-    def epoch(self, runner: Runner, params: EnvParams) -> tuple[Runner, EpochMetrics]:
+    def _global_update(self, runner: Runner, gp: GlobalStep, episode_end):
+        """Global PPO on the epoch's decisions gp (leading axes [global_segments, B]); the bootstrap value is that
+        of the maps reached. Returns (runner with the new Global Policy, its PPO stats)."""
         cfg = self.cfg
-        episode_end_epoch = ((runner.env_steps + cfg.epoch_steps) % cfg.episode_steps) == 0
-
-        def seg(r, i):
-            end = episode_end_epoch & (i == cfg.global_segments - 1)
-            return self._segment(params, r, i, end)
-
-        runner, (gp, segments) = jax.lax.scan(seg, runner, jnp.arange(cfg.global_segments))
         key, k_ppo = jax.random.split(runner.key)
         variables = runner.variables
         gp_in = jax.vmap(lambda m: global_input(self.agent_cfg, m))(runner.agent.maps)
         _, last_v = self.nets.global_policy.apply(variables["global_policy"], gp_in)
-        dones = jnp.zeros_like(gp.reward).at[-1].set(episode_end_epoch.astype(jnp.float32))
+        dones = jnp.zeros_like(gp.reward).at[-1].set(episode_end.astype(jnp.float32))
         adv, ret, vnorm_global = ppo.value_targets(
             cfg.ppo_global, runner.vnorm_global, gp.reward, gp.value, dones, last_v
         )
@@ -455,9 +452,21 @@ class Trainer:
             cfg.ppo_global,
         )
         variables = {**variables, "global_policy": {**variables["global_policy"], "params": gp_params}}
-        runner = runner.replace(
+        return runner.replace(
             variables=variables, opt_global=opt_global, vnorm_global=vnorm_global, key=key, epoch=runner.epoch + 1
-        )
+        ), gp_stats
+
+    def epoch(self, runner: Runner, params: EnvParams) -> tuple[Runner, EpochMetrics]:
+        cfg = self.cfg
+        episode_end_epoch = ((runner.env_steps + cfg.epoch_steps) % cfg.episode_steps) == 0
+
+        def seg(r, i):
+            end = episode_end_epoch & (i == cfg.global_segments - 1)
+            return self._segment(params, r, i, end)
+
+        runner, (gp, segments) = jax.lax.scan(seg, runner, jnp.arange(cfg.global_segments))
+        runner, gp_stats = self._global_update(runner, gp, episode_end_epoch)
+        variables = runner.variables
 
         w = segments.do_map.astype(jnp.float32)
         wsum = jnp.maximum(w.sum(), 1.0)
