@@ -10,6 +10,12 @@ decisions), to show what bounds the epoch.
 rows measured in earlier calls (one GPU call rarely fits more than one paper-sized env count):
 
     python -m tvenet_jax.bench.train --envs 0 --known 64:1216 --known 256:2620 --plot docs/img/train_scaling.png
+
+`--memory` runs nothing: it compiles the epoch for each env count from abstract shapes (`jax.eval_shape`, so no
+env is stepped and no buffer allocated) and prints XLA's memory analysis of it: the runner it carries (replay,
+agent and env states, networks) and the temp working set. On the machine that will train, that says which env
+count fits before trying; on the CPU (`--set precision=bfloat16` for a GPU run's dtypes) it is a proxy, since
+XLA:CPU assigns buffers differently.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--pieces", action="store_true", help="time the parts of an epoch instead of whole epochs")
+    p.add_argument("--memory", action="store_true", help="print the compiled epoch's memory analysis per env count")
     p.add_argument("--plot", default="", help="PNG of env frames/s vs env count (measured and --known rows)")
     p.add_argument("--known", action="append", default=[], metavar="ENVS:FPS",
                    help="a row measured earlier, for --plot (repeatable)")
@@ -53,6 +60,9 @@ def main(argv=None) -> int:
     for n in [int(x) for x in args.envs.split(",") if int(x) > 0]:
         cfg = load_config(args.config, args.overrides + [f"num_envs={n}", "aux.enabled=false"])
         cfg = dataclasses.replace(cfg, total_steps=cfg.epoch_steps * (args.epochs + 1))
+        if args.memory:
+            _print_memory(cfg, n)
+            continue
         with tempfile.TemporaryDirectory() as tmp:
             s = TrainingSession(cfg, tmp)
             t = time.time()
@@ -124,6 +134,37 @@ def _time_pieces(s, n: int) -> None:
         dt = time.time() - t
         rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
         print(f"envs={n} {name:38s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
+
+
+def _print_memory(cfg, n: int) -> None:
+    import jax
+    import numpy as np
+
+    from tvenet_jax.sim.batch import stack_params
+    from tvenet_jax.sim.env import JetbotEnv
+    from tvenet_jax.training.loop import make_trainer
+    from tvenet_jax.training.session import TrainingSession
+
+    with tempfile.TemporaryDirectory() as tmp:  # one scene: every env's params share its padded shapes
+        _, params = TrainingSession(cfg, tmp)._scene_params("train", 1, cfg.randomize)
+    one = stack_params(params[:1])
+    shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct((n,) + np.shape(x)[1:], np.asarray(x).dtype), one)
+    trainer = make_trainer(cfg, JetbotEnv(cfg.env))
+    key = jax.random.PRNGKey(cfg.seed)
+    runner = jax.eval_shape(trainer.start_episodes, jax.eval_shape(trainer.init, key, shapes), shapes,
+                            trainer.first_episode_key(key))
+    t = time.time()
+    lowered = jax.jit(trainer.epoch, donate_argnums=0).lower(runner, shapes)
+    lower_s, t = time.time() - t, time.time()
+    compiled = lowered.compile()
+    gib = lambda tree: sum(np.prod(x.shape) * np.dtype(x.dtype).itemsize  # noqa: E731
+                           for x in jax.tree_util.tree_leaves(tree)) / 2**30
+    parts = ", ".join(f"{name} {gib(getattr(runner, name)):.2f}" for name in ("replay", "agent", "env", "variables"))
+    compile_s, m = time.time() - t, compiled.memory_analysis()
+    arg, temp = m.argument_size_in_bytes / 2**30, m.temp_size_in_bytes / 2**30
+    print(f"envs={n} ({jax.default_backend()}; trace + lower {lower_s:.0f} s, XLA compile {compile_s:.0f} s): "
+          f"runner {gib(runner):.2f} GiB ({parts}); arguments {arg:.2f} GiB, temp {temp:.2f} GiB, "
+          f"total {arg + temp:.2f} GiB", flush=True)
 
 
 def _decisions(s, n: int):
