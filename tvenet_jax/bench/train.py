@@ -22,14 +22,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import tempfile
 import time
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-# A GPU run holds the replay (18 GB at 160,000 frames) beside the epoch's working set: let XLA take 90 % of
-# the card instead of its default 75 % (a 512-env paper epoch ran out at 75 % of an H100).
-os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.90")
+# Before jax starts a backend: importing train.run sets its defaults (MUJOCO_GL, XLA's share of the GPU).
+from train.run import load_config
 
 
 def main(argv=None) -> int:
@@ -45,14 +42,12 @@ def main(argv=None) -> int:
                    help="a row measured earlier, for --plot (repeatable)")
     args = p.parse_args(argv)
     try:
-        known = [tuple(float(v) for v in k.split(":")) for k in args.known]
-        assert all(len(k) == 2 for k in known)
-    except (ValueError, AssertionError):
+        known = [(float(n), float(fps)) for n, fps in (k.split(":") for k in args.known)]
+    except ValueError:
         p.error(f"--known takes ENVS:FPS pairs such as 256:2620, got {args.known}")
 
     import jax
 
-    from train.run import load_config
     from tvenet_jax.training.session import TrainingSession
 
     rows = []
@@ -96,7 +91,7 @@ def plot_scaling(points, out):
     """PNG of env frames/s (y) against env count (x, log2 axis) for (envs, fps) points, beside linear scaling."""
     import numpy as np
 
-    from tvenet_jax.training.curves import _write_png, draw_panel
+    from tvenet_jax.training.curves import draw_panel, write_png
 
     if not points:
         raise SystemExit("--plot: no rows (measure some with --envs, or pass --known ENVS:FPS)")
@@ -104,7 +99,7 @@ def plot_scaling(points, out):
     x = np.log2([n for n, _ in pts])
     y = np.asarray([f for _, f in pts])
     linear = y[0] * 2.0 ** (x - x[0])  # what perfect scaling from the smallest count would give
-    return _write_png(out, draw_panel("training epoch: env frames/s", [("measured", x, y), ("linear", x, linear)],
+    return write_png(out, draw_panel("training epoch: env frames/s", [("measured", x, y), ("linear", x, linear)],
                                       xlabel="log2(envs)"))
 
 

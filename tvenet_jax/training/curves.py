@@ -120,10 +120,10 @@ def plot_curves(rows: list[dict], out: str | Path, report: dict | None = None) -
     panels = [draw_panel(title, [(legend, *series(rows, key)) for key, legend in keys]) for title, keys in PANELS]
     panels.append(draw_panel("held-out mean IoU over the episode", eval_lines(report), xlabel="episode step",
                              empty="no eval.json yet (end-of-run report)"))
-    return _write_png(out, np.concatenate([np.concatenate(panels[i:i + 3], axis=1) for i in (0, 3)], axis=0))
+    return write_png(out, np.concatenate([np.concatenate(panels[i:i + 3], axis=1) for i in (0, 3)], axis=0))
 
 
-def _write_png(out: str | Path, img: np.ndarray) -> Path:
+def write_png(out: str | Path, img: np.ndarray) -> Path:
     """Write `img` to `out` atomically (a reader never sees half a PNG); returns the path."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -171,7 +171,7 @@ def plot_eval_curves(folders: list[str | Path], out: str | Path, labels: list[st
                    xlabel="episode step")
         for title, key in (("mean IoU", "iou_mean"), ("occupied IoU", "iou_occ"), ("coverage (m2)", "coverage_m2"))
     ]
-    return _write_png(out, np.concatenate(panels, axis=1))
+    return write_png(out, np.concatenate(panels, axis=1))
 
 
 def main(argv=None) -> int:
