@@ -1,4 +1,9 @@
-"""The embedded default: a small TVENet that trains on a 2-core CPU in about 10 minutes."""
+"""The embedded default: a small TVENet that trains on a 2-core CPU in about 10 minutes.
+
+`--set num_envs=N` (N > 4, e.g. 256 on a GPU) keeps these networks and per-env schedule and scales the
+batch-dependent sizes as the paper preset does (`training.config.scale_to_envs`: mapper batch x min(N/4, 4),
+TMF's update counts / the same factor, replay x N/4 up to 160,000 frames, more PPO minibatches); any explicit
+`--set` of a size still wins."""
 
 import dataclasses
 
@@ -14,6 +19,7 @@ from tvenet_jax.training.config import (
     SceneSetConfig,
     TMFConfig,
     TrainConfig,
+    scale_to_envs,
 )
 from tvenet_jax.training.ppo import PPOConfig
 
@@ -23,10 +29,18 @@ def _networks() -> NetworksConfig:
     return dataclasses.replace(nets, local_policy=dataclasses.replace(nets.local_policy, widths=(16, 32, 64, 128)))
 
 
-def get_config() -> TrainConfig:
+CPU_ENVS = 4
+
+
+def get_config(num_envs: int = CPU_ENVS) -> TrainConfig:
+    """The CPU default, resized for `num_envs` envs."""
+    return scale_to_envs(_cpu_config(), num_envs)
+
+
+def _cpu_config() -> TrainConfig:
     return TrainConfig(
         seed=0,
-        num_envs=4,
+        num_envs=CPU_ENVS,
         total_steps=600,
         episode_steps=200,
         local_steps=25,
