@@ -80,6 +80,35 @@ def test_checkpoint_of_another_architecture_is_a_clear_error(session, tmp_path):
         ck.restore_runner(s.initial_runner, other)
 
 
+def test_background_save_survives_donation_and_reports_failures(session, tmp_path, monkeypatch):
+    """`save(background=True)` (what training uses): the arrays are on the host when it returns, so the next
+    epoch may donate them; the step is complete with its integrity record after `finish()`; a failed write is
+    raised by `finish()`, not lost on the thread."""
+    from tvenet_jax.training import checkpoint as ckmod
+
+    s = session
+    runner = jax.tree_util.tree_map(jnp.asarray, s.initial_runner)
+    want = jax.device_get(runner)
+    ck = Checkpointer(tmp_path)
+    ck.save(3, runner, s.cfg, background=True)
+    for leaf in jax.tree_util.tree_leaves(runner):
+        leaf.delete()  # what a donating epoch does to the buffers
+    assert ck.steps() == [3]  # waits for the write
+    assert (tmp_path / "checkpoints" / "3" / ckmod.INTEGRITY).is_file()
+    back = ck.restore_runner(s.initial_runner, s.cfg)
+    for a, b in zip(jax.tree_util.tree_leaves(want), jax.tree_util.tree_leaves(jax.device_get(back)), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+    def broken(step_dir):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(ckmod, "write_integrity", broken)
+    ck.save(4, jax.tree_util.tree_map(jnp.asarray, s.initial_runner), s.cfg, background=True)
+    with pytest.raises(ConfigError, match="saving a checkpoint failed.*disk full"):
+        ck.finish()
+    ck.finish()  # reported once
+
+
 def test_init_from_starts_a_new_run_from_the_given_networks(session, tmp_path):
     """`train.run --init-from RUN`: a new run whose networks are RUN's (no Aux stage or imitation warm start);
     networks of another architecture are a clear error before anything is written."""

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import shutil
 import sys
+import threading
 import time
 import zlib
 from pathlib import Path
@@ -135,6 +136,8 @@ class Checkpointer:
         self.dir = Path(workdir).absolute() / "checkpoints"
         self.keep = keep
         self.restored_step: int | None = None
+        self._pending: threading.Thread | None = None
+        self._pending_error: BaseException | None = None
         self._open()
 
     def _open(self) -> None:
@@ -145,12 +148,19 @@ class Checkpointer:
         )
 
     def latest(self) -> int | None:
+        self.finish()
         return self.manager.latest_step()
 
     def steps(self) -> list[int]:
+        self.finish()
         return sorted(self.manager.all_steps())
 
-    def save(self, step: int, runner, cfg: C.TrainConfig) -> None:
+    def save(self, step: int, runner, cfg: C.TrainConfig, background: bool = False) -> None:
+        """Save `runner` as `step`. With `background`, return once the arrays are copied to the host and finish
+        the disk write and the integrity record on a thread while training goes on (a paper-sized runner with its
+        replay is ~19 GB: tens of seconds of disk a save); `finish()` (or the next save) waits for it. A kill
+        before it completes leaves that step uncommitted, so resuming starts from the step before."""
+        self.finish()
         C.save_json(cfg, self.dir / "config.json")
         self.manager.save(
             step,
@@ -158,9 +168,30 @@ class Checkpointer:
                 runner=ocp.args.StandardSave(runner), variables=ocp.args.StandardSave(runner.variables)
             ),
         )
-        self.manager.wait_until_finished()
-        if jax.process_index() == 0:
-            write_integrity(self.dir / str(step))
+        if background:
+            self._pending = threading.Thread(target=self._complete, args=(step,), name=f"checkpoint-{step}")
+            self._pending.start()  # not a daemon: the interpreter waits for it at exit
+        else:
+            self._complete(step, reraise=True)
+
+    def _complete(self, step: int, reraise: bool = False) -> None:
+        try:
+            self.manager.wait_until_finished()
+            if jax.process_index() == 0:
+                write_integrity(self.dir / str(step))
+        except BaseException as e:
+            if reraise:
+                raise
+            self._pending_error = e
+
+    def finish(self) -> None:
+        """Wait for a background save; re-raise its error, if any."""
+        if self._pending is not None:
+            self._pending.join()
+            self._pending = None
+        if self._pending_error is not None:
+            e, self._pending_error = self._pending_error, None
+            raise CheckpointError(f"{self.dir}: saving a checkpoint failed ({type(e).__name__}: {e})") from e
 
     def _set_aside(self, step: int) -> Path:
         """Move a damaged step out of the checkpoints folder (so a later save of that step can happen)."""

@@ -325,10 +325,18 @@ class TrainingSession:
         from tqdm import tqdm
 
         t_start = time.time()
-        cfg = self.cfg
         start = int(self.runner.epoch)
+        total = self.cfg.num_epochs
+        bar = tqdm(range(start, total), initial=start, total=total, desc="epochs", dynamic_ncols=True)
+        try:
+            self._train_epochs(bar, start, t_start, stop_after, budget_s)
+        finally:
+            bar.close()
+            self.ckpt.finish()  # the last checkpoint is on disk when train() returns
+
+    def _train_epochs(self, bar, start: int, t_start: float, stop_after: int, budget_s: float) -> None:
+        cfg = self.cfg
         epochs_per_episode = cfg.episode_steps // cfg.epoch_steps
-        bar = tqdm(range(start, cfg.num_epochs), initial=start, total=cfg.num_epochs, desc="epochs", dynamic_ncols=True)
         done = 0
         for epoch in bar:
             params = self.params_for_epoch(epoch)
@@ -364,13 +372,12 @@ class TrainingSession:
             write_run_curves(self.workdir)
             over_budget = budget_s and time.time() - t_start >= budget_s
             if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.num_epochs or over_budget:
-                self.ckpt.save(epoch + 1, self.runner, cfg)
+                self.ckpt.save(epoch + 1, self.runner, cfg, background=True)
             done += 1
             if (stop_after and done >= stop_after) or over_budget:
                 if over_budget:
                     print(f"\nwall-clock budget reached after epoch {epoch + 1}; continue with --resume")
                 break
-        bar.close()
 
     # -- final evaluation ---------------------------------------------------------------------------------
     def evaluate_and_report(self) -> dict:
