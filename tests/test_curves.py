@@ -66,6 +66,16 @@ def test_eval_curves_compare_agents_over_the_episode(tmp_path, capsys):
     ys, xs = np.nonzero(np.all(iou == COLOURS[0], axis=-1))
     assert ys[xs < xs.min() + 10].mean() > ys[xs > xs.max() - 10].mean()  # tvenet's line rises left to right
     ys, xs = np.nonzero(np.all(iou == COLOURS[1], axis=-1))
-    assert len(xs) > 50 and np.ptp(ys[xs < PANEL_W // 2]) <= 7  # frontier's is flat (its legend is on the right)
+    on_line = np.abs(ys - np.median(ys)) <= 3  # the rest is its legend's text
+    assert len(xs) > 50 and on_line.mean() > 0.8 and np.ptp(xs[on_line]) > PANEL_W // 2  # frontier's is flat
     assert main(["--evals", str(tmp_path / "nope"), "--out", str(out)]) == 2
     assert "curve.csv: not found" in capsys.readouterr().err
+
+
+def test_legend_goes_to_the_corner_the_lines_leave_free():
+    from tvenet_jax.training.curves import _legend_corner
+
+    box = (40, 28, 400, 200)
+    high_right = [np.array([[40, 150], [400, 40]])]  # a rising line: the top right is taken
+    assert _legend_corner(high_right, 2, box) == (48, 32)  # top left
+    assert _legend_corner([np.array([[40, 190], [400, 190]])], 2, box) == (290, 32)  # flat low line: top right

@@ -61,6 +61,27 @@ def _text(img, s, org, scale=0.42, colour=(40, 40, 40)):
     cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
 
 
+def _legend_corner(lines_px: list[np.ndarray], n: int, box, width: int = 110) -> tuple[int, int]:
+    """Top-left pixel of the legend: the plot corner whose legend box covers the fewest points of the lines."""
+    x0, y0, x1, y1 = box
+    height = 15 * n + 4
+    corners = [(x1 - width, y0 + 4), (x0 + 8, y0 + 4), (x1 - width, y1 - height - 4), (x0 + 8, y1 - height - 4)]
+    samples = [np.zeros((0, 2))]
+    for p in lines_px:
+        samples.append(p)
+        if len(p) > 1:  # points along each segment, not only its ends
+            t = np.linspace(0.0, 1.0, 16)[:, None, None]
+            samples.append((p[:-1] + (p[1:] - p[:-1]) * t).reshape(-1, 2))
+    pts = np.concatenate(samples)
+
+    def covered(corner):
+        cx, cy = corner
+        inside = (pts[:, 0] >= cx) & (pts[:, 0] <= cx + width) & (pts[:, 1] >= cy) & (pts[:, 1] <= cy + height)
+        return int(inside.sum())
+
+    return min(corners, key=covered)  # ties keep the first: top right, as before
+
+
 def draw_panel(title: str, lines: list[tuple[str, np.ndarray, np.ndarray]], xlabel: str = "env frames",
                empty: str = "not logged by this run") -> np.ndarray:
     """One panel (uint8 [PANEL_H, PANEL_W, 3]): a line per (legend, x, y), points marked when there are few."""
@@ -88,7 +109,8 @@ def draw_panel(title: str, lines: list[tuple[str, np.ndarray, np.ndarray]], xlab
         v = y1 - (y - ylo) / (yhi - ylo) * (y1 - y0)
         return np.stack([u, v], -1).round().astype(np.int32)
 
-    for i, (name, x, y) in enumerate(lines):
+    drawn = []
+    for i, (_, x, y) in enumerate(lines):
         colour = COLOURS[i % len(COLOURS)]
         pts = to_px(x, y)
         if len(pts) > 1:
@@ -96,7 +118,10 @@ def draw_panel(title: str, lines: list[tuple[str, np.ndarray, np.ndarray]], xlab
         if len(pts) <= 40:
             for p in pts:
                 cv2.circle(img, (int(p[0]), int(p[1])), 3, colour, -1, cv2.LINE_AA)
-        _text(img, name, (x1 - 110, y0 + 16 + 15 * i), 0.4, colour)
+        drawn.append(pts)
+    lx, ly = _legend_corner(drawn, len(lines), (x0, y0, x1, y1))
+    for i, (name, _, _) in enumerate(lines):
+        _text(img, name, (lx, ly + 12 + 15 * i), 0.4, COLOURS[i % len(COLOURS)])
     _text(img, _fmt(yhi), (2, y0 + 10), 0.35)
     _text(img, _fmt(ylo), (2, y1), 0.35)
     _text(img, _fmt(xlo), (x0, y1 + 14), 0.35)
