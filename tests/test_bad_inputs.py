@@ -528,7 +528,8 @@ def test_training_stops_at_the_first_non_finite_loss(tmp_path):
     s = TrainingSession(cfg, tmp_path)
     saved = []
     s.ckpt = SimpleNamespace(
-        latest=lambda: saved[-1] if saved else None, save=lambda e, r, c: saved.append(e), dir=tmp_path
+        latest=lambda: saved[-1] if saved else None, save=lambda e, r, c, background=False: saved.append(e),
+        finish=lambda: None, dir=tmp_path,
     )
     s.logger = Logger(tmp_path, tensorboard=False)
     s.runner = SimpleNamespace(epoch=0)
