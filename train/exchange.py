@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tvenet_jax.agents.registry import LEARNED
 from tvenet_jax.training import config as C
 from tvenet_jax.training.checkpoint import load_variables
 from tvenet_jax.training.pack_weights import _revision
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
         return 2
     save_weights(variables, cfg, args.out, {"exchange": {"mapper": str(args.mapper), "policies": str(args.policies)},
                                             "revision": _revision()}, dtype=np.float32)
-    agent = "occant" if cfg.nets.mapper.kind == "resnet18" else "tvenet"
+    agent = next(name for name, kind in LEARNED.items() if kind == cfg.nets.mapper.kind)
     print(f"wrote {args.out} ({cfg.nets.mapper.kind} mapper of {args.mapper}, policies of {args.policies}); "
           f"evaluate with --agent {agent}")
     return 0

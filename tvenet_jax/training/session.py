@@ -329,12 +329,12 @@ class TrainingSession:
         total = self.cfg.num_epochs
         bar = tqdm(range(start, total), initial=start, total=total, desc="epochs", dynamic_ncols=True)
         try:
-            self._train_epochs(bar, start, t_start, stop_after, budget_s)
+            self._train_epochs(bar, t_start, stop_after, budget_s)
         finally:
             bar.close()
             self.ckpt.finish()  # the last checkpoint is on disk when train() returns
 
-    def _train_epochs(self, bar, start: int, t_start: float, stop_after: int, budget_s: float) -> None:
+    def _train_epochs(self, bar, t_start: float, stop_after: int, budget_s: float) -> None:
         cfg = self.cfg
         epochs_per_episode = cfg.episode_steps // cfg.epoch_steps
         done = 0
