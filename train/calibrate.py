@@ -87,8 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.sim.scene_loader import SceneError
     from tvenet_jax.training import config as C
     from tvenet_jax.training.checkpoint import load_variables
-    from tvenet_jax.training.pack_weights import _revision
-    from tvenet_jax.training.weights import save_weights, shift_occupied_logit
+    from tvenet_jax.training.weights import code_revision, save_weights, shift_occupied_logit
 
     t_start = time.perf_counter()
     args = _parse(argv)
@@ -124,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     record = {
         "occupied_logit_shift": best, "occupied_logit_shift_total": prior + best, "metric": args.metric,
         "split": args.split, "episodes": args.episodes, "steps": args.steps, "seed": args.seed,
-        "scenes": [sc.name for sc in setup.scenes], "from": str(args.checkpoint), "revision": _revision(),
+        "scenes": [sc.name for sc in setup.scenes], "from": str(args.checkpoint), "revision": code_revision(),
         "shifts": {f"{s:g}": table[s] for s in shifts},
     }
     save_weights(shift_occupied_logit(variables, best), cfg, args.out, {**meta, "calibration": record})

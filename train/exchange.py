@@ -22,8 +22,7 @@ import numpy as np
 from tvenet_jax.agents.registry import LEARNED
 from tvenet_jax.training import config as C
 from tvenet_jax.training.checkpoint import load_variables
-from tvenet_jax.training.pack_weights import _revision
-from tvenet_jax.training.weights import flatten, save_weights
+from tvenet_jax.training.weights import code_revision, flatten, save_weights
 
 MAPPER_SIDE = ("mapper", "pose", "pose_gate")
 POLICY_SIDE = ("global_policy", "local_policy")
@@ -69,7 +68,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     save_weights(variables, cfg, args.out, {"exchange": {"mapper": str(args.mapper), "policies": str(args.policies)},
-                                            "revision": _revision()}, dtype=np.float32)
+                                            "revision": code_revision()}, dtype=np.float32)
     agent = next(name for name, kind in LEARNED.items() if kind == cfg.nets.mapper.kind)
     print(f"wrote {args.out} ({cfg.nets.mapper.kind} mapper of {args.mapper}, policies of {args.policies}); "
           f"evaluate with --agent {agent}")

@@ -5,21 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 from tvenet_jax.training import config as C
 from tvenet_jax.training.checkpoint import load_variables
-from tvenet_jax.training.weights import WEIGHTS_FILE, save_weights
-
-
-def _revision() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+from tvenet_jax.training.weights import WEIGHTS_FILE, code_revision, save_weights
 
 
 def main(argv=None) -> int:
@@ -38,7 +29,7 @@ def main(argv=None) -> int:
     if metrics.is_file():
         rows = [json.loads(r) for r in metrics.read_text().splitlines() if r.strip().startswith("{")]
         frames = max((r.get("step", 0) for r in rows), default=None)
-    out = save_weights(variables, cfg, args.out, {"source": str(args.checkpoint), "revision": _revision(),
+    out = save_weights(variables, cfg, args.out, {"source": str(args.checkpoint), "revision": code_revision(),
                                                   "env_frames": frames})
     size = (out / WEIGHTS_FILE).stat().st_size
     print(f"wrote {out / WEIGHTS_FILE} ({size / 1e6:.1f} MB), config.json, meta.json")

@@ -10,6 +10,7 @@ work on it.
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 import jax
@@ -18,6 +19,15 @@ import numpy as np
 from tvenet_jax.training import config as C
 
 WEIGHTS_FILE = "weights.npz"
+
+
+def code_revision() -> str:
+    """The short git revision of this checkout, for a weights folder's meta.json ("unknown" outside git)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def shift_occupied_logit(variables: dict, shift: float) -> dict:
