@@ -2,8 +2,9 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 # The suite compiles hundreds of small programs and runs each a few times, so XLA:CPU's LLVM optimisation costs
-# more than it saves (about a quarter of the suite's time on a 2-core CPU). Numerics stay within the tests'
-# tolerances; the library and the entry points keep XLA's defaults. Inherited by the CLI tests' subprocesses.
+# more than it saves (about a sixth of the suite's time on a 2-core CPU: 23.5 -> 20 min). Numerics stay within
+# the tests' tolerances; the library and the entry points keep XLA's defaults. Inherited by the CLI tests'
+# subprocesses.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
 
