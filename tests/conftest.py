@@ -1,4 +1,6 @@
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 # The suite compiles hundreds of small programs and runs each a few times, so XLA:CPU's LLVM optimisation costs
@@ -7,12 +9,24 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # subprocesses.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
+# Tests build many envs and sessions whose programs are the same HLO under new closures, in two xdist workers and
+# in the CLI tests' subprocesses: one persistent compilation cache per test run lets each compile once.
+# The controlling pytest process makes the folder (xdist workers inherit the variable) and removes it at the end.
+_OWN_CACHE = "JAX_COMPILATION_CACHE_DIR" not in os.environ
+if _OWN_CACHE:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="tvenet_jax-tests-xla-")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1.0")
 
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 
 DATA = Path(__file__).parent / "data"
+
+
+def pytest_unconfigure(config):
+    if _OWN_CACHE and not hasattr(config, "workerinput"):
+        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

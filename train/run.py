@@ -133,8 +133,10 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    # Re-runs skip XLA compilation (minutes on a small CPU) through JAX's persistent cache.
-    jax.config.update("jax_compilation_cache_dir", os.path.expanduser("~/.cache/tvenet_jax/xla"))
+    # Re-runs skip XLA compilation (minutes on a small CPU) through JAX's persistent cache ($JAX_COMPILATION_CACHE_DIR
+    # moves it).
+    cache = os.environ.get("JAX_COMPILATION_CACHE_DIR") or os.path.expanduser("~/.cache/tvenet_jax/xla")
+    jax.config.update("jax_compilation_cache_dir", cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
     jax.config.update("jax_default_matmul_precision", "float32")
     np.set_printoptions(precision=3, suppress=True)

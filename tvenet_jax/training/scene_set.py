@@ -60,11 +60,8 @@ def map_cells_needed(folder: str | Path, res: float, multiple: int, splits=("tra
     with the map margin (`map_fit_problem`'s need)."""
     from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, load_scene
 
-    need = 0
-    for split in splits:
-        for path in _measure(folder, split)[0]:
-            need = max(need, load_scene(path, capacity=None, triangles=None).map_cells(res, MAP_MARGIN_M, multiple))
-    return need
+    paths = dict.fromkeys(p for split in splits for p in _measure(folder, split)[0])  # a flat folder serves both
+    return max(load_scene(p, capacity=None, triangles=None).map_cells(res, MAP_MARGIN_M, multiple) for p in paths)
 
 
 def user_scenes(folder: str | Path, split: str, max_geoms: int, max_triangles: int | None = None) -> list[Path]:
