@@ -52,7 +52,7 @@ def test_every_shipped_weights_folder_loads_as_its_networks():
 
 
 def test_shift_occupied_logit_lowers_only_the_occupied_logit():
-    from tvenet_jax.training.weights import shift_occupied_logit
+    from tvenet_jax.training.weights import shift_mapper_logit, shift_occupied_logit
 
     cfg = tiny_config()
     nets = Nets(cfg.nets)
@@ -68,3 +68,9 @@ def test_shift_occupied_logit_lowers_only_the_occupied_logit():
     assert all(shifted[k] is variables[k] for k in variables if k != "mapper")
     with pytest.raises(ValueError, match="head/conv2/bias"):
         shift_occupied_logit({"mapper": {"params": {}}}, 1.0)
+    # the explored channel alike, the occupied one untouched
+    explored = nets.mapper.apply(shift_mapper_logit(variables, -0.5, "explored")["mapper"], rgb).logits
+    np.testing.assert_allclose(explored[..., 1], before[..., 1] + 0.5, atol=1e-5)
+    np.testing.assert_allclose(explored[..., 0], before[..., 0], atol=1e-6)
+    with pytest.raises(ValueError, match="'free': choose one of occupied, explored"):
+        shift_mapper_logit(variables, 1.0, "free")

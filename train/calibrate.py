@@ -12,7 +12,8 @@ written as a weights folder (weights.npz, config.json, meta.json with a "calibra
 of weights reads unchanged: `train.evaluate`, `tvenet_jax.export` and the robot runtime, `--init-from`. Every
 shift's val means (95 % CIs) and its paired difference to the first shift go to <out>/calibration.json (with
 every episode's scores, for paired comparisons of other weights on the same episodes) and are printed. Report
-test-split numbers of the result with `train.evaluate --split test`, never these.
+test-split numbers of the result with `train.evaluate --split test`, never these. `--channel explored` shifts the
+explored logit instead (how much of the map counts as seen; meta.json's "calibration_explored" entry).
 """
 
 from __future__ import annotations
@@ -41,7 +42,10 @@ def _parse(argv):
     p = argparse.ArgumentParser(prog="python -m train.calibrate", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", type=Path, required=True, help="weights folder or train.run workdir")
     p.add_argument("--out", type=Path, required=True, help="folder for the calibrated weights (not --checkpoint)")
-    p.add_argument("--shifts", default="0,0.5,1,1.5", help="comma-separated occupied-logit shifts to try")
+    p.add_argument("--shifts", default="0,0.5,1,1.5", help="comma-separated logit shifts to try")
+    p.add_argument("--channel", default="occupied", choices=("occupied", "explored"),
+                   help="the mapper logit to shift (occupied: the weighted BCE's overshoot; explored: how much of "
+                        "the map counts as seen)")
     p.add_argument("--metric", default="layout_iou_mean", choices=METRICS, help="what the shift maximises")
     p.add_argument("--split", default="val", choices=("val", "test"), help="val (test only to reproduce a study)")
     p.add_argument("--episodes", type=int, default=12)
@@ -87,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.sim.scene_loader import SceneError
     from tvenet_jax.training import config as C
     from tvenet_jax.training.checkpoint import load_variables
-    from tvenet_jax.training.weights import code_revision, save_weights, shift_occupied_logit
+    from tvenet_jax.training.weights import code_revision, save_weights, shift_mapper_logit
 
     t_start = time.perf_counter()
     args = _parse(argv)
@@ -108,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     batch = args.batch or min(args.episodes, 4)
     per_shift: dict[float, list[dict]] = {}
     for s in shifts:
-        agent = dataclasses.replace(setup.agent, variables=shift_occupied_logit(setup.agent.variables, s))
+        agent = dataclasses.replace(setup.agent, variables=shift_mapper_logit(setup.agent.variables, s, args.channel))
         outs, _ = E.evaluate(setup.env, agent, setup.map_cfg, setup.scenes, setup.params, args.episodes,
                              args.steps, args.steps, args.seed, batch)
         per_shift[s] = [o.row for o in outs]
@@ -119,14 +123,16 @@ def main(argv: list[str] | None = None) -> int:
     best = choose(table, args.metric)
     meta_path = args.checkpoint / "meta.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {"source": str(args.checkpoint)}
-    prior = float(meta.get("calibration", {}).get("occupied_logit_shift_total", 0.0))
+    key = args.channel
+    entry = "calibration" if key == "occupied" else f"calibration_{key}"  # meta.json keeps each channel's record
+    prior = float(meta.get(entry, {}).get(f"{key}_logit_shift_total", 0.0))
     record = {
-        "occupied_logit_shift": best, "occupied_logit_shift_total": prior + best, "metric": args.metric,
+        f"{key}_logit_shift": best, f"{key}_logit_shift_total": prior + best, "metric": args.metric,
         "split": args.split, "episodes": args.episodes, "steps": args.steps, "seed": args.seed,
         "scenes": [sc.name for sc in setup.scenes], "from": str(args.checkpoint), "revision": code_revision(),
         "shifts": {f"{s:g}": table[s] for s in shifts},
     }
-    save_weights(shift_occupied_logit(variables, best), cfg, args.out, {**meta, "calibration": record})
+    save_weights(shift_mapper_logit(variables, best, args.channel), cfg, args.out, {**meta, entry: record})
     # calibration.json also keeps every episode's scores (meta.json only the means): another mapper evaluated on the
     # same val episodes can then be compared paired.
     def episodes(rows):
@@ -134,11 +140,11 @@ def main(argv: list[str] | None = None) -> int:
 
     full = {**record, "shifts": {f"{s:g}": {**table[s], "per_episode": episodes(per_shift[s])} for s in shifts}}
     (args.out / "calibration.json").write_text(json.dumps(full, indent=2))
-    _print(record, shifts, best, time.perf_counter() - t_start)
+    _print(record, shifts, best, args.channel, time.perf_counter() - t_start)
     return 0
 
 
-def _print(record: dict, shifts: list[float], best: float, seconds: float) -> None:
+def _print(record: dict, shifts: list[float], best: float, channel: str, seconds: float) -> None:
     metric = record["metric"]
     print(f"\n{record['split']} split, {record['episodes']} episodes x {record['steps']} steps "
           f"(mean +- 95 % CI; paired: {metric} minus shift {shifts[0]:g})")
@@ -149,7 +155,7 @@ def _print(record: dict, shifts: list[float], best: float, seconds: float) -> No
         cells = "".join(f"{t['mean'][k]:>9.3f}±{t['ci95'][k]:<6.3f}" for k in REPORTED)
         p = t["paired_vs_first"]
         print(f"{s:>6g}{cells}{p['mean']:>+9.3f}±{p['ci95']:<6.3f}" + ("  <- chosen" if s == best else ""))
-    print(f"occupied logit shift {best:g} folded into the mapper (total {record['occupied_logit_shift_total']:g}); "
+    print(f"{channel} logit shift {best:g} folded into the mapper (total {record[f'{channel}_logit_shift_total']:g}); "
           f"{seconds:.0f} s")
 
 
