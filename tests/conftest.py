@@ -10,7 +10,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
 # Tests build many envs and sessions whose programs are the same HLO under new closures, in two xdist workers and
-# in the CLI tests' subprocesses: one persistent compilation cache per test run lets each compile once.
+# in the CLI tests' subprocesses: one persistent compilation cache per test run lets each compile once (20 -> 16 min
+# on a 2-core CPU).
 # The controlling pytest process makes the folder (xdist workers inherit the variable) and removes it at the end.
 _OWN_CACHE = "JAX_COMPILATION_CACHE_DIR" not in os.environ
 if _OWN_CACHE:
