@@ -6,7 +6,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # The suite compiles hundreds of small programs and runs each a few times, so XLA:CPU's LLVM optimisation costs
 # more than it saves (about a sixth of the suite's time on a 2-core CPU: 23.5 -> 20 min). Numerics stay within
 # the tests' tolerances; the library and the entry points keep XLA's defaults. Inherited by the CLI tests'
-# subprocesses.
+# subprocesses. The price is run time: compute-heavy programs run 5-20x slower at this level (the frontier rollout
+# of test_baselines 34 s instead of 2.4 s; level 1 fixes that but compiles slower: 18 instead of 16 min in all), so
+# keep test rollouts short.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
 # Tests build many envs and sessions whose programs are the same HLO under new closures, in two xdist workers and
