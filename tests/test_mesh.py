@@ -347,7 +347,7 @@ def test_triangle_capacity_is_reported(scene):
     assert "5 mesh geoms, 1084 triangles: a triangle table of 1152 or more (env.max_triangles" in report
 
 
-def test_training_folder_reports_the_triangle_table(tmp_path):
+def test_training_folder_reports_the_triangle_table(tmp_path, monkeypatch):
     """train.run --set scenes.dir=DIR with mesh scenes: the triangle table they need is named, nothing is skipped."""
     import shutil
 
@@ -378,7 +378,13 @@ def test_training_folder_reports_the_triangle_table(tmp_path):
     from tvenet_jax.training.scene_set import map_cells_needed, map_multiple
 
     cfg = load_config("debug", [f"scenes.dir={tmp_path}"])
+    import tvenet_jax.sim.scene_loader as SL
+
+    loaded = []
+    monkeypatch.setattr(SL, "load_scene", lambda p, **kw: loaded.append(p.name) or load_scene(p, **kw))
     need = map_cells_needed(tmp_path, cfg.maps.res, map_multiple(cfg.nets.global_policy.map_size))
+    assert sorted(loaded) == ["flat_a.xml", "mesh_furniture.xml"]  # a flat folder serves train and val: loaded once
+    monkeypatch.undo()
     assert cfg.maps.map_size == need > 128 and need % cfg.nets.global_policy.map_size == 0
     assert load_config("debug", [f"scenes.dir={tmp_path}", "maps.map_size=128"]).maps.map_size == 128
 
