@@ -52,14 +52,14 @@ def test_every_shipped_weights_folder_loads_as_its_networks():
 
 
 def test_shift_occupied_logit_lowers_only_the_occupied_logit():
-    from tvenet_jax.training.weights import shift_mapper_logit, shift_occupied_logit
+    from tvenet_jax.training.weights import shift_mapper_logit
 
     cfg = tiny_config()
     nets = Nets(cfg.nets)
     variables = {"mapper": jax.device_get(nets.mapper.init(jax.random.PRNGKey(0))), "pose": {"params": {}}}
     rgb = jax.random.uniform(jax.random.PRNGKey(1), (1, 32, 32, 3))
     before = nets.mapper.apply(variables["mapper"], rgb).logits
-    shifted = shift_occupied_logit(variables, 1.25)
+    shifted = shift_mapper_logit(variables, 1.25)
     after = nets.mapper.apply(shifted["mapper"], rgb).logits
     np.testing.assert_allclose(after[..., 0], before[..., 0] - 1.25, atol=1e-5)
     np.testing.assert_allclose(after[..., 1], before[..., 1], atol=1e-6)
@@ -67,7 +67,7 @@ def test_shift_occupied_logit_lowers_only_the_occupied_logit():
     assert nets.mapper.apply(variables["mapper"], rgb).logits[..., 0].max() == before[..., 0].max()
     assert all(shifted[k] is variables[k] for k in variables if k != "mapper")
     with pytest.raises(ValueError, match="head/conv2/bias"):
-        shift_occupied_logit({"mapper": {"params": {}}}, 1.0)
+        shift_mapper_logit({"mapper": {"params": {}}}, 1.0)
     # the explored channel alike, the occupied one untouched
     explored = nets.mapper.apply(shift_mapper_logit(variables, -0.5, "explored")["mapper"], rgb).logits
     np.testing.assert_allclose(explored[..., 1], before[..., 1] + 0.5, atol=1e-5)

@@ -6,7 +6,7 @@
 Why: the mapper's BCE weights occupied cells by `mapper.occupied_pos_weight` w, which moves its optimal occupied
 logit up by log w, so the maps over-call obstacles and the planner steers around phantom walls. For each shift s
 the learned agent runs the same val episodes (`train.evaluate`'s episodes and seeds) with its mapper's occupied
-logit lowered by s, folded into the head's bias (`training.weights.shift_occupied_logit`); the shift with the
+logit lowered by s, folded into the head's bias (`training.weights.shift_mapper_logit`); the shift with the
 best mean IoU against OccAnt's environment layout wins (`--metric`; ties go to the smaller shift). The winner is
 written as a weights folder (weights.npz, config.json, meta.json with a "calibration" entry) that every consumer
 of weights reads unchanged: `train.evaluate`, `tvenet_jax.export` and the robot runtime, `--init-from`. Every
@@ -32,6 +32,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from tvenet_jax.constants import MAP_CHANNELS  # noqa: E402
 from tvenet_jax.core.stats import mean_ci95, paired_diff_ci95  # noqa: E402
 
 REPORTED = ("layout_iou_mean", "layout_iou_free", "layout_iou_occ", "iou_mean", "coverage_m2", "collisions")
@@ -43,7 +44,7 @@ def _parse(argv):
     p.add_argument("--checkpoint", type=Path, required=True, help="weights folder or train.run workdir")
     p.add_argument("--out", type=Path, required=True, help="folder for the calibrated weights (not --checkpoint)")
     p.add_argument("--shifts", default="0,0.5,1,1.5", help="comma-separated logit shifts to try")
-    p.add_argument("--channel", default="occupied", choices=("occupied", "explored"),
+    p.add_argument("--channel", default="occupied", choices=MAP_CHANNELS,
                    help="the mapper logit to shift (occupied: the weighted BCE's overshoot; explored: how much of "
                         "the map counts as seen)")
     p.add_argument("--metric", default="layout_iou_mean", choices=METRICS, help="what the shift maximises")
@@ -123,16 +124,16 @@ def main(argv: list[str] | None = None) -> int:
     best = choose(table, args.metric)
     meta_path = args.checkpoint / "meta.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {"source": str(args.checkpoint)}
-    key = args.channel
-    entry = "calibration" if key == "occupied" else f"calibration_{key}"  # meta.json keeps each channel's record
-    prior = float(meta.get(entry, {}).get(f"{key}_logit_shift_total", 0.0))
+    ch = args.channel
+    entry = "calibration" if ch == "occupied" else f"calibration_{ch}"  # meta.json keeps each channel's record
+    prior = float(meta.get(entry, {}).get(f"{ch}_logit_shift_total", 0.0))
     record = {
-        f"{key}_logit_shift": best, f"{key}_logit_shift_total": prior + best, "metric": args.metric,
+        f"{ch}_logit_shift": best, f"{ch}_logit_shift_total": prior + best, "metric": args.metric,
         "split": args.split, "episodes": args.episodes, "steps": args.steps, "seed": args.seed,
         "scenes": [sc.name for sc in setup.scenes], "from": str(args.checkpoint), "revision": code_revision(),
         "shifts": {f"{s:g}": table[s] for s in shifts},
     }
-    save_weights(shift_mapper_logit(variables, best, args.channel), cfg, args.out, {**meta, entry: record})
+    save_weights(shift_mapper_logit(variables, best, ch), cfg, args.out, {**meta, entry: record})
     # calibration.json also keeps every episode's scores (meta.json only the means): another mapper evaluated on the
     # same val episodes can then be compared paired.
     def episodes(rows):
@@ -140,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
 
     full = {**record, "shifts": {f"{s:g}": {**table[s], "per_episode": episodes(per_shift[s])} for s in shifts}}
     (args.out / "calibration.json").write_text(json.dumps(full, indent=2))
-    _print(record, shifts, best, args.channel, time.perf_counter() - t_start)
+    _print(record, shifts, best, ch, time.perf_counter() - t_start)
     return 0
 
 

@@ -27,6 +27,8 @@ SEMANTIC_CLASSES = (
 NUM_SEMANTIC_CLASSES = len(SEMANTIC_CLASSES)
 CLASS_ID = {name: i for i, name in enumerate(SEMANTIC_CLASSES)}
 
+MAP_CHANNELS = ("occupied", "explored")  # the mapper head's logit channels, in order
+
 # Ground-truth height band for occupancy (paper IV.C.2).
 OBSTACLE_LOW_M = 0.2
 OBSTACLE_HIGH_M = 1.5

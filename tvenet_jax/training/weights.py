@@ -16,6 +16,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from tvenet_jax.constants import MAP_CHANNELS
 from tvenet_jax.training import config as C
 
 WEIGHTS_FILE = "weights.npz"
@@ -30,32 +31,24 @@ def code_revision() -> str:
         return "unknown"
 
 
-MAPPER_CHANNELS = ("occupied", "explored")  # the mapper head's logit channels, in order
-
-
 def shift_mapper_logit(variables: dict, shift: float, channel: str = "occupied") -> dict:
     """Agent variables (with a "mapper" entry) whose mapper predicts `channel`'s logit - `shift` (the other channel
     unchanged), by folding the shift into the bias of the head's last conv (both mappers end in `MapHead`). A
-    positive shift raises the evidence a cell needs to count as occupied (explored). `train.calibrate` picks the
-    shift on held-out val scenes."""
-    if channel not in MAPPER_CHANNELS:
-        raise ValueError(f"channel {channel!r}: choose one of {', '.join(MAPPER_CHANNELS)}")
+    positive shift raises the evidence a cell needs to count as occupied (explored): the occupied-weighted BCE
+    (`mapper.occupied_pos_weight` w) trains the occupied logit to overshoot by log w, and `train.calibrate` picks
+    the shift on held-out val scenes."""
+    if channel not in MAP_CHANNELS:
+        raise ValueError(f"channel {channel!r}: choose one of {', '.join(MAP_CHANNELS)}")
     mapper = variables["mapper"]
     try:
         head = mapper["params"]["head"]
         bias = np.asarray(head["conv2"]["bias"])
     except KeyError:
         raise ValueError("mapper variables have no params/head/conv2/bias: not a TFPM/ResNet mapper") from None
-    delta = np.zeros(len(MAPPER_CHANNELS), bias.dtype)
-    delta[MAPPER_CHANNELS.index(channel)] = shift
+    delta = np.zeros(len(MAP_CHANNELS), bias.dtype)
+    delta[MAP_CHANNELS.index(channel)] = shift
     head = {**head, "conv2": {**head["conv2"], "bias": bias - delta}}
     return {**variables, "mapper": {**mapper, "params": {**mapper["params"], "head": head}}}
-
-
-def shift_occupied_logit(variables: dict, shift: float) -> dict:
-    """`shift_mapper_logit` of the occupied channel: the occupied-weighted BCE (`mapper.occupied_pos_weight` w)
-    trains the occupied logit to overshoot by log w, which the calibrated shift takes back."""
-    return shift_mapper_logit(variables, shift, "occupied")
 
 
 def flatten(tree, sep: str = "/", prefix: str = "") -> dict:
