@@ -51,7 +51,7 @@ def test_every_shipped_weights_folder_loads_as_its_networks():
         assert sum(int(np.size(x)) for x in leaves) >= meta["parameters"], folder
 
 
-def test_shift_occupied_logit_lowers_only_the_occupied_logit():
+def test_shift_mapper_logit_moves_only_its_channel():
     from tvenet_jax.training.weights import shift_mapper_logit
 
     cfg = tiny_config()
