@@ -1,5 +1,6 @@
 """The rules that decide whether the agent can learn: the local reward on hand-made trajectories, the global
-policy's goal mask, the pose-estimator gate and bound, map aggregation, and what counts as a collision."""
+policy's goal mask and frontier teacher, the pose-estimator gate and bound, map aggregation, and what counts as a
+collision."""
 
 import dataclasses
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 from tvenet_jax.agents import base
+from tvenet_jax.agents.goal_teacher import frontier_goal_index
 from tvenet_jax.agents.tvenet import (
     AgentConfig,
     Nets,
@@ -17,6 +19,7 @@ from tvenet_jax.agents.tvenet import (
     goal_mask,
     plan,
     track_short_term_goal,
+    with_diagnostics,
 )
 from tvenet_jax.constants import FORWARD, TURN_LEFT
 from tvenet_jax.core.pose_rule import CORRECTION_LIMIT, bounded_correction, correction_weight
@@ -108,6 +111,40 @@ def test_goal_mask_keeps_frontier_cells_only():
     batch = jax.tree_util.tree_map(lambda x: jnp.stack([x] * 64), _state(gm))
     _, goal = decide_goals(CFG, nets, variables, batch, jax.random.PRNGKey(1))
     assert mask.reshape(-1)[np.asarray(goal.action)].all()
+    # The randomgoal-any diagnostic lifts the mask: uniform goals over all 9 cells, 6 of them off the frontier.
+    _, goal = decide_goals(CFG, nets, with_diagnostics(variables, random_goal=True, any_goal=True), batch,
+                           jax.random.PRNGKey(1))
+    assert np.asarray(goal.mask).all() and (~mask.reshape(-1)[np.asarray(goal.action)]).mean() > 0.5
+
+
+def _corridor(wall_col=None):
+    """A 1.25 m wide east-west corridor (map rows 36-60, columns 4-91) explored free between explored walls, unknown
+    beyond its open ends: frontier only at the ends, in goal cells 3 (west) and 5 (east) of the 3 x 3 goal grid;
+    `wall_col` closes it with a wall there."""
+    gm = np.zeros((M, M, 2), np.float32)
+    gm[33:64, 2:94, 1] = 1.0
+    gm[33:36, 2:94, 0] = gm[61:64, 2:94, 0] = 1.0
+    gm[36:61, 2:4, 1] = gm[36:61, 92:94, 1] = 0.0  # open ends
+    if wall_col is not None:
+        gm[36:61, wall_col:wall_col + 2, 0] = 1.0
+    return gm
+
+
+def test_frontier_teacher_picks_the_goal_cell_of_the_nearest_frontier_by_path():
+    def teach(gm, x, min_goal_m=1.0):
+        maps = _state(gm, pose=(x, 0.0, 0.0)).maps  # map row 48, column 48 + x / 0.05
+        return int(frontier_goal_index(CFG, maps, goal_mask(CFG, maps), min_goal_m))
+
+    assert teach(_corridor(), 0.6) == 5  # column 60: the east end is 1.5 m away, the west end 2.8 m
+    assert teach(_corridor(wall_col=70), 0.6) == 3  # east end walled off: nearest by path, not by line of sight
+    assert teach(_corridor(), 1.8) == 3  # column 84: the east end is closer than 1 m, so the west one
+    assert teach(_corridor(), 1.8, min_goal_m=0.0) == 5
+    everything = np.zeros((M, M, 2), np.float32)
+    everything[..., 1] = 1.0
+    assert teach(everything, 0.0) == -1  # no frontier: no label
+    boxed = _corridor(wall_col=70)
+    boxed[36:61, 20:22, 0] = 1.0
+    assert teach(boxed, 0.6) == -1  # both ends walled off: no reachable frontier
 
 
 def test_pose_correction_is_bounded_and_gated():

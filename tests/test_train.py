@@ -25,7 +25,9 @@ def session(tmp_path_factory):
 
     base = tiny_config()
     aux, mapper = dataclasses.replace(base.aux, enabled=False), dataclasses.replace(base.mapper, seed_views=True)
-    cfg = tiny_config(aux=aux, mapper=mapper)
+    # The Global Policy's frontier teacher on, so training, resume and report run the labelled program too.
+    imitation = dataclasses.replace(base.imitation, global_coef=1.0)
+    cfg = tiny_config(aux=aux, mapper=mapper, imitation=imitation)
     s = TrainingSession(cfg, tmp_path_factory.mktemp("run_a"))
     s.prepare()
     s.initial_runner = jax.device_get(s.runner)
@@ -43,6 +45,7 @@ def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     assert len(rows) == s.cfg.num_epochs
     assert rows[-1]["mapper/bce"] < rows[0]["mapper/bce"]
     assert all(np.isfinite(r["local_ppo/loss"]) for r in rows)
+    assert all(r["perf/wall_s"] >= r["perf/epoch_s"] > 0 for r in rows)  # wall clock covers the epoch and more
     assert cv2.imread(str(s.workdir / "curves.png")) is not None  # the learning curves, rewritten every epoch
     final_a = jax.device_get(s.runner)
     # Same seed, but killed after one epoch and resumed from the checkpoint.
@@ -137,6 +140,12 @@ def test_local_warm_start_ran_before_training(session):
     assert rows and rows[0]["imitation/warmup_acc_last"] > 0.9
     row = [r for r in _rows(session.workdir / "metrics.jsonl") if "expert_agree" in r][0]
     assert 0.0 <= row["expert_agree"] <= 1.0 and row["imitation_coef"] > 0.0 and row["local_ppo/imitation"] > 0.0
+
+
+def test_global_teacher_labels_decisions_and_enters_the_global_loss(session):
+    rows = [r for r in _rows(session.workdir / "metrics.jsonl") if "global_expert_agree" in r]
+    assert rows and all(0.0 <= r["global_expert_agree"] <= 1.0 for r in rows)
+    assert rows[0]["global_imitation_coef"] > 0.0 and max(r["global_ppo/imitation"] for r in rows) > 0.0
 
 
 def test_seeded_views_fill_the_replay_before_training(session):
@@ -252,7 +261,7 @@ def test_global_policy_ppo_learns_a_synthetic_coverage_bandit():
 
 
 def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
-    """The end-of-run report compiles one rollout for the four TVENet agents (which also record the episode video)
+    """The end-of-run report compiles one rollout for the five TVENet agents (which also record the episode video)
     and one for the two frontier agents; the 'frontier (GT depth)' row, a switch of the frontier-learned program,
     maps from the depth projection as the plain frontier baseline does."""
     from tvenet_jax.training import report
@@ -272,8 +281,8 @@ def test_report_runs_two_programs_and_its_frontier_row_is_the_baseline(session):
         jax.monitoring.unregister_event_duration_listener(listen)
         s.cfg = cfg
     assert compiled.count("jit(_run)") == 2, compiled
-    assert list(table) == ["tvenet (trained)", "gtmap", "randomgoal", "untrained", "frontier-learned",
-                           "frontier (GT depth)"]
+    assert list(table) == ["tvenet (trained)", "gtmap", "randomgoal", "randomgoal-any", "untrained",
+                           "frontier-learned", "frontier (GT depth)"]
     rows = json.loads((s.workdir / "eval.json").read_text())["per_episode"]
     assert len(rows["gtmap"]["iou_mean"]) == cfg.eval.episodes
     for name in table:  # the final maps are also scored against OccAnt's environment layout

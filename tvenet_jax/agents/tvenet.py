@@ -179,6 +179,7 @@ def decide_goals(
     mask = jax.vmap(lambda m: goal_mask(cfg, m))(agent_state.maps)
     logits, value = nets.global_policy.apply(variables["global_policy"], gp_in)
     random = _switch(variables, "random_goal")
+    mask = mask | _switch(variables, "any_goal")
     logits = masked_logits(jnp.where(random, 0.0, logits), mask)
     # Its own draw: with the same key, Gumbel-max on near-uniform logits would mostly repeat the policy's choice.
     index = jax.random.categorical(jnp.where(random, jax.random.fold_in(key, 1), key), logits).astype(jnp.int32)
@@ -191,14 +192,16 @@ def decide_goals(
 # ---------------------------------------------------------------------------------------------- mapper
 
 
-DIAGNOSTICS = ("gt_map", "random_goal")
+DIAGNOSTICS = ("gt_map", "random_goal", "any_goal")
 
 
-def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False) -> dict:
+def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False) -> dict:
     """Agent variables with the evaluation switches set: `gt_map` registers the ground-truth ego map instead of
     the mapper's (isolates the policies), `random_goal` draws long-term goals uniformly among the allowed cells
-    (isolates the Global Policy). They are traced, so all variants share one compiled rollout."""
-    return {**variables, "diagnostics": {"gt_map": jnp.float32(gt_map), "random_goal": jnp.float32(random_goal)}}
+    (isolates the Global Policy), `any_goal` allows every goal cell (lifts the frontier mask; with `random_goal`:
+    a random global policy over the whole map). They are traced, so all variants share one compiled rollout."""
+    flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal}
+    return {**variables, "diagnostics": {k: jnp.float32(v) for k, v in flags.items()}}
 
 
 def _switch(variables, name: str):

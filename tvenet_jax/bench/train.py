@@ -175,7 +175,8 @@ def _decisions(s, n: int):
     maps = jax.random.uniform(jax.random.PRNGKey(1), (t, n, gcfg.map_size, gcfg.map_size, gcfg.in_channels))
     z = jnp.zeros((t, n), jnp.float32)
     return GlobalStep(input=maps.astype(net.compute_dtype or jnp.float32), mask=jnp.ones((t, n, gcfg.grid**2), bool),
-                      action=jnp.zeros((t, n), jnp.int32), logp=z - jnp.log(gcfg.grid**2), value=z, reward=z + 0.1)
+                      action=jnp.zeros((t, n), jnp.int32), logp=z - jnp.log(gcfg.grid**2), value=z, reward=z + 0.1,
+                      expert=jnp.zeros((t, n), jnp.int32))
 
 
 if __name__ == "__main__":

@@ -399,11 +399,19 @@ class ImitationConfig:
     its bearing exceeds `cone_deg`, else FORWARD), and the local PPO loss adds `coef` x the cross-entropy to it,
     decaying linearly to 0 over `decay_steps` env steps per env (0: constant). RL alone first learns "don't
     drive" (docs/RESULTS.md); ANS trains its local policy by imitation only; this starts like ANS and hands over
-    to eq. 13. coef 0 and warmup_steps 0 are the paper's pure RL."""
+    to eq. 13. coef 0 and warmup_steps 0 are the paper's pure RL.
+
+    The Global Policy's counterpart (`agents.goal_teacher`; off by default): each decision is labelled with the
+    goal cell of the frontier nearest by path (at least `global_min_goal_m` away where one is), and the global PPO
+    loss adds `global_coef` x the cross-entropy to it, decaying linearly to 0 over `global_decay_steps` env steps
+    per env (0: constant)."""
 
     coef: float = 1.0
     decay_steps: int = 25_000
     cone_deg: float = 15.0
+    global_coef: float = 0.0
+    global_decay_steps: int = 25_000
+    global_min_goal_m: float = 1.0
     # Warm start before the first rollout (`training.imitation.warm_start_local`; 0 steps: none) on the frames
     # the Aux stage renders: cheap, the encoder's features are computed once.
     warmup_steps: int = 300
@@ -412,10 +420,18 @@ class ImitationConfig:
     warmup_lr: float = 1e-3
 
     def weight(self, env_steps):
-        """The coefficient after `env_steps` steps per env (jax or numpy scalar)."""
-        if self.decay_steps <= 0:
-            return self.coef
-        return self.coef * array_namespace(env_steps).clip(1.0 - env_steps / self.decay_steps, 0.0, 1.0)
+        """The Local Policy's coefficient after `env_steps` steps per env (jax or numpy scalar)."""
+        return _linear_decay(self.coef, self.decay_steps, env_steps)
+
+    def global_weight(self, env_steps):
+        """The Global Policy's coefficient after `env_steps` steps per env."""
+        return _linear_decay(self.global_coef, self.global_decay_steps, env_steps)
+
+
+def _linear_decay(coef: float, decay_steps: int, env_steps):
+    if decay_steps <= 0:
+        return coef
+    return coef * array_namespace(env_steps).clip(1.0 - env_steps / decay_steps, 0.0, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)

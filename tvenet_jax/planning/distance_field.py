@@ -170,6 +170,27 @@ def short_term_goal(dist, start, radius_cells: float):
     return cell, along, here
 
 
+def planning_free_cells(global_map, pose, mapg: MapGeometry, robot_radius: float, downsample: int = 1):
+    """The planning grid of `plan_step`: (free bool[P, P], robot cell int32[2]), P = ceil(M / downsample). Obstacles
+    (explored > 0.5 & occupied > 0.5) max-pooled by `downsample` and inflated by robot_radius; the robot's own
+    inflation disk is always free."""
+    k = int(downsample)
+    if k < 1 or k != downsample:
+        raise ValueError(f"downsample must be a positive int, got {downsample!r}")
+    m = mapg.size
+    if global_map.shape != (m, m, 2):
+        raise ValueError(f"global_map must be float[M, M, 2] with M={m}, got shape {global_map.shape}")
+    md = -(-m // k)
+    obstacle = (global_map[..., 1] > 0.5) & (global_map[..., 0] > 0.5)
+    obstacle = jnp.pad(obstacle, ((0, md * k - m), (0, md * k - m)))
+    obstacle = obstacle.reshape(md, k, md, k).any(axis=(1, 3))
+    infl = inflation_cells(robot_radius, mapg.res * k)
+    free = ~inflate(obstacle, infl)
+    pose = jnp.asarray(pose, jnp.float32)
+    start = jnp.clip(world_to_cell_index(pose[:2], mapg), 0, m - 1) // k
+    return clear_around(free, start, infl), start
+
+
 def plan_step(
     global_map,
     pose,
@@ -188,23 +209,10 @@ def plan_step(
     of the full map (at most `num_iters` relaxation sweeps, default enough for exactness) then gives the
     short-term goal at most `step_m` of path away.
     """
-    k = int(downsample)
-    if k < 1 or k != downsample:
-        raise ValueError(f"downsample must be a positive int, got {downsample!r}")
-    m = mapg.size
-    if global_map.shape != (m, m, 2):
-        raise ValueError(f"global_map must be float[M, M, 2] with M={m}, got shape {global_map.shape}")
+    free, start = planning_free_cells(global_map, pose, mapg, robot_radius, downsample)
+    k, m = int(downsample), mapg.size
     md = -(-m // k)
     cell_m = mapg.res * k
-    obstacle = (global_map[..., 1] > 0.5) & (global_map[..., 0] > 0.5)
-    obstacle = jnp.pad(obstacle, ((0, md * k - m), (0, md * k - m)))
-    obstacle = obstacle.reshape(md, k, md, k).any(axis=(1, 3))
-    infl = inflation_cells(robot_radius, cell_m)
-    free = ~inflate(obstacle, infl)
-
-    pose = jnp.asarray(pose, jnp.float32)
-    start = jnp.clip(world_to_cell_index(pose[:2], mapg), 0, m - 1) // k
-    free = clear_around(free, start, infl)
     goal = nearest_free(free, jnp.clip(jnp.asarray(goal_cell, jnp.int32), 0, m - 1) // k)
     iters = md * md if num_iters is None else int(num_iters)
     src = jnp.zeros((md, md), bool).at[goal[0], goal[1]].set(True)

@@ -65,7 +65,7 @@ class TrainConfig:
     rewards: RewardConfig = RewardConfig()
     planner: PlannerConfig = PlannerConfig()
     ppo_local: PPOConfig = PPOConfig(entropy_coef=1e-2)
-    imitation: ImitationConfig = ImitationConfig()  # local-policy warm start from the planner's direction
+    imitation: ImitationConfig = ImitationConfig()  # the policies' teachers: planner direction, nearest frontier
     ppo_global: PPOConfig = PPOConfig(entropy_coef=1e-3)
     mapper: MapperTrainConfig = MapperTrainConfig()
     aux: AuxTrainConfig = AuxTrainConfig()
@@ -216,6 +216,9 @@ RULES: tuple[tuple[str, tuple], ...] = (
     ("imitation.warmup_steps", (0, None, False, "must be >= 0 (0 = no warm start)")),
     ("imitation.warmup_batch", _GE1),
     ("imitation.warmup_seq", _GE1),
+    ("imitation.global_coef", _GE0),
+    ("imitation.global_decay_steps", (0, None, False, "must be >= 0 env steps per env (0 = constant)")),
+    ("imitation.global_min_goal_m", _GE0),
     ("noise_scale", (0, None, False, "must be >= 0 (0 = no actuation/odometry noise)")),
     ("mapper.tmf.power", _GE0),
     ("mapper.pretrain_updates", (0, None, False, "must be >= 0 (0 = no mapper pretraining)")),

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import optax
 
 from tvenet_jax.agents import base
+from tvenet_jax.agents.goal_teacher import frontier_goal_index
 from tvenet_jax.agents.tvenet import (
     ActRecord,
     Nets,
@@ -103,7 +104,8 @@ class StepOut:
 class GlobalStep:
     """One Global Policy decision of all envs (leading axis B): input [G, G, 4] in the Global Policy's compute dtype
     (float32, or bfloat16 under mixed precision), mask bool[grid^2],
-    action int32, logp, value and reward float32 (eq. 14 over the segment that followed)."""
+    action int32, logp, value and reward float32 (eq. 14 over the segment that followed), expert int32 the
+    frontier teacher's goal cell (`agents.goal_teacher`; -1: no label, always while `imitation.global_coef` is 0)."""
 
     input: jnp.ndarray
     mask: jnp.ndarray
@@ -111,6 +113,7 @@ class GlobalStep:
     logp: jnp.ndarray
     value: jnp.ndarray
     reward: jnp.ndarray
+    expert: jnp.ndarray
 
 
 @flax.struct.dataclass
@@ -141,7 +144,9 @@ class EpochMetrics:
     whose long-term goal was reachable on the agent's map (no progress reward otherwise); forward: fraction of
     FORWARD actions (a local policy that stops driving shows here first); expert_agree: fraction of those steps
     whose action is the planner's direction (the imitation teacher, `ImitationConfig`); imitation_coef: its
-    weight in the local PPO loss this epoch."""
+    weight in the local PPO loss this epoch; global_expert_agree / global_imitation_coef: the same for the Global
+    Policy and its frontier teacher (the fraction of labelled decisions choosing the teacher's goal cell; 0
+    without labels)."""
 
     local_reward: jnp.ndarray
     global_reward: jnp.ndarray
@@ -153,6 +158,8 @@ class EpochMetrics:
     forward: jnp.ndarray
     expert_agree: jnp.ndarray
     imitation_coef: jnp.ndarray
+    global_expert_agree: jnp.ndarray
+    global_imitation_coef: jnp.ndarray
     mapper: MapperStats
     local_ppo: ppo.PPOStats
     global_ppo: ppo.PPOStats
@@ -281,6 +288,11 @@ class Trainer:
         cov_start = _seen_area(runner.agent, cfg.maps.res)
         h0 = runner.agent.h
         agent, goal = decide_goals(self.agent_cfg, self.nets, runner.variables, runner.agent, k_goal)
+        if cfg.imitation.global_coef > 0:
+            teach = lambda m, mask: frontier_goal_index(self.agent_cfg, m, mask, cfg.imitation.global_min_goal_m)  # noqa: E731
+            goal_expert = jax.vmap(teach)(runner.agent.maps, goal.mask)
+        else:  # static: the default program computes no labels
+            goal_expert = jnp.full_like(goal.action, -1)
         carry = (runner.env, agent, runner.true_pose, runner.variables)
         carry, out = jax.lax.scan(
             lambda c, k: self._step(params, c, k), carry, jax.random.split(k_roll, cfg.local_steps)
@@ -369,6 +381,7 @@ class Trainer:
             logp=goal.logp,
             value=goal.value,
             reward=global_reward(cfg.rewards, cov_start, cov_end),
+            expert=goal_expert,
         )
         xy_err = lambda e: jnp.mean(jnp.linalg.norm(e[..., :2], axis=-1))  # noqa: E731
         seg_metrics = SegmentMetrics(
@@ -436,6 +449,7 @@ class Trainer:
             advantages=flat(adv),
             returns=flat(ret),
             mask=jnp.ones_like(flat(adv)),
+            expert=flat(gp.expert) if cfg.imitation.global_coef > 0 else None,
         )
 
         def gp_evaluate(p, x):
@@ -450,6 +464,7 @@ class Trainer:
             gp_evaluate,
             self.opt_global,
             cfg.ppo_global,
+            jnp.float32(cfg.imitation.global_weight(runner.env_steps.astype(jnp.float32))),
         )
         variables = {**variables, "global_policy": {**variables["global_policy"], "params": gp_params}}
         return runner.replace(
@@ -484,6 +499,9 @@ class Trainer:
             expert_agree=segments.expert_hits.sum()
             / jnp.maximum(segments.plan_found.sum() * cfg.local_steps * self.cfg.num_envs, 1.0),
             imitation_coef=segments.imitation_coef.mean(),
+            global_expert_agree=((gp.action == gp.expert) & (gp.expert >= 0)).sum()
+            / jnp.maximum((gp.expert >= 0).sum(), 1).astype(jnp.float32),
+            global_imitation_coef=jnp.float32(cfg.imitation.global_weight(runner.env_steps.astype(jnp.float32))),
             mapper=mstats,
             local_ppo=jax.tree_util.tree_map(jnp.mean, segments.lp),
             global_ppo=gp_stats,

@@ -57,8 +57,9 @@ def _inputs(session):
 
 def report_agents(session, trained) -> dict:
     """The table's agents by name for trained variables `trained`: the trained agent, its diagnostics (ground-truth
-    maps, random global policy, untrained, frontier on its map) and the frontier baseline on ground-truth depth. They
-    run in two compiled programs: one for the four TVENet agents, one for the two frontier agents."""
+    maps, random global policy over frontier cells and over every cell, untrained, frontier on its map) and the
+    frontier baseline on ground-truth depth. They run in two compiled programs: one for the five TVENet agents, one
+    for the two frontier agents."""
     cfg = session.cfg
     agent_cfg, nets = session.trainer.agent_cfg, session.trainer.nets  # the ones the training program used
     main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
@@ -69,7 +70,7 @@ def report_agents(session, trained) -> dict:
 
 def evaluate_and_report(session) -> dict:
     """Every agent of the table on the same held-out episodes (same scenes, starts and noise): the trained
-    agent, its diagnostics (ground-truth maps, random global policy, frontier on its map, fully untrained) and
+    agent, its diagnostics (ground-truth maps, random global policies, frontier on its map, fully untrained) and
     the frontier baseline on ground-truth depth. Prints mean +- 95 % CI and writes eval.json with per-episode rows."""
     cfg = session.cfg
     t0 = time.time()
@@ -81,7 +82,7 @@ def evaluate_and_report(session) -> dict:
     frames = video_frames(cfg) if cfg.video else 0
     layouts = layout_labels(session.env, cfg.maps, eval_params)
     for name, agent in agents.items():
-        # The TVENet agents record video frames (one program for all four); the trained one's first episode is
+        # The TVENet agents record video frames (one program for all five); the trained one's first episode is
         # the episode video.
         run = make_rollout(session.env, agent, cfg.maps, steps, every=EVERY,
                            frames=frames if isinstance(agent, TVENetAgent) else 0)

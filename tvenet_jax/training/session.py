@@ -337,7 +337,7 @@ class TrainingSession:
     def _train_epochs(self, bar, t_start: float, stop_after: int, budget_s: float) -> None:
         cfg = self.cfg
         epochs_per_episode = cfg.episode_steps // cfg.epoch_steps
-        done = 0
+        done, t_logged = 0, t_start
         for epoch in bar:
             params = self.params_for_epoch(epoch)
             if epoch % epochs_per_episode == 0 and epoch > 0:
@@ -349,6 +349,11 @@ class TrainingSession:
             flat = flatten_metrics(metrics)
             flat["perf/env_frames_per_s"] = cfg.epoch_steps * cfg.num_envs / dt
             flat["perf/epoch_s"] = dt
+            # Wall clock since the previous epoch's row: adds what epoch_s leaves out (the wait for the previous
+            # background checkpoint, curve drawing, episode resets; the first row also counts the set-up since train()).
+            now = time.time()
+            flat["perf/wall_s"], t_logged = now - t_logged, now
+            flat["perf/wall_env_frames_per_s"] = cfg.epoch_steps * cfg.num_envs / flat["perf/wall_s"]
             step = (epoch + 1) * cfg.epoch_steps * cfg.num_envs
             self.logger.write(step, flat)
             bad = first_non_finite(flat)

@@ -1,0 +1,43 @@
+"""The Global Policy's teacher: the goal cell of the nearest frontier (`ImitationConfig.global_coef`).
+
+Classical frontier exploration (`agents.frontier`) drives to the frontier it reaches soonest, and on the learned
+mapper's map it explores faster than the learned Global Policy (docs/RESULTS.md). The teacher labels each Global
+Policy decision with the allowed goal cell holding the frontier cell nearest to the robot by path on the agent's
+own map, so the global PPO loss can start from frontier exploration's choices (an imitation term, as the Local
+Policy's) and hand over to eq. 14's coverage reward as its weight decays.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from tvenet_jax.agents import base
+from tvenet_jax.agents.frontier import frontier_cells
+from tvenet_jax.core.config import AgentConfig
+from tvenet_jax.planning.distance_field import geodesic_distance, planning_free_cells
+
+NEAR_PENALTY_M = 1e3  # added to frontiers closer than min_goal_m: chosen only when no farther one is reachable
+
+
+def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m: float = 1.0):
+    """int32[] the teacher's goal-grid index (row-major, as the Global Policy's logits) for one env: among the
+    goal cells `mask` bool[grid^2] allows, the one holding the frontier cell (the goal mask's definition:
+    explored free cells next to unexplored space) nearest to the robot by path on the planner's grid, preferring
+    frontier cells at least `min_goal_m` away; -1 where no frontier cell is reachable."""
+    m, k = cfg.maps.map_size, cfg.planner_downsample
+    grid = cfg.nets.global_policy.grid
+    free, start = planning_free_cells(maps.global_map, maps.pose, cfg.maps.mapg, cfg.robot_radius, k)
+    iters = cfg.planner_iters or free.shape[0] * free.shape[1]
+    dist = geodesic_distance(free, start, iters) * (cfg.maps.res * k)  # metres from the robot
+    dist = jnp.repeat(jnp.repeat(dist, k, axis=0), k, axis=1)[:m, :m]  # at map resolution
+    frontier = frontier_cells(maps.global_map, 1, cfg.frontier_min_unknown, 1)
+    cost = jnp.where(frontier, dist, jnp.inf)
+    cost = jnp.where(cost < min_goal_m, cost + NEAR_PENALTY_M, cost)
+    # goal cell (r, c) spans map rows [r * m / grid, (r + 1) * m / grid), as `tvenet.goal_mask` pools them
+    idx = (jnp.arange(m) * grid) // m
+    cell = (idx[:, None] * grid + idx[None, :]).reshape(-1)
+    per_cell = jax.ops.segment_min(cost.reshape(-1), cell, num_segments=grid * grid)
+    per_cell = jnp.where(mask, per_cell, jnp.inf)
+    best = jnp.argmin(per_cell)
+    return jnp.where(jnp.isfinite(per_cell[best]), best, -1).astype(jnp.int32)
