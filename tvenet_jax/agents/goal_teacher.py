@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from tvenet_jax.agents import base
-from tvenet_jax.agents.frontier import frontier_cells
+from tvenet_jax.agents.tvenet import goal_cell_span, goal_frontier
 from tvenet_jax.core.config import AgentConfig
 from tvenet_jax.planning.distance_field import geodesic_distance, planning_free_cells
 
@@ -22,20 +22,19 @@ NEAR_PENALTY_M = 1e3  # added to frontiers closer than min_goal_m: chosen only w
 
 def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m: float = 1.0):
     """int32[] the teacher's goal-grid index (row-major, as the Global Policy's logits) for one env: among the
-    goal cells `mask` bool[grid^2] allows, the one holding the frontier cell (the goal mask's definition:
-    explored free cells next to unexplored space) nearest to the robot by path on the planner's grid, preferring
-    frontier cells at least `min_goal_m` away; -1 where no frontier cell is reachable."""
+    goal cells `mask` bool[grid^2] allows, the one holding the frontier cell (`tvenet.goal_frontier`, as the goal
+    mask) nearest to the robot by path on the planner's grid, preferring frontier cells at least `min_goal_m`
+    away; -1 where no frontier cell is reachable. `mask` keeps the label among the cells the policy may choose (a
+    label outside would cost the masked logit's -1e9 in the cross-entropy)."""
     m, k = cfg.maps.map_size, cfg.planner_downsample
     grid = cfg.nets.global_policy.grid
     free, start = planning_free_cells(maps.global_map, maps.pose, cfg.maps.mapg, cfg.robot_radius, k)
     iters = cfg.planner_iters or free.shape[0] * free.shape[1]
     dist = geodesic_distance(free, start, iters) * (cfg.maps.res * k)  # metres from the robot
     dist = jnp.repeat(jnp.repeat(dist, k, axis=0), k, axis=1)[:m, :m]  # at map resolution
-    frontier = frontier_cells(maps.global_map, 1, cfg.frontier_min_unknown, 1)
-    cost = jnp.where(frontier, dist, jnp.inf)
+    cost = jnp.where(goal_frontier(cfg, maps), dist, jnp.inf)
     cost = jnp.where(cost < min_goal_m, cost + NEAR_PENALTY_M, cost)
-    # goal cell (r, c) spans map rows [r * m / grid, (r + 1) * m / grid), as `tvenet.goal_mask` pools them
-    idx = (jnp.arange(m) * grid) // m
+    idx = goal_cell_span(cfg)
     cell = (idx[:, None] * grid + idx[None, :]).reshape(-1)
     per_cell = jax.ops.segment_min(cost.reshape(-1), cell, num_segments=grid * grid)
     per_cell = jnp.where(mask, per_cell, jnp.inf)

@@ -133,16 +133,27 @@ def global_input(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:
     )
 
 
+def goal_frontier(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:
+    """bool[M, M] the map cells that make a goal cell worth choosing: explored free cells next to unexplored space."""
+    return frontier_cells(maps.global_map, 1, cfg.frontier_min_unknown, 1)
+
+
+def goal_cell_span(cfg: AgentConfig) -> jnp.ndarray:
+    """int32[M] the goal-grid row (or column) of each map row (or column): goal cell (r, c) spans map rows
+    [r * M / grid, (r + 1) * M / grid)."""
+    m = cfg.maps.map_size
+    return (jnp.arange(m) * cfg.nets.global_policy.grid) // m
+
+
 def goal_mask(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:
-    """bool[grid * grid] long-term goal cells the agent may choose: those holding frontier of its map (explored
-    free cells next to unexplored space), or every cell while there is none or `goal_mask` is 'none'."""
+    """bool[grid * grid] long-term goal cells the agent may choose: those holding frontier of its map
+    (`goal_frontier`), or every cell while there is none or `goal_mask` is 'none'."""
     grid = cfg.nets.global_policy.grid
     if cfg.goal_mask == "none":
         return jnp.ones(grid * grid, bool)
     m = cfg.maps.map_size
-    frontier = frontier_cells(maps.global_map, 1, cfg.frontier_min_unknown, 1)
-    # goal cell (r, c) spans map rows [r * m / grid, (r + 1) * m / grid): pool by cell-centre membership
-    idx = (jnp.arange(m) * grid) // m
+    frontier = goal_frontier(cfg, maps)
+    idx = goal_cell_span(cfg)  # pool by cell-centre membership
     rows = jnp.zeros((grid, m), bool).at[idx, jnp.arange(m)].set(True)
     pooled = (rows.astype(jnp.float32) @ frontier.astype(jnp.float32) @ rows.T.astype(jnp.float32)) > 0
     mask = pooled.reshape(-1)
@@ -190,9 +201,6 @@ def decide_goals(
 
 
 # ---------------------------------------------------------------------------------------------- mapper
-
-
-DIAGNOSTICS = ("gt_map", "random_goal", "any_goal")
 
 
 def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False) -> dict:

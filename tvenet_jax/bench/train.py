@@ -116,8 +116,8 @@ def _time_pieces(s, n: int) -> None:
         ("local segment + local PPO", lambda p, rr: tr._segment(p, rr, jnp.int32(0), jnp.bool_(False)), (params, r),
          n * s.cfg.local_steps),
         (f"mapper phase ({s.cfg.mapper.tmf.start_updates} updates)", lambda rr: tr._mapper_phase(rr, key), (r,), 0),
-        ("global PPO update (epoch's decisions)", lambda rr, g: tr._global_update(rr, g, jnp.bool_(False)),
-         (r, _decisions(s, n)), 0),
+        ("global PPO update (epoch's decisions)",
+         lambda rr, g: tr._global_update(rr, g, jnp.bool_(False), jnp.float32(0.0)), (r, _decisions(s, n)), 0),
     ]
     for name, fn, fargs, frames in pieces:
         t = time.time()

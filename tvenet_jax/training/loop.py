@@ -429,9 +429,10 @@ class Trainer:
         return runner.replace(variables=variables, opt_mapper=opt_state, loss0=loss0, loss_ema=ema), stats
 
     # -- epoch: segments + GP PPO -------------------------------------------------------------------------
-    def _global_update(self, runner: Runner, gp: GlobalStep, episode_end):
+    def _global_update(self, runner: Runner, gp: GlobalStep, episode_end, imitation_coef):
         """Global PPO on the epoch's decisions gp (leading axes [global_segments, B]); the bootstrap value is that
-        of the maps reached. Returns (runner with the new Global Policy, its PPO stats)."""
+        of the maps reached; `imitation_coef` weighs the frontier teacher's term. Returns (runner with the new
+        Global Policy, its PPO stats)."""
         cfg = self.cfg
         key, k_ppo = jax.random.split(runner.key)
         variables = runner.variables
@@ -464,7 +465,7 @@ class Trainer:
             gp_evaluate,
             self.opt_global,
             cfg.ppo_global,
-            jnp.float32(cfg.imitation.global_weight(runner.env_steps.astype(jnp.float32))),
+            imitation_coef,
         )
         variables = {**variables, "global_policy": {**variables["global_policy"], "params": gp_params}}
         return runner.replace(
@@ -480,7 +481,8 @@ class Trainer:
             return self._segment(params, r, i, end)
 
         runner, (gp, segments) = jax.lax.scan(seg, runner, jnp.arange(cfg.global_segments))
-        runner, gp_stats = self._global_update(runner, gp, episode_end_epoch)
+        global_coef = jnp.float32(cfg.imitation.global_weight(runner.env_steps.astype(jnp.float32)))
+        runner, gp_stats = self._global_update(runner, gp, episode_end_epoch, global_coef)
         variables = runner.variables
 
         w = segments.do_map.astype(jnp.float32)
@@ -501,7 +503,7 @@ class Trainer:
             imitation_coef=segments.imitation_coef.mean(),
             global_expert_agree=((gp.action == gp.expert) & (gp.expert >= 0)).sum()
             / jnp.maximum((gp.expert >= 0).sum(), 1).astype(jnp.float32),
-            global_imitation_coef=jnp.float32(cfg.imitation.global_weight(runner.env_steps.astype(jnp.float32))),
+            global_imitation_coef=global_coef,
             mapper=mstats,
             local_ppo=jax.tree_util.tree_map(jnp.mean, segments.lp),
             global_ppo=gp_stats,
