@@ -16,6 +16,7 @@ from tvenet_jax.agents.tvenet import (
     Nets,
     TVENetState,
     decide_goals,
+    global_input,
     goal_mask,
     plan,
     track_short_term_goal,
@@ -115,6 +116,12 @@ def test_goal_mask_keeps_frontier_cells_only():
     _, goal = decide_goals(CFG, nets, with_diagnostics(variables, random_goal=True, any_goal=True), batch,
                            jax.random.PRNGKey(1))
     assert np.asarray(goal.mask).all() and (~mask.reshape(-1)[np.asarray(goal.action)]).mean() > 0.5
+    # The greedygoal diagnostic takes the most likely allowed goal: the same cell for every agent and key.
+    _, goal = decide_goals(CFG, nets, with_diagnostics(variables, greedy_goal=True), batch, jax.random.PRNGKey(1))
+    gp_in = global_input(CFG, _state(gm).maps)
+    logits, _ = nets.global_policy.apply(variables["global_policy"], gp_in[None])
+    best = int(np.argmax(np.where(mask.reshape(-1), np.asarray(logits[0]), -np.inf)))
+    assert (np.asarray(goal.action) == best).all()
 
 
 def _corridor(wall_col=None):

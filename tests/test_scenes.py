@@ -268,7 +268,9 @@ ROOM_COUNTS = [1, 2, 4, 6, 8]
 
 @pytest.mark.parametrize("split", SPLITS)
 def test_generated_scenes_are_valid(split, tmp_path):
-    for index, n in enumerate(ROOM_COUNTS):
+    # Every room count on the train split; the held-out splits (other seeds, the same generator) every other one.
+    counts = ROOM_COUNTS if split == "train" else ROOM_COUNTS[::2]
+    for index, n in enumerate(counts):
         cfg = GenConfig(min_rooms=n, max_rooms=n)
         spec = sample_spec(scene_seed(split, index), split, cfg)
         path = write_scene(spec, tmp_path)

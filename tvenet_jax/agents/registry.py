@@ -30,6 +30,8 @@ DIAGNOSTICS = {
     "randomgoal": "the learned agent with a uniformly random global policy over the allowed (frontier) goal cells",
     "randomgoal-any": "the learned agent with a uniformly random global policy over every goal cell (no frontier "
                       "mask)",
+    "greedygoal": "the learned agent taking the Global Policy's most likely allowed goal (its mode) instead of a "
+                  "sample",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",
     "frontier-learned": "frontier exploration on the learned mapper's map (isolates the mapper)",
 }
@@ -57,7 +59,7 @@ def describe() -> str:
 
 def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: float, far: float) -> dict:
     """The learned agent and its diagnostics, by name: `agent` a TVENetAgent with trained variables. Every TVENet
-    member carries the same variables layout (switches included), so all five share one compiled rollout."""
+    member carries the same variables layout (switches included), so all of them share one compiled rollout."""
     v = {k: x for k, x in agent.variables.items() if k != "diagnostics"}
     return {
         agent.name: dataclasses.replace(agent, variables=with_diagnostics(v)),
@@ -65,6 +67,7 @@ def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: 
         "randomgoal": dataclasses.replace(agent, variables=with_diagnostics(v, random_goal=True), name="randomgoal"),
         "randomgoal-any": dataclasses.replace(agent, variables=with_diagnostics(v, random_goal=True, any_goal=True),
                                               name="randomgoal-any"),
+        "greedygoal": dataclasses.replace(agent, variables=with_diagnostics(v, greedy_goal=True), name="greedygoal"),
         "untrained": dataclasses.replace(agent, variables=with_diagnostics(untrained_variables), name="untrained"),
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
                                           cfg=FrontierConfig(localize=agent.cfg.localize), mapper=agent.nets.mapper,

@@ -194,6 +194,8 @@ def decide_goals(
     logits = masked_logits(jnp.where(random, 0.0, logits), mask)
     # Its own draw: with the same key, Gumbel-max on near-uniform logits would mostly repeat the policy's choice.
     index = jax.random.categorical(jnp.where(random, jax.random.fold_in(key, 1), key), logits).astype(jnp.int32)
+    greedy = _switch(variables, "greedy_goal") & ~random
+    index = jnp.where(greedy, jnp.argmax(logits, axis=-1).astype(jnp.int32), index)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), index[:, None], axis=-1)[:, 0]
     cells = jax.vmap(lambda i: goal_cell_of(cfg, i))(index)
     agent_state = agent_state.replace(goal_index=index, goal_cell=cells, new_goal=jnp.ones_like(agent_state.new_goal))
@@ -203,12 +205,15 @@ def decide_goals(
 # ---------------------------------------------------------------------------------------------- mapper
 
 
-def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False) -> dict:
+def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False,
+                     greedy_goal: bool = False) -> dict:
     """Agent variables with the evaluation switches set: `gt_map` registers the ground-truth ego map instead of
     the mapper's (isolates the policies), `random_goal` draws long-term goals uniformly among the allowed cells
     (isolates the Global Policy), `any_goal` allows every goal cell (lifts the frontier mask; with `random_goal`:
-    a random global policy over the whole map). They are traced, so all variants share one compiled rollout."""
-    flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal}
+    a random global policy over the whole map), `greedy_goal` takes the Global Policy's most likely allowed goal
+    instead of a sample (its mode; ignored with `random_goal`). They are traced, so all variants share one
+    compiled rollout."""
+    flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal, "greedy_goal": greedy_goal}
     return {**variables, "diagnostics": {k: jnp.float32(v) for k, v in flags.items()}}
 
 

@@ -614,9 +614,30 @@ def _floor_fn(size: int, res: float):
     return _FLOOR_FNS[size, res]
 
 
+_BOUNDS: dict = {}  # geoms digest -> bounds: a folder's scenes are loaded more than once (sizing, then training)
+
+
 def scene_bounds(table: G.SceneGeoms, where: str) -> tuple[float, float, float, float]:
     """Apartment bounds: the bounding box of the navigable floor (floor boxes, or what obstacles enclose on a plane),
-    walls included."""
+    walls included. Memoised on the geoms' contents (the floor raster costs seconds for a large mesh scene)."""
+    import hashlib
+
+    import jax
+
+    digest = hashlib.blake2b(digest_size=16)
+    for leaf in jax.tree_util.tree_leaves(table):
+        a = np.ascontiguousarray(np.asarray(leaf))
+        digest.update(f"{a.dtype}{a.shape}".encode())
+        digest.update(a.tobytes())
+    key = digest.hexdigest()
+    if key not in _BOUNDS:
+        if len(_BOUNDS) >= 4096:
+            _BOUNDS.clear()
+        _BOUNDS[key] = _scene_bounds(table, where)  # an error is raised, not remembered
+    return _BOUNDS[key]
+
+
+def _scene_bounds(table: G.SceneGeoms, where: str) -> tuple[float, float, float, float]:
     floor, _, mapg = floor_region(table)
     ii, jj = np.nonzero(floor)
     if len(ii) == 0:

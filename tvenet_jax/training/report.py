@@ -65,6 +65,7 @@ def report_agents(session, trained) -> dict:
     main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
     agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
     agents["frontier (GT depth)"] = frontier_on_gt_depth(agents)  # FrontierAgent on depth, in the same program
+    del agents["greedygoal"]  # a `train.evaluate` diagnostic; a row here would add its minute to the CPU default
     return agents
 
 
