@@ -74,6 +74,7 @@ def test_cli_generates_held_out_scenes_deterministically(tmp_path, capsys):
         (["--scene", "/nonexistent/flat.xml"], "no such scene file"),
         (["--map-size", "64"], "--map-size"),
         (["--scene", str(SCENE), "--scene-dir", "/tmp"], "either --scene or --scene-dir"),
+        (["--decision-every", "5"], "agent 'random' has no Global Policy"),
     ],
 )
 def test_cli_input_errors_are_clear(tmp_path, capsys, extra, message):

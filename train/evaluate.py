@@ -79,6 +79,9 @@ def _parse(argv):
     p.add_argument("--noise-scale", type=float, default=1.0, help="actuation/odometry noise (0 = none)")
     p.add_argument("--localize", choices=("on", "off"), help="map matching of the pose (core.localize; default: "
                    "the checkpoint's setting, off for the baselines)")
+    p.add_argument("--decision-every", type=int, metavar="N",
+                   help="steps a Global Policy goal is held (default: the checkpoint's local_steps, as trained; "
+                        "TVENet agents only)")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
     p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")
@@ -493,7 +496,8 @@ def prepare(args) -> Setup:
     noise = actuation.locobot_noise(args.noise_scale)
     params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
     localize = None if args.localize is None else args.localize == "on"
-    agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize)
+    agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize,
+                       decision_every=args.decision_every)
     return Setup(settings, env_cfg, env, map_cfg, scenes, params, agent)
 
 
@@ -528,6 +532,7 @@ def main(argv: list[str] | None = None) -> int:
         "scenes": [s.name for s in scenes], "episodes": args.episodes, "steps": args.steps,
         "every": args.every, "seed": args.seed, "batch": batch,
         "settings": {**settings, "noise_scale": args.noise_scale, "localize": args.localize or "default",
+                     "decision_every": getattr(getattr(agent, "cfg", None), "local_steps", None),
                      "max_geoms": env_cfg.max_geoms, "max_triangles": env_cfg.max_triangles,
                      "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
                                        env_cfg.physics.sphere_slots]},

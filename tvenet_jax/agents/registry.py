@@ -101,13 +101,28 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
 
 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
-               frontier: FrontierConfig | None = None, localize: bool | None = None) -> Agent:
+               frontier: FrontierConfig | None = None, localize: bool | None = None,
+               decision_every: int | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
 
     `checkpoint` is required for the learned agents ('tvenet': TFPM mapper, 'occant': ResNet-18 mapper) and
     their diagnostics (DIAGNOSTICS), and ignored by the baselines; `frontier` overrides the frontier settings;
-    `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting).
+    `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting);
+    `decision_every` sets how many steps the Global Policy's goal is held (None: the checkpoint's `local_steps`,
+    the period it was trained with; TVENet agents only).
     """
+    agent = _make_agent(name, env, map_cfg, checkpoint, frontier, localize)
+    if decision_every is not None:
+        if not isinstance(agent, TVENetAgent):
+            raise ValueError(f"agent {name!r} has no Global Policy: a decision period applies to the TVENet agents "
+                             "(tvenet, occant, gtmap, randomgoal, randomgoal-any, greedygoal, untrained)")
+        if decision_every < 1:
+            raise ValueError(f"decision period {decision_every}: must be >= 1 steps")
+        agent = dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, local_steps=decision_every))
+    return agent
+
+
+def _make_agent(name, env, map_cfg, checkpoint, frontier, localize) -> Agent:
     if name == "frontier":
         return make_frontier_agent(env, map_cfg, with_localize(frontier or FrontierConfig(), localize))
     if name == "random":
