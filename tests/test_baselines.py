@@ -181,3 +181,20 @@ def test_frontier_with_map_matching_registers_at_the_matched_pose(setup):
                           agent.cfg.localize)
         maps = observe_gt_depth(MAP, agent.cam_forward, agent.far, p, state, maps, localize=agent.cfg.localize)
         np.testing.assert_allclose(maps.pose, want, atol=1e-5)
+
+
+def test_decision_period_sets_how_long_a_learned_agent_holds_its_goal():
+    """`train.evaluate --decision-every N`: the TVENet agents hold a Global Policy goal N steps; agents without a
+    Global Policy refuse it."""
+    from tvenet_jax.training.config import load_json
+
+    ckpt = Path(__file__).resolve().parents[1] / "weights" / "small"
+    cfg = load_json(ckpt / "config.json")
+    env = JetbotEnv(cfg.env)
+    greedy = make_agent("greedygoal", env, cfg.maps, ckpt, decision_every=5)
+    assert greedy.cfg.local_steps == 5 and float(greedy.variables["diagnostics"]["greedy_goal"]) == 1.0
+    assert make_agent("tvenet", env, cfg.maps, ckpt).cfg.local_steps == cfg.local_steps == 25
+    with pytest.raises(ValueError, match="'frontier-learned' has no Global Policy"):
+        make_agent("frontier-learned", env, cfg.maps, ckpt, decision_every=5)
+    with pytest.raises(ValueError, match="must be >= 1"):
+        make_agent("tvenet", env, cfg.maps, ckpt, decision_every=0)
