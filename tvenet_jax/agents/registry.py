@@ -111,15 +111,15 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     `decision_every` sets how many steps the Global Policy's goal is held (None: the checkpoint's `local_steps`,
     the period it was trained with; TVENet agents only).
     """
+    if decision_every is not None and decision_every < 1:
+        raise ValueError(f"decision period {decision_every}: must be >= 1 steps")
     agent = _make_agent(name, env, map_cfg, checkpoint, frontier, localize)
-    if decision_every is not None:
-        if not isinstance(agent, TVENetAgent):
-            raise ValueError(f"agent {name!r} has no Global Policy: a decision period applies to the TVENet agents "
-                             "(tvenet, occant, gtmap, randomgoal, randomgoal-any, greedygoal, untrained)")
-        if decision_every < 1:
-            raise ValueError(f"decision period {decision_every}: must be >= 1 steps")
-        agent = dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, local_steps=decision_every))
-    return agent
+    if decision_every is None:
+        return agent
+    if not isinstance(agent, TVENetAgent):
+        raise ValueError(f"agent {name!r} has no Global Policy: a decision period applies to the learned agents "
+                         "and their Global Policy diagnostics")
+    return dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, local_steps=decision_every))
 
 
 def _make_agent(name, env, map_cfg, checkpoint, frontier, localize) -> Agent:
