@@ -79,3 +79,30 @@ def test_legend_goes_to_the_corner_the_lines_leave_free():
     high_right = [np.array([[40, 150], [400, 40]])]  # a rising line: the top right is taken
     assert _legend_corner(high_right, 2, box) == (48, 32)  # top left
     assert _legend_corner([np.array([[40, 190], [400, 190]])], 2, box) == (290, 32)  # flat low line: top right
+
+
+def _write_training_run(folder, bce):
+    folder.mkdir()
+    rows = [{"step": 51200 * (i + 1), "mapper/bce": b, "coverage_m2": 10.0 + i} for i, b in enumerate(bce)]
+    (folder / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+
+
+def test_run_comparison_overlays_runs_and_smooths(tmp_path, capsys):
+    from tvenet_jax.training.curves import trailing_mean
+
+    np.testing.assert_allclose(trailing_mean(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1.0, 2.0, 4.0, 6.0])
+    _write_training_run(tmp_path / "tfpm", [0.5, 0.45, 0.4, 0.35, 0.3])  # falling
+    _write_training_run(tmp_path / "none", [0.6, 0.6, 0.6, 0.6, 0.6])  # flat
+    out = tmp_path / "cmp.png"
+    assert main(["--runs", str(tmp_path / "tfpm"), str(tmp_path / "none"), "--smooth", "2", "--out", str(out)]) == 0
+    img = cv2.imread(str(out))
+    assert img.shape == (PANEL_H, 4 * PANEL_W, 3)
+    bce = img[:, :PANEL_W]
+    ys, xs = np.nonzero(np.all(bce == COLOURS[0], axis=-1))
+    assert ys[xs < xs.min() + 10].mean() < ys[xs > xs.max() - 10].mean()  # the first run's BCE falls (y grows down)
+    ys, xs = np.nonzero(np.all(bce == COLOURS[1], axis=-1))
+    assert len(xs) > 50  # the second run is drawn too
+    assert main(["--runs", str(tmp_path / "tfpm"), "--labels", "a", "b", "--out", str(out)]) == 2
+    assert "2 labels for 1 runs" in capsys.readouterr().err
+    assert main(["--runs", str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert "metrics.jsonl: not found" in capsys.readouterr().err

@@ -2,11 +2,14 @@
 
     python -m tvenet_jax.training.curves RUN_DIR [--out FILE.png]
     python -m tvenet_jax.training.curves --evals EVAL_DIR [EVAL_DIR ...] --out FILE.png
+    python -m tvenet_jax.training.curves --runs RUN_DIR [RUN_DIR ...] [--labels ...] [--smooth K] --out FILE.png
 
 Panels (x: env frames): mapper BCE, the pose estimator's error vs odometry's, coverage per episode, the local and
 global PPO returns (mean local reward per step, global return per decision); and the held-out evaluation of the run
 (`eval.json`, written by the end-of-run report): mean IoU over the episode's steps per agent (paper Fig. 9). A panel
 whose metric the run did not log says so. `train.run` rewrites the PNG after every epoch and after the report.
+`--runs` overlays the training panels of several runs (an ablation, a mapper comparison), one line per run,
+optionally as a trailing mean over K epochs.
 """
 
 from __future__ import annotations
@@ -199,19 +202,65 @@ def plot_eval_curves(folders: list[str | Path], out: str | Path, labels: list[st
     return write_png(out, np.concatenate(panels, axis=1))
 
 
+COMPARED = (("mapper BCE", "mapper/bce"), ("coverage per episode (m2)", "coverage_m2"),
+            ("global PPO: return per decision", "global_return"), ("local PPO: reward per step", "local_reward"))
+
+
+def trailing_mean(y: np.ndarray, k: int) -> np.ndarray:
+    """Mean of the last `k` values at each point (fewer at the start); `k <= 1` returns `y`."""
+    if k <= 1 or len(y) == 0:
+        return y
+    c = np.cumsum(np.concatenate([[0.0], y]))
+    i = np.arange(1, len(y) + 1)
+    lo = np.maximum(i - k, 0)
+    return (c[i] - c[lo]) / (i - lo)
+
+
+def plot_run_comparison(runs: list[str | Path], out: str | Path, labels: list[str] | None = None,
+                        smooth: int = 1) -> Path:
+    """The training panels of `COMPARED` for several workdirs, one line per run (legend: its folder name or
+    `labels`), each a trailing mean over `smooth` epochs; written to `out` (PNG, 1 x 4 panels)."""
+    labels = labels or [Path(r).name for r in runs]
+    if len(labels) != len(runs):
+        raise ValueError(f"{len(labels)} labels for {len(runs)} runs")
+    if smooth < 1:
+        raise ValueError(f"--smooth {smooth}: must be >= 1 (epochs)")
+    rows = []
+    for r in runs:
+        path = Path(r) / "metrics.jsonl"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: not found; pass the --workdir of a `python -m train.run`")
+        rows.append(read_metrics(path))
+    title = "" if smooth == 1 else f" (mean of {smooth} epochs)"
+    panels = []
+    for name, key in COMPARED:
+        lines = []
+        for lab, rr in zip(labels, rows, strict=True):
+            x, y = series(rr, key)
+            lines.append((lab, x, trailing_mean(y, smooth)))
+        panels.append(draw_panel(name + title, lines))
+    return write_png(out, np.concatenate(panels, axis=1))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m tvenet_jax.training.curves", description=__doc__.splitlines()[0])
     p.add_argument("run", nargs="?", help="training workdir (holds metrics.jsonl)")
     p.add_argument("--evals", nargs="+", metavar="DIR", help="instead: `train.evaluate --out` folders to compare "
                                                               "over the episode (needs --out)")
-    p.add_argument("--labels", nargs="+", help="legends for --evals (default: each folder's agent)")
+    p.add_argument("--runs", nargs="+", metavar="DIR", help="instead: training workdirs to compare over env frames "
+                                                             "(needs --out)")
+    p.add_argument("--labels", nargs="+", help="legends for --evals or --runs (default: each folder's agent or name)")
+    p.add_argument("--smooth", type=int, default=1, help="--runs: trailing mean over this many epochs")
     p.add_argument("--out", default=None, help="PNG to write (default RUN/curves.png)")
     args = p.parse_args(argv)
-    if args.evals:
+    if args.evals or args.runs:
+        if args.evals and args.runs:
+            p.error("pass --evals or --runs, not both")
         if not args.out:
-            p.error("--evals needs --out FILE.png")
+            p.error(f"{'--evals' if args.evals else '--runs'} needs --out FILE.png")
         try:
-            out = plot_eval_curves(args.evals, args.out, args.labels)
+            out = (plot_eval_curves(args.evals, args.out, args.labels) if args.evals
+                   else plot_run_comparison(args.runs, args.out, args.labels, args.smooth))
         except (OSError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
