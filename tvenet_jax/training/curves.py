@@ -202,8 +202,8 @@ def plot_eval_curves(folders: list[str | Path], out: str | Path, labels: list[st
     return write_png(out, np.concatenate(panels, axis=1))
 
 
-COMPARED = (("mapper BCE", "mapper/bce"), ("coverage per episode (m2)", "coverage_m2"),
-            ("global PPO: return per decision", "global_return"), ("local PPO: reward per step", "local_reward"))
+# (title, metrics key): the one-series panels of PANELS, which `--runs` overlays one line per run
+COMPARED = tuple((title, keys[0][0]) for title, keys in PANELS if len(keys) == 1)
 
 
 def trailing_mean(y: np.ndarray, k: int) -> np.ndarray:
@@ -232,13 +232,9 @@ def plot_run_comparison(runs: list[str | Path], out: str | Path, labels: list[st
             raise FileNotFoundError(f"{path}: not found; pass the --workdir of a `python -m train.run`")
         rows.append(read_metrics(path))
     title = "" if smooth == 1 else f" (mean of {smooth} epochs)"
-    panels = []
-    for name, key in COMPARED:
-        lines = []
-        for lab, rr in zip(labels, rows, strict=True):
-            x, y = series(rr, key)
-            lines.append((lab, x, trailing_mean(y, smooth)))
-        panels.append(draw_panel(name + title, lines))
+    panels = [draw_panel(name + title, [(lab, x, trailing_mean(y, smooth))
+                                        for lab, (x, y) in zip(labels, (series(r, key) for r in rows), strict=True)])
+              for name, key in COMPARED]
     return write_png(out, np.concatenate(panels, axis=1))
 
 
