@@ -194,7 +194,13 @@ def test_decision_period_sets_how_long_a_learned_agent_holds_its_goal():
     greedy = make_agent("greedygoal", env, cfg.maps, ckpt, decision_every=5)
     assert greedy.cfg.local_steps == 5 and float(greedy.variables["diagnostics"]["greedy_goal"]) == 1.0
     assert make_agent("tvenet", env, cfg.maps, ckpt).cfg.local_steps == cfg.local_steps == 25
-    with pytest.raises(ValueError, match="'frontier-learned' has no Global Policy"):
+    with pytest.raises(ValueError, match="'frontier-learned' has no learned policies"):
         make_agent("frontier-learned", env, cfg.maps, ckpt, decision_every=5)
     with pytest.raises(ValueError, match="must be >= 1"):
         make_agent("tvenet", env, cfg.maps, ckpt, decision_every=0)
+    # `--step-horizon N`: by default the training episodes' length, which the step input is held at
+    assert make_agent("tvenet", env, cfg.maps, ckpt).cfg.horizon == cfg.episode_steps == 200
+    ga = make_agent("greedyaction", env, cfg.maps, ckpt, horizon=0)
+    assert ga.cfg.horizon == 0 and float(ga.variables["diagnostics"]["greedy_action"]) == 1.0
+    with pytest.raises(ValueError, match="must be >= 0"):
+        make_agent("tvenet", env, cfg.maps, ckpt, horizon=-1)

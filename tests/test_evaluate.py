@@ -74,7 +74,9 @@ def test_cli_generates_held_out_scenes_deterministically(tmp_path, capsys):
         (["--scene", "/nonexistent/flat.xml"], "no such scene file"),
         (["--map-size", "64"], "--map-size"),
         (["--scene", str(SCENE), "--scene-dir", "/tmp"], "either --scene or --scene-dir"),
-        (["--decision-every", "5"], "agent 'random' has no Global Policy"),
+        (["--decision-every", "5"], "agent 'random' has no learned policies"),
+        (["--step-horizon", "100"], "agent 'random' has no learned policies"),
+        (["--step-horizon", "-1"], "step horizon -1: must be >= 0"),
     ],
 )
 def test_cli_input_errors_are_clear(tmp_path, capsys, extra, message):

@@ -18,6 +18,7 @@ from tvenet_jax.agents.tvenet import (
     decide_goals,
     global_input,
     goal_mask,
+    local_policy_step,
     plan,
     track_short_term_goal,
     with_diagnostics,
@@ -152,6 +153,49 @@ def test_frontier_teacher_picks_the_goal_cell_of_the_nearest_frontier_by_path():
     boxed = _corridor(wall_col=70)
     boxed[36:61, 20:22, 0] = 1.0
     assert teach(boxed, 0.6) == -1  # both ends walled off: no reachable frontier
+
+
+def test_local_policy_step_input_is_held_at_the_training_horizon():
+    """Past the training episodes' length the Local Policy sees the last trained step (its step embedding never saw
+    later ones); the JAX agent and the robot runtime's rule agree."""
+    nets = Nets(CFG.nets)
+    variables = nets.init(jax.random.key(0))
+    s = CFG.nets.local_policy.image_size
+    rgb = jnp.asarray(np.random.default_rng(0).integers(0, 255, (s, s, 3)), jnp.uint8)
+    ast = _state().replace(h=jnp.zeros(CFG.nets.local_policy.hidden), stg_xy=jnp.asarray([0.7, 0.3], jnp.float32))
+    capped = dataclasses.replace(CFG, horizon=200)
+
+    def record(cfg, t):
+        _, new, rec = local_policy_step(cfg, nets, variables, rgb, ast.replace(t=jnp.int32(t)), jax.random.key(1))
+        assert int(new.t) == t + 1  # the episode clock itself runs on
+        return rec
+
+    late, last, free = record(capped, 450), record(capped, 199), record(CFG, 450)
+    assert int(late.t) == 199 and int(free.t) == 450
+    np.testing.assert_array_equal(np.asarray(late.value), np.asarray(last.value))
+    assert float(late.value) != float(free.value)  # the held step input is what changed the output
+    assert [capped.policy_step(t) for t in (0, 199, 200, 450)] == [0, 199, 199, 199]
+    assert CFG.policy_step(450) == 450
+
+
+def test_greedy_action_takes_the_local_policys_mode():
+    nets = Nets(CFG.nets)
+    variables = nets.init(jax.random.key(2))
+    s = CFG.nets.local_policy.image_size
+    rgb = jnp.asarray(np.random.default_rng(1).integers(0, 255, (s, s, 3)), jnp.uint8)
+    ast = _state().replace(h=jnp.zeros(CFG.nets.local_policy.hidden), stg_xy=jnp.asarray([0.7, 0.3], jnp.float32))
+
+    def actions(v):
+        out = [local_policy_step(CFG, nets, v, rgb, ast, jax.random.key(k)) for k in range(24)]
+        return {int(a) for a, _, _ in out}, out[0][2]
+
+    greedy, rec = actions(with_diagnostics(variables, greedy_action=True))
+    sampled, _ = actions(with_diagnostics(variables))
+    assert len(sampled) > 1 and len(greedy) == 1
+    # the mode: the action with the highest log-probability
+    logps = [local_policy_step(CFG, nets, variables, rgb, ast, jax.random.key(k))[2] for k in range(24)]
+    best = max(logps, key=lambda r: float(r.logp))
+    assert greedy == {int(best.action)} and float(rec.logp) == pytest.approx(float(best.logp), abs=1e-6)
 
 
 def test_pose_correction_is_bounded_and_gated():

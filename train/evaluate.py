@@ -82,6 +82,10 @@ def _parse(argv):
     p.add_argument("--decision-every", type=int, metavar="N",
                    help="steps a Global Policy goal is held (default: the checkpoint's local_steps, as trained; "
                         "TVENet agents only)")
+    p.add_argument("--step-horizon", type=int, metavar="N",
+                   help="hold the Local Policy's step input at N-1 past step N (default: the checkpoint's training "
+                        "episode length, since its step embedding never saw later steps; 0: never, as before "
+                        "2026-12-23; TVENet agents only)")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
     p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")
@@ -497,7 +501,7 @@ def prepare(args) -> Setup:
     params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
     localize = None if args.localize is None else args.localize == "on"
     agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize,
-                       decision_every=args.decision_every)
+                       decision_every=args.decision_every, horizon=args.step_horizon)
     return Setup(settings, env_cfg, env, map_cfg, scenes, params, agent)
 
 
@@ -533,6 +537,7 @@ def main(argv: list[str] | None = None) -> int:
         "every": args.every, "seed": args.seed, "batch": batch,
         "settings": {**settings, "noise_scale": args.noise_scale, "localize": args.localize or "default",
                      "decision_every": getattr(getattr(agent, "cfg", None), "local_steps", None),
+                     "step_horizon": getattr(getattr(agent, "cfg", None), "horizon", None),
                      "max_geoms": env_cfg.max_geoms, "max_triangles": env_cfg.max_triangles,
                      "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
                                        env_cfg.physics.sphere_slots]},

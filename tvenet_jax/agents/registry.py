@@ -32,6 +32,7 @@ DIAGNOSTICS = {
                       "mask)",
     "greedygoal": "the learned agent taking the Global Policy's most likely allowed goal (its mode) instead of a "
                   "sample",
+    "greedyaction": "the learned agent taking the Local Policy's most likely action (its mode) instead of a sample",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",
     "frontier-learned": "frontier exploration on the learned mapper's map (isolates the mapper)",
 }
@@ -68,6 +69,8 @@ def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: 
         "randomgoal-any": dataclasses.replace(agent, variables=with_diagnostics(v, random_goal=True, any_goal=True),
                                               name="randomgoal-any"),
         "greedygoal": dataclasses.replace(agent, variables=with_diagnostics(v, greedy_goal=True), name="greedygoal"),
+        "greedyaction": dataclasses.replace(agent, variables=with_diagnostics(v, greedy_action=True),
+                                            name="greedyaction"),
         "untrained": dataclasses.replace(agent, variables=with_diagnostics(untrained_variables), name="untrained"),
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
                                           cfg=FrontierConfig(localize=agent.cfg.localize), mapper=agent.nets.mapper,
@@ -102,24 +105,28 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
                frontier: FrontierConfig | None = None, localize: bool | None = None,
-               decision_every: int | None = None) -> Agent:
+               decision_every: int | None = None, horizon: int | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
 
     `checkpoint` is required for the learned agents ('tvenet': TFPM mapper, 'occant': ResNet-18 mapper) and
     their diagnostics (DIAGNOSTICS), and ignored by the baselines; `frontier` overrides the frontier settings;
     `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting);
     `decision_every` sets how many steps the Global Policy's goal is held (None: the checkpoint's `local_steps`,
-    the period it was trained with; TVENet agents only).
+    the period it was trained with; TVENet agents only); `horizon` the step past which the Local Policy's step input
+    is held (`AgentConfig.horizon`; None: the checkpoint's training episode length, 0: never; TVENet agents only).
     """
     if decision_every is not None and decision_every < 1:
         raise ValueError(f"decision period {decision_every}: must be >= 1 steps")
+    if horizon is not None and horizon < 0:
+        raise ValueError(f"step horizon {horizon}: must be >= 0 steps (0 = never held)")
     agent = _make_agent(name, env, map_cfg, checkpoint, frontier, localize)
-    if decision_every is None:
+    changes = {k: v for k, v in (("local_steps", decision_every), ("horizon", horizon)) if v is not None}
+    if not changes:
         return agent
     if not isinstance(agent, TVENetAgent):
-        raise ValueError(f"agent {name!r} has no Global Policy: a decision period applies to the learned agents "
-                         "and their Global Policy diagnostics")
-    return dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, local_steps=decision_every))
+        raise ValueError(f"agent {name!r} has no learned policies: a decision period or step horizon applies to the "
+                         "learned agents and their diagnostics")
+    return dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, **changes))
 
 
 def _make_agent(name, env, map_cfg, checkpoint, frontier, localize) -> Agent:

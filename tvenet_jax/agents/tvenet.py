@@ -206,14 +206,15 @@ def decide_goals(
 
 
 def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False,
-                     greedy_goal: bool = False) -> dict:
+                     greedy_goal: bool = False, greedy_action: bool = False) -> dict:
     """Agent variables with the evaluation switches set: `gt_map` registers the ground-truth ego map instead of
     the mapper's (isolates the policies), `random_goal` draws long-term goals uniformly among the allowed cells
     (isolates the Global Policy), `any_goal` allows every goal cell (lifts the frontier mask; with `random_goal`:
     a random global policy over the whole map), `greedy_goal` takes the Global Policy's most likely allowed goal
-    instead of a sample (its mode; ignored with `random_goal`). They are traced, so all variants share one
-    compiled rollout."""
-    flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal, "greedy_goal": greedy_goal}
+    instead of a sample (its mode; ignored with `random_goal`), `greedy_action` the Local Policy's most likely
+    action. They are traced, so all variants share one compiled rollout."""
+    flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal, "greedy_goal": greedy_goal,
+             "greedy_action": greedy_action}
     return {**variables, "diagnostics": {k: jnp.float32(v) for k, v in flags.items()}}
 
 
@@ -297,14 +298,16 @@ def plan(cfg: AgentConfig, agent_state: TVENetState) -> tuple[TVENetState, PlanS
 def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state: TVENetState, key):
     """Local Policy on the held short-term goal. Returns (action, agent_state, ActRecord)."""
     rho, phi = goal_polar(agent_state.maps.pose, agent_state.stg_xy)
+    t = agent_state.t if cfg.horizon <= 0 else jnp.minimum(agent_state.t, cfg.horizon - 1)  # cfg.policy_step
     logits, value, h = nets.local_policy.apply(
-        variables["local_policy"], rgb.astype(jnp.float32)[None] / 255.0, rho[None], phi[None], agent_state.t[None],
+        variables["local_policy"], rgb.astype(jnp.float32)[None] / 255.0, rho[None], phi[None], t[None],
         agent_state.h[None],
     )
     logits = mask_actions(logits[0], cfg.allow_stop)
     action = jax.random.categorical(key, logits).astype(jnp.int32)
+    action = jnp.where(_switch(variables, "greedy_action"), jnp.argmax(logits).astype(jnp.int32), action)
     logp = jax.nn.log_softmax(logits)[action]
-    record = ActRecord(rgb=rgb, rho=rho, phi=phi, t=agent_state.t, h=agent_state.h, action=action, logp=logp,
+    record = ActRecord(rgb=rgb, rho=rho, phi=phi, t=t, h=agent_state.h, action=action, logp=logp,
                        value=value[0])
     return action, agent_state.replace(h=h[0], t=agent_state.t + 1), record
 

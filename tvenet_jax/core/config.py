@@ -503,7 +503,9 @@ class AgentConfig:
     (`agents.tvenet`) and the robot runtime (`deploy.runtime`, from the export's manifest). `goal_mask`: 'frontier'
     restricts long-term goals to goal cells holding frontier of the agent's map (all cells while it has none),
     'none' allows every cell; `register_pose`: one of `core.pose_rule.REGISTER_POSE_MODES`; `marker_radius`: the
-    robot's disk in the Global Policy's view (G cells)."""
+    robot's disk in the Global Policy's view (G cells); `horizon`: the training episodes' length — the Local
+    Policy's step input is held at `horizon - 1` past it, because its step embedding never saw later steps in
+    training (0: no limit)."""
 
     maps: MapConfig
     nets: NetworksConfig
@@ -522,6 +524,7 @@ class AgentConfig:
     frontier_min_unknown: int = 8
     marker_radius: float = 2.0
     localize: LocalizeConfig = LocalizeConfig()
+    horizon: int = 0
 
     def __post_init__(self):
         def need(ok, field, fix):
@@ -544,6 +547,11 @@ class AgentConfig:
         need(self.marker_radius >= 0, "marker_radius", "must be >= 0 G cells")
         need(self.planner_downsample >= 1, "planner_downsample", "must be a positive int")
         need(self.local_steps >= 1, "local_steps", "must be >= 1")
+        need(self.horizon >= 0, "horizon", "must be >= 0 steps (0 = no limit)")
+
+    def policy_step(self, t: int) -> int:
+        """The step index the Local Policy sees at episode step t (held at `horizon - 1` past the horizon)."""
+        return t if self.horizon <= 0 else min(t, self.horizon - 1)
 
     # derived once from the field that holds each value
     @property
@@ -593,6 +601,7 @@ def agent_config(cfg) -> AgentConfig:
         stg_timeout=cfg.planner.stg_timeout,
         goal_mask=cfg.goal_mask,
         localize=cfg.localize,
+        horizon=cfg.episode_steps,
     )
 
 

@@ -272,7 +272,7 @@ class RobotAgent:
         rho, phi = mapping.goal_polar(self.pose, self.stg_xy)
         lap("plan")
         logits, value, h = self.local_policy(
-            inp.lp_rgb, np.float32([rho]), np.float32([phi]), np.int32([self.t]), self.h
+            inp.lp_rgb, np.float32([rho]), np.float32([phi]), np.int32([a.policy_step(self.t)]), self.h
         )
         logits = logits[0].astype(np.float64)
         if not a.allow_stop:

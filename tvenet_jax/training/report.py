@@ -65,7 +65,8 @@ def report_agents(session, trained) -> dict:
     main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
     agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
     agents["frontier (GT depth)"] = frontier_on_gt_depth(agents)  # FrontierAgent on depth, in the same program
-    del agents["greedygoal"]  # a `train.evaluate` diagnostic; a row here would add its minute to the CPU default
+    for name in ("greedygoal", "greedyaction"):  # `train.evaluate` diagnostics; each row would add its minute
+        del agents[name]
     return agents
 
 
