@@ -155,14 +155,20 @@ def test_frontier_teacher_picks_the_goal_cell_of_the_nearest_frontier_by_path():
     assert teach(boxed, 0.6) == -1  # both ends walled off: no reachable frontier
 
 
+def _policy_inputs(seed):
+    """Tiny agent networks, a random camera image and an agent state with a short-term goal."""
+    nets = Nets(CFG.nets)
+    variables = nets.init(jax.random.key(seed))
+    s = CFG.nets.local_policy.image_size
+    rgb = jnp.asarray(np.random.default_rng(seed).integers(0, 255, (s, s, 3)), jnp.uint8)
+    ast = _state().replace(h=jnp.zeros(CFG.nets.local_policy.hidden), stg_xy=jnp.asarray([0.7, 0.3], jnp.float32))
+    return nets, variables, rgb, ast
+
+
 def test_local_policy_step_input_is_held_at_the_training_horizon():
     """Past the training episodes' length the Local Policy sees the last trained step (its step embedding never saw
     later ones); the JAX agent and the robot runtime's rule agree."""
-    nets = Nets(CFG.nets)
-    variables = nets.init(jax.random.key(0))
-    s = CFG.nets.local_policy.image_size
-    rgb = jnp.asarray(np.random.default_rng(0).integers(0, 255, (s, s, 3)), jnp.uint8)
-    ast = _state().replace(h=jnp.zeros(CFG.nets.local_policy.hidden), stg_xy=jnp.asarray([0.7, 0.3], jnp.float32))
+    nets, variables, rgb, ast = _policy_inputs(0)
     capped = dataclasses.replace(CFG, horizon=200)
 
     def record(cfg, t):
@@ -179,23 +185,16 @@ def test_local_policy_step_input_is_held_at_the_training_horizon():
 
 
 def test_greedy_action_takes_the_local_policys_mode():
-    nets = Nets(CFG.nets)
-    variables = nets.init(jax.random.key(2))
-    s = CFG.nets.local_policy.image_size
-    rgb = jnp.asarray(np.random.default_rng(1).integers(0, 255, (s, s, 3)), jnp.uint8)
-    ast = _state().replace(h=jnp.zeros(CFG.nets.local_policy.hidden), stg_xy=jnp.asarray([0.7, 0.3], jnp.float32))
+    nets, variables, rgb, ast = _policy_inputs(1)
 
-    def actions(v):
-        out = [local_policy_step(CFG, nets, v, rgb, ast, jax.random.key(k)) for k in range(24)]
-        return {int(a) for a, _, _ in out}, out[0][2]
+    def records(v):
+        return [local_policy_step(CFG, nets, v, rgb, ast, jax.random.key(k))[2] for k in range(24)]
 
-    greedy, rec = actions(with_diagnostics(variables, greedy_action=True))
-    sampled, _ = actions(with_diagnostics(variables))
-    assert len(sampled) > 1 and len(greedy) == 1
-    # the mode: the action with the highest log-probability
-    logps = [local_policy_step(CFG, nets, variables, rgb, ast, jax.random.key(k))[2] for k in range(24)]
-    best = max(logps, key=lambda r: float(r.logp))
-    assert greedy == {int(best.action)} and float(rec.logp) == pytest.approx(float(best.logp), abs=1e-6)
+    greedy, sampled = records(with_diagnostics(variables, greedy_action=True)), records(with_diagnostics(variables))
+    greedy_actions = {int(r.action) for r in greedy}
+    assert len({int(r.action) for r in sampled}) > 1 and len(greedy_actions) == 1
+    best = max(sampled, key=lambda r: float(r.logp))  # the mode: the action with the highest log-probability
+    assert greedy_actions == {int(best.action)} and float(greedy[0].logp) == pytest.approx(float(best.logp), abs=1e-6)
 
 
 def test_pose_correction_is_bounded_and_gated():

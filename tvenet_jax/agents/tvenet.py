@@ -298,7 +298,7 @@ def plan(cfg: AgentConfig, agent_state: TVENetState) -> tuple[TVENetState, PlanS
 def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state: TVENetState, key):
     """Local Policy on the held short-term goal. Returns (action, agent_state, ActRecord)."""
     rho, phi = goal_polar(agent_state.maps.pose, agent_state.stg_xy)
-    t = agent_state.t if cfg.horizon <= 0 else jnp.minimum(agent_state.t, cfg.horizon - 1)  # cfg.policy_step
+    t = agent_state.t if cfg.horizon <= 0 else jnp.minimum(agent_state.t, cfg.horizon - 1)  # cfg.policy_step, traced
     logits, value, h = nets.local_policy.apply(
         variables["local_policy"], rgb.astype(jnp.float32)[None] / 255.0, rho[None], phi[None], t[None],
         agent_state.h[None],
