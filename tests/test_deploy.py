@@ -198,6 +198,42 @@ def test_astar_matches_the_jax_distance_field(downsample):
     assert any(found) and not all(found)  # the walls make one goal unreachable
 
 
+@pytest.mark.parametrize("downsample", [1, 3])
+def test_path_nearness_view_matches_jax(downsample):
+    """The Global Policy's 5th channel (in_channels 5): the runtime's host Dijkstra view equals the agent's
+    wavefront view, is 1 at the robot, and is 0 beyond a wall the robot cannot pass."""
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents import base, tvenet
+
+    rng = np.random.default_rng(5)
+    m = 96
+    nets = NetworksConfig.tiny()
+    nets = dataclasses.replace(nets, global_policy=dataclasses.replace(nets.global_policy, in_channels=5))
+    acfg = AgentConfig(maps=MapConfig(map_size=m, ego_size=16), nets=nets, planner_downsample=downsample)
+    gm = np.zeros((m, m, 2), np.float32)
+    gm[..., 1] = rng.uniform(size=(m, m)) > 0.2
+    gm[..., 0] = (rng.uniform(size=(m, m)) > 0.97).astype(np.float32)
+    gm[60:66, :, :] = 1.0  # a closed wall: rows below it are unreachable from the robot above it
+    visited = np.zeros((m, m), np.float32)
+    ref_view = jax.jit(lambda x: tvenet.global_input(acfg, x))
+    for pose in (np.array([0.13, -0.41, 0.3]), np.array([-1.07, -1.9, 0.0])):
+        ms = base.MapState(global_map=jnp.asarray(gm), visited=jnp.asarray(visited),
+                           pose=jnp.asarray(pose, jnp.float32), seen_gt=jnp.zeros((m, m), bool))
+        ref = np.asarray(ref_view(ms))
+        got = mapping.policy_view(gm, visited, pose.astype(np.float32), acfg)
+        assert got.shape == ref.shape == (32, 32, 5)
+        np.testing.assert_allclose(got, ref, atol=1e-5)
+        near = got[..., 4]
+        i, j = np.clip(frames.world_to_cell_index(pose[:2], acfg.maps.mapg), 0, m - 1) // 3
+        assert near[i, j] > 0.9  # the robot's own cell
+        assert near[64 // 3 + 1 :].max() == 0.0  # beyond the wall (map rows >= 66)
+        assert 0.0 < near[: 60 // 3].mean() < 1.0  # graded on the robot's side
+    with pytest.raises(ValueError, match="in_channels=3"):
+        dataclasses.replace(nets.global_policy, in_channels=3)
+
+
 def _random_explored_map(rng, m):
     """A map with explored blobs (free, some obstacles) in unexplored space, so frontiers exist."""
     import cv2

@@ -1,5 +1,6 @@
 """Export: Flax -> torch -> ONNX parity per network (tiny configs), export_all bundle, clear conversion errors."""
 
+import dataclasses
 import json
 
 import jax
@@ -65,6 +66,19 @@ def test_torch_and_onnx_match_flax(tiny, tmp_path, name):
     assert report["ok"], report
     assert set(report["torch"]) == set(report["onnx"]) == {s.name for s in net.outputs}
     assert report["max_abs_err"] <= 1e-4
+
+
+def test_global_policy_with_the_nearness_channel_matches_flax(tmp_path):
+    gp = dataclasses.replace(TINY.global_policy, in_channels=5)
+    cfg = dataclasses.replace(TINY, global_policy=gp)
+    net = make_networks(cfg)["global_policy"]
+    assert net.inputs[0].shape[-1] == 5
+    variables = _randomised(net.init(jax.random.key(7), *net.example_inputs(jax.random.key(0), 1)), 7)
+    module = load_torch("global_policy", variables, cfg)
+    ex = [torch.from_numpy(a) for a in to_export_layout(net.inputs, net.example_inputs(jax.random.key(1), 2))]
+    path = export_onnx(module, ex, tmp_path / "gp5.onnx", ["maps"], ["logits", "value"])
+    report = check_parity(net, variables, net.example_inputs(jax.random.key(2), 3), module, path)
+    assert report["ok"] and report["max_abs_err"] <= 1e-4, report
 
 
 def test_export_all_writes_bundle(tiny, tmp_path):

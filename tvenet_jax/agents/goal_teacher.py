@@ -13,9 +13,8 @@ import jax
 import jax.numpy as jnp
 
 from tvenet_jax.agents import base
-from tvenet_jax.agents.tvenet import goal_cell_span, goal_frontier
+from tvenet_jax.agents.tvenet import goal_cell_span, goal_frontier, robot_distance_m
 from tvenet_jax.core.config import AgentConfig
-from tvenet_jax.planning.distance_field import geodesic_distance, planning_free_cells
 
 NEAR_PENALTY_M = 1e3  # added to frontiers closer than min_goal_m: chosen only when no farther one is reachable
 
@@ -28,9 +27,7 @@ def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m:
     label outside would cost the masked logit's -1e9 in the cross-entropy)."""
     m, k = cfg.maps.map_size, cfg.planner_downsample
     grid = cfg.nets.global_policy.grid
-    free, start = planning_free_cells(maps.global_map, maps.pose, cfg.maps.mapg, cfg.robot_radius, k)
-    iters = cfg.planner_iters or free.shape[0] * free.shape[1]
-    dist = geodesic_distance(free, start, iters) * (cfg.maps.res * k)  # metres from the robot
+    dist = robot_distance_m(cfg, maps)
     dist = jnp.repeat(jnp.repeat(dist, k, axis=0), k, axis=1)[:m, :m]  # at map resolution
     cost = jnp.where(goal_frontier(cfg, maps), dist, jnp.inf)
     cost = jnp.where(cost < min_goal_m, cost + NEAR_PENALTY_M, cost)

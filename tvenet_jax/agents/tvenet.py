@@ -28,6 +28,7 @@ from tvenet_jax.agents import base
 from tvenet_jax.agents.frontier import frontier_cells
 from tvenet_jax.constants import NUM_ACTIONS, STOP
 from tvenet_jax.core.config import AgentConfig  # noqa: F401  (re-exported)
+from tvenet_jax.core.grid import path_nearness
 from tvenet_jax.core.localize import match_pose
 from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported)
 from tvenet_jax.core.pose_rule import bounded_correction, correction_weight
@@ -35,7 +36,7 @@ from tvenet_jax.maps.frames import compose, world_to_cell_index, wrap_angle
 from tvenet_jax.maps.ground_truth import smooth_ego_map
 from tvenet_jax.maps.registration import warp_ego_by_delta
 from tvenet_jax.networks.factory import Nets  # noqa: F401  (re-exported)
-from tvenet_jax.planning.distance_field import PlanStep, plan_step
+from tvenet_jax.planning.distance_field import PlanStep, geodesic_distance, plan_step, planning_free_cells
 from tvenet_jax.sim.env import EnvParams, EnvState
 
 
@@ -115,9 +116,11 @@ def init_state(cfg: AgentConfig, params: EnvParams, state: EnvState) -> TVENetSt
 
 
 def global_input(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:
-    """The G x G x 4 view of the Global Policy: obstacles, explored, current position (a disk of
-    `marker_radius` G cells, so it survives the policy's strided convolutions), visited."""
-    m, g = cfg.maps.map_size, cfg.nets.global_policy.map_size
+    """The G x G x C view of the Global Policy: obstacles, explored, current position (a disk of
+    `marker_radius` G cells, so it survives the policy's strided convolutions), visited, and with C = 5 the
+    robot's nearness by path on the planner's grid (`core.grid.path_nearness`)."""
+    gp = cfg.nets.global_policy
+    m, g = cfg.maps.map_size, gp.map_size
     k = m // g
     occ = maps.global_map[..., 0] * (maps.global_map[..., 1] > 0.5)
 
@@ -128,9 +131,19 @@ def global_input(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:
     c = jnp.arange(g, dtype=jnp.float32) + 0.5
     d2 = (c[:, None] - ij[0] - 0.5) ** 2 + (c[None, :] - ij[1] - 0.5) ** 2
     here = (d2 <= cfg.marker_radius**2).astype(jnp.float32)
-    return jnp.stack(
-        [pool(occ, jnp.max), pool(maps.global_map[..., 1], jnp.mean), here, pool(maps.visited, jnp.max)], axis=-1
-    )
+    channels = [pool(occ, jnp.max), pool(maps.global_map[..., 1], jnp.mean), here, pool(maps.visited, jnp.max)]
+    if gp.distance_channel:
+        channels.append(path_nearness(robot_distance_m(cfg, maps), cfg.planner_downsample, m, g, gp.distance_scale_m))
+    return jnp.stack(channels, axis=-1)
+
+
+def robot_distance_m(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:
+    """float32[P, P] path length (metres) from the robot to every cell of the planner's grid on its own map
+    (inf where unreachable), the field the planner and the goal teacher use."""
+    k = cfg.planner_downsample
+    free, start = planning_free_cells(maps.global_map, maps.pose, cfg.maps.mapg, cfg.robot_radius, k)
+    iters = cfg.planner_iters or free.shape[0] * free.shape[1]
+    return geodesic_distance(free, start, iters) * (cfg.maps.res * k)
 
 
 def goal_frontier(cfg: AgentConfig, maps: base.MapState) -> jnp.ndarray:

@@ -110,6 +110,53 @@ def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> tu
     return [divmod(c, w) for c in reversed(path)], cost[g]
 
 
+def distance_field(free: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    """float64[H, W] path length (cells) from `start` to every cell of free bool[H, W] over `astar`'s graph
+    (Dijkstra); inf at obstacles and unreachable cells, everywhere if `start` is not free. The host twin of
+    `planning.distance_field.geodesic_distance` (a distance field is symmetric)."""
+    free = np.asarray(free, bool)
+    h, w = free.shape
+    si, sj = _check_cell("start", start, free.shape)
+    cost = np.full(h * w, math.inf)
+    if not free[si, sj]:
+        return cost.reshape(h, w)
+    ok = free.ravel().tolist()
+    done = bytearray(h * w)
+    s = si * w + sj
+    cost[s] = 0.0
+    heap = [(0.0, s)]
+    while heap:
+        cu, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = 1
+        ui, uj = divmod(u, w)
+        for di, dj, step in MOVES:
+            vi, vj = ui + di, uj + dj
+            if not (0 <= vi < h and 0 <= vj < w):
+                continue
+            v = vi * w + vj
+            if done[v] or not ok[v] or (di and dj and not (ok[ui * w + vj] and ok[vi * w + uj])):
+                continue
+            if cu + step < cost[v]:
+                cost[v] = cu + step
+                heapq.heappush(heap, (cost[v], v))
+    return cost.reshape(h, w)
+
+
+def robot_distance_m(global_map, pose, mapg: MapGeometry, robot_radius: float, downsample: int = 1) -> np.ndarray:
+    """float64[P, P] path length (metres) from the robot to every planning cell of a global map float[M, M, 2], on
+    `plan_on_map`'s grid (P = ceil(M / downsample)); inf where unreachable."""
+    gm = np.asarray(global_map)
+    k = int(downsample)
+    m = mapg.size
+    start_full = np.clip(world_to_cell_index(np.asarray(pose, np.float64)[:2], mapg), 0, m - 1)
+    start = (int(start_full[0]) // k, int(start_full[1]) // k)
+    cell_m = mapg.res * k
+    free = clear_around(planning_grid(gm, k, robot_radius, mapg.res), start, inflation_cells(robot_radius, cell_m))
+    return distance_field(free, start) * cell_m
+
+
 def plan(occupancy, start, goal, inflate_cells: float = 0.0) -> AStarResult:
     """Shortest path on occupancy float/bool[H, W] (True or > 0.5 = obstacle), obstacles inflated by a disk of
     `inflate_cells`. The cells within that radius of the start are always allowed (`grid.clear_around`); a goal

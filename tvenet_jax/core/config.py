@@ -169,7 +169,10 @@ class PoseConfig:
 
 @dataclasses.dataclass(frozen=True)
 class GlobalPolicyConfig:
-    """`goal_grid=0` means ceil(G / 8) (30 for G = 240)."""
+    """`goal_grid=0` means ceil(G / 8) (30 for G = 240). `in_channels`: 4 is the paper's view (obstacles,
+    explored, current position, visited); 5 adds the robot's nearness by path on the planner's grid,
+    max(0, 1 - d / `distance_scale_m`) (0 where unreachable), so each goal cell's logit can see how far away it is:
+    the actor's receptive field spans a few metres of the map, the robot's marker is outside it for most cells."""
 
     map_size: int = 240
     in_channels: int = 4
@@ -177,6 +180,7 @@ class GlobalPolicyConfig:
     actor_channels: tuple[int, int, int, int] = (32, 64, 64, 64)
     critic_channels: tuple[int, int, int, int, int] = (32, 64, 64, 64, 32)
     critic_hidden: int = 256
+    distance_scale_m: float = 8.0
 
     def __post_init__(self):
         require(self.map_size >= 16, f"GlobalPolicyConfig.map_size={self.map_size} must be >= 16")
@@ -189,6 +193,19 @@ class GlobalPolicyConfig:
             f"GlobalPolicyConfig.critic_channels needs 5 widths, got {self.critic_channels}",
         )
         require(self.goal_grid >= 0, f"GlobalPolicyConfig.goal_grid={self.goal_grid} must be >= 0 (0: G/8)")
+        require(
+            self.in_channels in (4, 5),
+            f"GlobalPolicyConfig.in_channels={self.in_channels}: use 4 (the paper's view) or 5 (plus path nearness)",
+        )
+        require(
+            self.distance_scale_m > 0,
+            f"GlobalPolicyConfig.distance_scale_m={self.distance_scale_m}: must be > 0 metres",
+        )
+
+    @property
+    def distance_channel(self) -> bool:
+        """The view's 5th channel: the robot's nearness by path (`in_channels` 5)."""
+        return self.in_channels == 5
 
     @property
     def grid(self) -> int:

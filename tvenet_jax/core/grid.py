@@ -3,7 +3,8 @@
 Graph: 8-connected cells; straight moves cost 1, diagonal moves sqrt(2) and are allowed only if both cells
 they cut past are free (no corner cutting). Obstacles (explored > 0.5 and occupied > 0.5; unexplored counts as
 free) are max-pooled by the integer `downsample` and inflated by a disk of `radius` cells: a cell is blocked if
-its centre is within `radius` of an obstacle cell centre. Numpy only; `clear_around` also takes jax arrays.
+its centre is within `radius` of an obstacle cell centre. Numpy only; `clear_around` and `path_nearness` also take
+jax arrays.
 """
 
 from __future__ import annotations
@@ -86,3 +87,15 @@ def nearest_free_np(free: np.ndarray, cell) -> tuple[int, int]:
     d2 = np.where(free, (ii - i) ** 2 + (jj - j) ** 2, np.iinfo(np.int64).max)
     k = int(np.argmin(d2))
     return k // free.shape[1], k % free.shape[1]
+
+
+def path_nearness(dist_m, downsample: int, map_size: int, view_size: int, scale_m: float):
+    """float[G, G] the Global Policy view's nearness channel (`GlobalPolicyConfig.in_channels` 5) from the
+    robot's path lengths dist_m float[P, P] (metres, inf where unreachable) on the planning grid: max(0, 1 - d /
+    scale_m) per planning cell, spread to its map cells and max-pooled to G x G (a view cell is as near as its
+    nearest map cell). Works on numpy and jax arrays."""
+    k, m = int(downsample), int(map_size)
+    kg = m // view_size
+    near = (1.0 - dist_m / scale_m).clip(0.0, 1.0)
+    near = near.repeat(k, axis=0).repeat(k, axis=1)[:m, :m]
+    return near.reshape(view_size, kg, view_size, kg).max(axis=(1, 3))

@@ -12,7 +12,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from tvenet_jax.core.config import MapConfig
+from tvenet_jax.core.astar import robot_distance_m
+from tvenet_jax.core.config import AgentConfig, MapConfig
 from tvenet_jax.core.frames import (
     body_to_ego_cell,
     body_to_world,
@@ -23,6 +24,7 @@ from tvenet_jax.core.frames import (
     world_to_cell_index,
     wrap_angle,
 )
+from tvenet_jax.core.grid import path_nearness
 from tvenet_jax.core.modes import GOAL_MASKS
 from tvenet_jax.core.sampling import sample_bilinear
 
@@ -103,10 +105,12 @@ def global_input(
     maps: MapConfig,
     g: int,
     marker_radius: float = 2.0,
+    nearness: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The Global Policy's view float32[G, G, 4]: obstacles (max-pooled), explored (mean), current position (a
+    """The Global Policy's view float32[G, G, C]: obstacles (max-pooled), explored (mean), current position (a
     disk of `marker_radius` G cells around the robot's map cell / k, as `agents.tvenet.global_input`), visited
-    (max), from M x M maps pooled by k = M / G."""
+    (max), from M x M maps pooled by k = M / G; then `nearness` float[G, G] (`core.grid.path_nearness`) as a 5th
+    channel where given."""
     m = maps.map_size
     k = m // g
     occ = global_map[..., 0] * (global_map[..., 1] > 0.5)
@@ -116,15 +120,26 @@ def global_input(
     half = np.float32(0.5)
     d2 = (c[:, None] - ij[0] - half) ** 2 + (c[None, :] - ij[1] - half) ** 2
     here = (d2 <= np.float32(marker_radius**2)).astype(np.float32)
-    return np.stack(
-        [
-            occ.reshape(g, k, g, k).max(axis=(1, 3)),
-            global_map[..., 1].reshape(g, k, g, k).mean(axis=(1, 3)),
-            here,
-            visited.reshape(g, k, g, k).max(axis=(1, 3)),
-        ],
-        axis=-1,
-    ).astype(np.float32)
+    channels = [
+        occ.reshape(g, k, g, k).max(axis=(1, 3)),
+        global_map[..., 1].reshape(g, k, g, k).mean(axis=(1, 3)),
+        here,
+        visited.reshape(g, k, g, k).max(axis=(1, 3)),
+    ]
+    if nearness is not None:
+        channels.append(nearness)
+    return np.stack(channels, axis=-1).astype(np.float32)
+
+
+def policy_view(global_map: np.ndarray, visited: np.ndarray, pose: np.ndarray, a: AgentConfig) -> np.ndarray:
+    """`global_input` with the agent's settings, the path-nearness channel included where its Global Policy takes
+    one (`GlobalPolicyConfig.in_channels` 5; the host A*'s grid, `core.astar.robot_distance_m`)."""
+    gp = a.nets.global_policy
+    nearness = None
+    if gp.distance_channel:
+        dist = robot_distance_m(global_map, pose, a.maps.mapg, a.robot_radius, a.planner_downsample)
+        nearness = path_nearness(dist, a.planner_downsample, a.maps.map_size, gp.map_size, gp.distance_scale_m)
+    return global_input(global_map, visited, pose, a.maps, a.global_map_size, a.marker_radius, nearness)
 
 
 def box_count(mask: np.ndarray, size: int) -> np.ndarray:

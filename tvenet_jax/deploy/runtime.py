@@ -190,8 +190,7 @@ class RobotAgent:
     def _decide_goal(self) -> np.ndarray:
         """Sample a long-term goal among the allowed goal cells (`tvenet.decide_goals`); returns the mask."""
         a = self.config
-        view = mapping.global_input(self.global_map, self.visited, self.pose, a.maps, a.global_map_size,
-                                    a.marker_radius)
+        view = mapping.policy_view(self.global_map, self.visited, self.pose, a)
         mask = mapping.goal_mask(self.global_map, a.goal_grid, a.goal_mask, a.frontier_min_unknown)
         logits, _ = self.global_policy(view.transpose(2, 0, 1)[None])
         logits = np.where(mask, logits[0].astype(np.float64), -1e9)  # tvenet.masked_logits

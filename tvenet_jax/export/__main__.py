@@ -225,7 +225,7 @@ def example_inputs(cfg, nets_vars: dict, frames: np.ndarray, seed: int) -> dict:
         pose = np.array([0.0, 0.0, 2 * np.pi * k / len(ego)])
         mapping.register(gmap, e, pose, maps)
         mapping.mark_visited(visited, pose, maps)
-        views.append(mapping.global_input(gmap, visited, pose, maps, a.global_map_size, a.marker_radius))
+        views.append(mapping.policy_view(gmap, visited, pose, a))
     n = len(frames)
     lp_rgb = (
         rgb
