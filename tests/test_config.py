@@ -55,3 +55,18 @@ def test_paper_preset_scales_its_batch_with_the_env_count():
     assert 24 % odd.ppo_local.minibatches == 0 and odd.ppo_local.minibatches > 4
     assert load_config("paper", ["num_envs=256", "mapper.batch_size=300"]).mapper.batch_size == 300  # --set wins
     assert C.scale_to_envs(paper, 8).mapper == paper.mapper  # fewer envs: the sizes stay
+
+
+def test_init_from_widens_the_global_policy_view_and_nothing_else():
+    """--init-from a 4-channel checkpoint into `nets.global_policy.in_channels=5` widens its Global Policy
+    (`session._widens_view`); any other network difference is still refused."""
+    from tvenet_jax.training.session import _widens_view
+
+    base = load_config("debug", [])
+    wide = load_config("debug", ["nets.global_policy.in_channels=5", "nets.global_policy.distance_scale_m=6"])
+    other = load_config("debug", ["nets.global_policy.in_channels=5", "nets.global_policy.critic_hidden=8"])
+    nets = lambda c: C.to_dict(c)["nets"]  # noqa: E731
+    assert _widens_view(nets(base), nets(wide))
+    assert not _widens_view(nets(wide), nets(base))
+    assert not _widens_view(nets(base), nets(other))
+    assert not _widens_view(nets(base), nets(base))

@@ -355,3 +355,22 @@ def test_library_does_not_import_torch():
     code = ("import sys, tvenet_jax.networks, tvenet_jax.bench.models; "
             "sys.exit(1 if 'torch' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
+
+
+def test_widened_global_policy_is_the_same_policy_until_trained():
+    """`add_view_channel` (--init-from a 4-channel checkpoint into the 5-channel view): zero weights on the new
+    channel, so logits and value ignore it and equal the old policy's on the first four."""
+    from tvenet_jax.networks import make_global_policy
+    from tvenet_jax.networks.global_policy import add_view_channel
+
+    gp4 = TINY.global_policy
+    net4, net5 = make_global_policy(gp4), make_global_policy(dataclasses.replace(gp4, in_channels=5))
+    x = jax.random.uniform(jax.random.key(0), (2, gp4.map_size, gp4.map_size, 5))
+    v4 = net4.init(jax.random.key(1), x[..., :4])
+    v4 = jax.tree_util.tree_map(lambda a: a + 0.05 * jax.random.normal(jax.random.key(2), a.shape), v4)  # nonzero
+    v5 = add_view_channel(v4)
+    ref, got = net4.apply(v4, x[..., :4]), net5.apply(v5, x)
+    np.testing.assert_allclose(got[0], ref[0], atol=1e-6)
+    np.testing.assert_allclose(got[1], ref[1], atol=1e-6)
+    with pytest.raises(ValueError, match="expected 4"):
+        add_view_channel(v5)

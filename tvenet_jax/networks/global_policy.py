@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import flax.linen as nn
 import jax
+import jax.numpy as jnp
 
 from tvenet_jax.core.config import GlobalPolicyConfig  # noqa: F401  (re-exported)
 from tvenet_jax.networks.base import Network, TensorSpec, check_input
@@ -49,3 +50,17 @@ def make_global_policy(cfg: GlobalPolicyConfig = GlobalPolicyConfig()) -> Networ
     ins = (TensorSpec("maps", (g, g, cfg.in_channels)),)
     outs = (TensorSpec("logits", (cfg.grid * cfg.grid,), kind="vector"), TensorSpec("value", (), kind="scalar"))
     return Network("global_policy", GlobalPolicy(cfg), cfg, ins, outs)
+
+
+def add_view_channel(variables: dict) -> dict:
+    """Global Policy variables for a 4-channel view -> the same policy on the 5-channel view (`GlobalPolicyConfig`
+    `in_channels` 5): the first actor and critic convolutions get zero weights on the new channel."""
+    params = dict(variables["params"])
+    for name in ("actor_conv1", "critic_conv1"):
+        layer = dict(params[name])
+        k = jnp.asarray(layer["kernel"])
+        if k.shape[2] != 4:
+            raise ValueError(f"global_policy.{name}.kernel has {k.shape[2]} input channels; expected 4 to widen")
+        layer["kernel"] = jnp.concatenate([k, jnp.zeros(k.shape[:2] + (1,) + k.shape[3:], k.dtype)], axis=2)
+        params[name] = layer
+    return {**variables, "params": params}

@@ -19,6 +19,7 @@ import numpy as np
 
 from tvenet_jax.agents.base import gt_ego_map
 from tvenet_jax.networks.base import resolve_compute_dtype
+from tvenet_jax.networks.global_policy import add_view_channel
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.batch import make_params, stack_params
 from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomization
@@ -195,6 +196,11 @@ class TrainingSession:
 
         saved_cfg, variables = load_variables(init_from)
         a, b = C.to_dict(saved_cfg)["nets"], C.to_dict(self.cfg)["nets"]
+        if _widens_view(a, b):
+            variables = {**variables, "global_policy": add_view_channel(variables["global_policy"])}
+            print(f"--init-from {init_from}: its Global Policy widened to the 5-channel view (zero weights on the "
+                  "path-nearness channel: the same policy until trained)")
+            return variables
         if a != b:
             diff = [f"nets.{k}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
             raise C.ConfigError(
@@ -391,3 +397,13 @@ class TrainingSession:
         table = evaluate_and_report(self)
         print(f"learning curves: {write_run_curves(self.workdir)}")
         return table
+
+
+def _widens_view(saved: dict, wanted: dict) -> bool:
+    """The networks config dicts differ only in the Global Policy taking the 5-channel view (`in_channels` 4 -> 5,
+    and the nearness channel's `distance_scale_m`), so `add_view_channel` can start from the saved weights."""
+    a, b = saved["global_policy"], wanted["global_policy"]
+    if (a["in_channels"], b["in_channels"]) != (4, 5):
+        return False
+    a = {**a, "in_channels": 5, "distance_scale_m": b["distance_scale_m"]}
+    return {**saved, "global_policy": a} == wanted
