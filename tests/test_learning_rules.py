@@ -240,3 +240,29 @@ def test_only_a_blocked_forward_move_is_a_collision(small_env, parity_room):
     s = s.replace(pose=pose, odom_pose=pose, qpos=s.qpos.at[:3].set(pose))
     assert bool(step(params, s, jnp.int32(FORWARD)).collided)
     assert not bool(step(params, s, jnp.int32(TURN_LEFT)).collided)
+
+
+def test_goal_probe_maps_are_partial_views_labelled_by_the_teacher():
+    """`train.probe_goals`: a sampled map is explored only near its start (the far room stays unknown), the robot
+    stands on explored free floor, and every kept label is an allowed goal cell; a few probe steps lower the loss."""
+    from train import probe_goals
+    from tvenet_jax.maps.ground_truth import FREE, OCCUPIED, UNKNOWN
+
+    gt = np.full((M, M), UNKNOWN, np.uint8)
+    gt[10:-10, 10:-10] = OCCUPIED
+    gt[12:-12, 12:-12] = FREE
+    wall = gt[:, M // 2 - 1 : M // 2 + 1]
+    wall[wall == FREE] = OCCUPIED
+    gt[M // 2 - 4 : M // 2 + 4, M // 2 - 1 : M // 2 + 1] = FREE  # a door between two rooms
+    ms = probe_goals.sample_maps(CFG, jnp.asarray(gt), jax.random.key(0), min_r=0.5, max_r=0.8)
+    explored = np.asarray(ms.global_map[..., 1]) > 0.5
+    assert 0 < explored.sum() < (gt == FREE).sum()
+    i, j = np.asarray(base.world_to_cell_index(ms.pose[:2], CFG.maps.mapg))
+    assert explored[i, j] and gt[i, j] == FREE
+    assert not (np.asarray(ms.global_map[..., 0]) > 0.5)[~explored].any()  # obstacles only where explored
+    views, mask, label = probe_goals.make_dataset(CFG, [jnp.asarray(gt)], jax.random.key(1), 16)
+    assert views["4"].shape[-1] == 4 and views["5"].shape[-1] == 5 and len(label) >= 8
+    assert mask[np.arange(len(label)), label].all()
+    gp = dataclasses.replace(CFG.nets.global_policy, in_channels=5)
+    r = probe_goals.train_probe(gp, views["5"], mask, label, (views["5"], mask, label), 60, 8, 3e-3, 0)
+    assert r["loss_last"] < r["loss_first"]
