@@ -165,7 +165,7 @@ def main(argv=None):
     result = {"chance_val": chance, "train_maps": int(len(train[2])), "val_maps": int(len(val[2])),
               "args": {k: str(v) for k, v in vars(args).items()}}
     for ch in ("4", "5"):
-        gp = dataclasses.replace(acfg.nets.global_policy, in_channels=int(ch))
+        gp = with_view(acfg, int(ch)).nets.global_policy
         r = train_probe(gp, train[0][ch], train[1], train[2], (val[0][ch], val[1], val[2]), args.steps,
                         args.batch, args.lr, args.seed)
         result[f"view{ch}"] = r

@@ -67,16 +67,13 @@ def connected(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -
     return True
 
 
-def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> tuple[list[tuple[int, int]], float]:
-    """Shortest 8-connected path on free bool[H, W] (octile costs, no corner cutting) from `start` to `goal`; ([], inf)
-    if there is none."""
-    free = np.asarray(free, bool)
+def _search(free: np.ndarray, s: int, g: int | None) -> tuple[list[float], list[int]]:
+    """Best-first search over `astar`'s graph from flat cell `s` on free bool[H, W]: A* (octile heuristic) to
+    flat cell `g`, stopping there, or Dijkstra over every reachable cell with `g` None. Returns (cost, came)
+    per flat cell (inf / -1 where not reached)."""
     h, w = free.shape
-    if not connected(free, start, goal):
-        return [], math.inf
     ok = free.ravel().tolist()
-    s, g = start[0] * w + start[1], goal[0] * w + goal[1]
-    gi, gj = goal
+    gi, gj = divmod(g, w) if g is not None else (0, 0)
     cost = [math.inf] * (h * w)
     came = [-1] * (h * w)
     done = bytearray(h * w)
@@ -100,8 +97,23 @@ def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> tu
             cv = cu + step
             if cv < cost[v]:
                 cost[v], came[v] = cv, u
-                a, b = abs(vi - gi), abs(vj - gj)
-                heapq.heappush(frontier, (cv + max(a, b) + (SQRT2 - 1.0) * min(a, b), cv, v))
+                if g is None:
+                    heapq.heappush(frontier, (cv, cv, v))
+                else:
+                    a, b = abs(vi - gi), abs(vj - gj)
+                    heapq.heappush(frontier, (cv + max(a, b) + (SQRT2 - 1.0) * min(a, b), cv, v))
+    return cost, came
+
+
+def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> tuple[list[tuple[int, int]], float]:
+    """Shortest 8-connected path on free bool[H, W] (octile costs, no corner cutting) from `start` to `goal`; ([], inf)
+    if there is none."""
+    free = np.asarray(free, bool)
+    w = free.shape[1]
+    if not connected(free, start, goal):
+        return [], math.inf
+    s, g = start[0] * w + start[1], goal[0] * w + goal[1]
+    cost, came = _search(free, s, g)
     if not math.isfinite(cost[g]):
         return [], math.inf
     path = [g]
@@ -117,43 +129,32 @@ def distance_field(free: np.ndarray, start: tuple[int, int]) -> np.ndarray:
     free = np.asarray(free, bool)
     h, w = free.shape
     si, sj = _check_cell("start", start, free.shape)
-    cost = np.full(h * w, math.inf)
     if not free[si, sj]:
-        return cost.reshape(h, w)
-    ok = free.ravel().tolist()
-    done = bytearray(h * w)
-    s = si * w + sj
-    cost[s] = 0.0
-    heap = [(0.0, s)]
-    while heap:
-        cu, u = heapq.heappop(heap)
-        if done[u]:
-            continue
-        done[u] = 1
-        ui, uj = divmod(u, w)
-        for di, dj, step in MOVES:
-            vi, vj = ui + di, uj + dj
-            if not (0 <= vi < h and 0 <= vj < w):
-                continue
-            v = vi * w + vj
-            if done[v] or not ok[v] or (di and dj and not (ok[ui * w + vj] and ok[vi * w + uj])):
-                continue
-            if cu + step < cost[v]:
-                cost[v] = cu + step
-                heapq.heappush(heap, (cost[v], v))
-    return cost.reshape(h, w)
+        return np.full((h, w), math.inf)
+    return np.asarray(_search(free, si * w + sj, None)[0]).reshape(h, w)
+
+
+def planning_free_np(global_map, pose, mapg: MapGeometry, robot_radius: float, downsample: int = 1):
+    """`plan_on_map`'s planning grid: (free bool[P, P], the robot's cell (i, j), planning cell side in metres), as
+    `planning.distance_field.planning_free_cells`; checks the map's shape and `downsample`."""
+    gm = np.asarray(global_map)
+    m = mapg.size
+    if gm.shape != (m, m, 2):
+        raise ValueError(f"global_map must be float[M, M, 2] with M={m}, got shape {gm.shape}")
+    k = int(downsample)
+    if k < 1 or k != downsample:
+        raise ValueError(f"downsample must be a positive int, got {downsample!r}")
+    cell_m = mapg.res * k
+    start_full = np.clip(world_to_cell_index(np.asarray(pose, np.float64)[:2], mapg), 0, m - 1)
+    start = (int(start_full[0]) // k, int(start_full[1]) // k)
+    free = clear_around(planning_grid(gm, k, robot_radius, mapg.res), start, inflation_cells(robot_radius, cell_m))
+    return free, start, cell_m
 
 
 def robot_distance_m(global_map, pose, mapg: MapGeometry, robot_radius: float, downsample: int = 1) -> np.ndarray:
     """float64[P, P] path length (metres) from the robot to every planning cell of a global map float[M, M, 2], on
     `plan_on_map`'s grid (P = ceil(M / downsample)); inf where unreachable."""
-    gm = np.asarray(global_map)
-    k = int(downsample)
-    m = mapg.size
-    start_full = np.clip(world_to_cell_index(np.asarray(pose, np.float64)[:2], mapg), 0, m - 1)
-    start = (int(start_full[0]) // k, int(start_full[1]) // k)
-    cell_m = mapg.res * k
-    free = clear_around(planning_grid(gm, k, robot_radius, mapg.res), start, inflation_cells(robot_radius, cell_m))
+    free, start, cell_m = planning_free_np(global_map, pose, mapg, robot_radius, downsample)
     return distance_field(free, start) * cell_m
 
 
@@ -216,17 +217,8 @@ def plan_on_map(
 ) -> MapPlan:
     """Plan on a global map float[M, M, 2] from the robot's `pose` (x, y, yaw) to the map cell `goal` (i, j); start
     and goal are clipped into the map (see the module docstring for the grid)."""
-    gm = np.asarray(global_map)
-    m = mapg.size
-    if gm.shape != (m, m, 2):
-        raise ValueError(f"global_map must be float[M, M, 2] with M={m}, got shape {gm.shape}")
-    k = int(downsample)
-    if k < 1 or k != downsample:
-        raise ValueError(f"downsample must be a positive int, got {downsample!r}")
-    cell_m = mapg.res * k
-    start_full = np.clip(world_to_cell_index(np.asarray(pose, np.float64)[:2], mapg), 0, m - 1)
-    start = (int(start_full[0]) // k, int(start_full[1]) // k)
-    free = clear_around(planning_grid(gm, k, robot_radius, mapg.res), start, inflation_cells(robot_radius, cell_m))
+    free, start, cell_m = planning_free_np(global_map, pose, mapg, robot_radius, downsample)
+    m, k = mapg.size, int(downsample)
     goal = nearest_free_np(free, np.clip(np.asarray(goal, np.int64), 0, m - 1) // k)
     path, length = astar(free, start, goal)
     stg, along = short_term_goal(path, step_m / cell_m) if path else (start, 0.0)
