@@ -34,6 +34,9 @@ def test_inconsistent_config_is_an_error():
         load_config("debug", ["episode_steps=33"])
     with pytest.raises(C.ConfigError, match="ppo_local.minibatches"):
         load_config("debug", ["ppo_local.minibatches=3"])
+    with pytest.raises(C.ConfigError, match="goal_point.*use one of"):
+        load_config("debug", ["goal_point=center"])
+    assert load_config("debug", ["goal_point=frontier"]).goal_point == "frontier"
 
 
 def test_paper_preset_scales_its_batch_with_the_env_count():

@@ -246,6 +246,45 @@ def _random_explored_map(rng, m):
     return gm
 
 
+def test_frontier_goal_point_matches_jax():
+    """`goal_point` 'frontier': the runtime sends a chosen goal cell to the same frontier cell as the JAX agent
+    (the cheapest by path inside the cell; ties may break apart between float32 and float64, so the test compares
+    the cost of the chosen cells), and to the cell's centre where it holds no reachable frontier."""
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents import base, tvenet
+
+    m = 96
+    nets = NetworksConfig.tiny()
+    nets = dataclasses.replace(nets, global_policy=dataclasses.replace(nets.global_policy, goal_grid=4))
+    acfg = AgentConfig(maps=MapConfig(map_size=m, ego_size=16), nets=nets, planner_downsample=2,
+                       goal_point="frontier")
+    grid = acfg.goal_grid
+    rng = np.random.default_rng(11)
+    cost_of = jax.jit(lambda ms: tvenet.frontier_cost(acfg, ms, tvenet.FRONTIER_POINT_MIN_M))
+    point = jax.jit(lambda c, i: tvenet.frontier_point(acfg, c, i))
+    snapped = centred = 0
+    for _ in range(3):
+        gm = _random_explored_map(rng, m)
+        pose = np.array([*rng.uniform(-1.5, 1.5, 2), 0.0], np.float32)
+        ms = base.MapState(global_map=jnp.asarray(gm), visited=jnp.zeros((m, m)), pose=jnp.asarray(pose),
+                           seen_gt=jnp.zeros((m, m), bool))
+        cost = np.asarray(cost_of(ms))
+        for index in range(grid * grid):
+            ref = tuple(int(x) for x in point(jnp.asarray(cost), jnp.int32(index)))
+            got = mapping.frontier_point(gm, pose, index, acfg)
+            centre = mapping.goal_cell_of(index, m, grid)
+            if ref == centre:
+                assert got == centre
+                centred += 1
+            else:
+                assert got != centre and abs(cost[got] - cost[ref]) < 1e-4
+                assert (got[0] * grid) // m == index // grid and (got[1] * grid) // m == index % grid
+                snapped += 1
+    assert snapped > 0 and centred > 0
+
+
 @pytest.mark.parametrize("goal_grid", [3, 7, 30])  # 7 and 30 do not divide M = 96
 def test_goal_mask_matches_jax(goal_grid):
     import jax
@@ -480,6 +519,49 @@ def test_runtime_map_matching_is_the_jax_agents(agent, monkeypatch):
         np.testing.assert_allclose(out.pose, np.asarray(ref), atol=1e-4)
         moved += not np.allclose(out.pose, odom, atol=1e-6)
     assert moved  # the matching did correct some frame (else this compares odometry with odometry)
+
+
+def test_runtime_ends_a_goal_on_arrival_like_the_jax_agent(agent, monkeypatch):
+    """`goal_until` 'arrival': the runtime's test (`RobotAgent._goal_over`) is `tvenet.goal_over` on the same map,
+    pose and goal, and a goal that is over is re-decided before the period; with 'period' it is held."""
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents import base, tvenet
+
+    rng = np.random.default_rng(3)
+    rgb = np.full((40, 52, 3), 100, np.uint8)
+    for until in ("period", "arrival"):
+        monkeypatch.setattr(agent, "settings", agent.settings.replace(goal_until=until))
+        cfg = agent.config
+        m = cfg.maps.map_size
+        agent.reset(seed=0)
+        agent.step(rgb, np.zeros(3))
+        over = []
+        for _ in range(6):
+            agent.global_map = _random_explored_map(rng, m)
+            agent.goal_index = int(rng.integers(cfg.goal_grid ** 2))
+            agent.goal_cell = tuple(int(c) for c in rng.integers(0, m, 2))
+            ms = base.MapState(global_map=jnp.asarray(agent.global_map), visited=jnp.zeros((m, m)),
+                               pose=jnp.asarray(agent.pose, jnp.float32), seen_gt=jnp.zeros((m, m), bool))
+            ref = bool(tvenet.goal_over(cfg, _goal_state(ms, agent.goal_index, agent.goal_cell)))
+            assert agent._goal_over() == ref
+            over.append(ref)
+        assert any(over) and not all(over)
+        agent.goal_cell = tuple(int(c) for c in np.clip(frames.world_to_cell_index(agent.pose[:2], cfg.maps.mapg),
+                                                        0, m - 1))  # the robot stands on its goal
+        assert agent.t % cfg.local_steps != 0
+        assert agent.step(rgb, np.zeros(3)).new_goal == (until == "arrival")
+
+
+def _goal_state(maps, index, cell):
+    import jax.numpy as jnp
+
+    from tvenet_jax.agents.tvenet import TVENetState
+
+    z = jnp.float32(0.0)
+    return TVENetState(maps=maps, prev_ego=z, goal_cell=jnp.asarray(cell, jnp.int32), goal_index=jnp.int32(index),
+                       new_goal=jnp.bool_(False), stg_xy=maps.pose[:2], stg_valid=jnp.bool_(False), stg_len=z,
+                       stg_travelled=z, stg_age=jnp.int32(0), h=z, t=jnp.int32(1))
 
 
 def test_runtime_steps_like_the_jax_agent(tiny_export, agent, monkeypatch):

@@ -10,14 +10,16 @@ import numpy as np
 import pytest
 
 from tvenet_jax.agents import base
-from tvenet_jax.agents.goal_teacher import frontier_goal_index
 from tvenet_jax.agents.tvenet import (
     AgentConfig,
     Nets,
     TVENetState,
     decide_goals,
+    frontier_goal_index,
     global_input,
+    goal_cell_of,
     goal_mask,
+    goal_over,
     local_policy_step,
     plan,
     track_short_term_goal,
@@ -153,6 +155,32 @@ def test_frontier_teacher_picks_the_goal_cell_of_the_nearest_frontier_by_path():
     boxed = _corridor(wall_col=70)
     boxed[36:61, 20:22, 0] = 1.0
     assert teach(boxed, 0.6) == -1  # both ends walled off: no reachable frontier
+    # The teachergoal diagnostic decides by the teacher, whatever the policy's logits; without a label, the policy.
+    nets = Nets(CFG.nets)
+    variables = with_diagnostics(nets.init(jax.random.PRNGKey(0)), teacher_goal=True)
+    states = [_state(_corridor(), pose=(0.6, 0.0, 0.0)), _state(_corridor(), pose=(1.8, 0.0, 0.0)),
+              _state(_corridor(wall_col=70), pose=(0.6, 0.0, 0.0)), _state(everything)]
+    batch = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+    _, goal = decide_goals(CFG, nets, variables, batch, jax.random.PRNGKey(1))
+    _, own = decide_goals(CFG, nets, with_diagnostics(variables), batch, jax.random.PRNGKey(1))
+    assert np.asarray(goal.action)[:3].tolist() == [5, 3, 3] and int(goal.action[3]) == int(own.action[3])
+    # With goal_point 'frontier' the chosen cell sends the planner to its frontier cell nearest by path (row 48 at
+    # the open ends' first explored column), and to its centre where it holds no frontier.
+    snap = dataclasses.replace(CFG, goal_point="frontier")
+    decided, goal = decide_goals(snap, nets, variables, batch, jax.random.PRNGKey(1))
+    np.testing.assert_array_equal(np.asarray(decided.goal_cell)[:3], [[48, 91], [48, 4], [48, 4]])
+    assert np.asarray(decided.goal_cell)[3].tolist() == [int(x) for x in goal_cell_of(CFG, goal.action[3])]
+
+
+def test_a_goal_held_until_arrival_ends_when_reached_or_its_frontier_is_gone():
+    """`goal_until` 'arrival': the held goal is over once the robot is within GOAL_ARRIVAL_M of its goal point or
+    its goal cell holds no frontier; the agent then decides again before its period."""
+    east = dict(goal_index=jnp.int32(5), goal_cell=jnp.asarray([48, 91], jnp.int32))  # the east end's frontier
+    far = _state(_corridor(), pose=(0.6, 0.0, 0.0)).replace(**east)  # 1.6 m from it
+    near = _state(_corridor(), pose=(2.0, 0.0, 0.0)).replace(**east)  # 0.18 m from it
+    gone = _state(_corridor(), pose=(0.6, 0.0, 0.0)).replace(goal_index=jnp.int32(4),
+                                                            goal_cell=jnp.asarray([48, 48], jnp.int32))
+    assert not bool(goal_over(CFG, far)) and bool(goal_over(CFG, near)) and bool(goal_over(CFG, gone))
 
 
 def _policy_inputs(seed):

@@ -4,7 +4,7 @@ The learned Global Policy ties random goals in every run (docs/RESULTS.md) and, 
 the GPU, agreed with it on half of its choices. This probe asks whether its view and network can represent that
 choice at all, without RL or rendering: partially explored maps from ground-truth apartment maps (explored = a
 geodesic ball of random radius around a random start, walls included; the robot at a random explored free cell),
-each labelled with the teacher's goal cell (`agents.goal_teacher.frontier_goal_index`), the Global Policy trained
+each labelled with the teacher's goal cell (`agents.tvenet.frontier_goal_index`), the Global Policy trained
 on them by cross-entropy, and its agreement with the teacher measured on other apartments — for the paper's
 4-channel view and the 5-channel view with the robot's path nearness (`GlobalPolicyConfig.in_channels`).
 
@@ -27,7 +27,6 @@ import optax
 
 from train.run import load_config
 from tvenet_jax.agents import base, tvenet
-from tvenet_jax.agents.goal_teacher import frontier_goal_index
 from tvenet_jax.core.config import agent_config
 from tvenet_jax.core.frames import MapGeometry, cell_to_world
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED, allocentric_gt
@@ -71,7 +70,8 @@ def make_dataset(acfg, gts, key, samples: int):
     def one(gt, k):
         ms = sample_maps(acfg, gt, k)
         mask = tvenet.goal_mask(acfg, ms)
-        return tvenet.global_input(cfg4, ms), tvenet.global_input(cfg5, ms), mask, frontier_goal_index(acfg, ms, mask)
+        label = tvenet.frontier_goal_index(acfg, ms, mask)
+        return tvenet.global_input(cfg4, ms), tvenet.global_input(cfg5, ms), mask, label
 
     out = [jax.vmap(one, in_axes=(None, 0))(gt, jax.random.split(jax.random.fold_in(key, i), samples))
            for i, gt in enumerate(gts)]

@@ -33,6 +33,8 @@ DIAGNOSTICS = {
     "greedygoal": "the learned agent taking the Global Policy's most likely allowed goal (its mode) instead of a "
                   "sample",
     "greedyaction": "the learned agent taking the Local Policy's most likely action (its mode) instead of a sample",
+    "teachergoal": "the learned agent with the Global Policy's frontier teacher choosing its goals (the goal cell of "
+                   "the nearest frontier by path, every decision; what imitating the teacher at best buys)",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",
     "frontier-learned": "frontier exploration on the learned mapper's map (isolates the mapper)",
 }
@@ -71,6 +73,8 @@ def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: 
         "greedygoal": dataclasses.replace(agent, variables=with_diagnostics(v, greedy_goal=True), name="greedygoal"),
         "greedyaction": dataclasses.replace(agent, variables=with_diagnostics(v, greedy_action=True),
                                             name="greedyaction"),
+        "teachergoal": dataclasses.replace(agent, variables=with_diagnostics(v, teacher_goal=True),
+                                           name="teachergoal"),
         "untrained": dataclasses.replace(agent, variables=with_diagnostics(untrained_variables), name="untrained"),
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
                                           cfg=FrontierConfig(localize=agent.cfg.localize), mapper=agent.nets.mapper,
@@ -105,7 +109,8 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
                frontier: FrontierConfig | None = None, localize: bool | None = None,
-               decision_every: int | None = None, horizon: int | None = None) -> Agent:
+               decision_every: int | None = None, horizon: int | None = None,
+               goal_point: str | None = None, goal_until: str | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
 
     `checkpoint` is required for the learned agents ('tvenet': TFPM mapper, 'occant': ResNet-18 mapper) and
@@ -113,19 +118,23 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     `localize` switches map matching of the pose (`core.localize`) on or off (None: the checkpoint's setting);
     `decision_every` sets how many steps the Global Policy's goal is held (None: the checkpoint's `local_steps`,
     the period it was trained with; TVENet agents only); `horizon` the step past which the Local Policy's step input
-    is held (`AgentConfig.horizon`; None: the checkpoint's training episode length, 0: never; TVENet agents only).
+    is held (`AgentConfig.horizon`; None: the checkpoint's training episode length, 0: never; TVENet agents only);
+    `goal_point` where a chosen goal cell sends the planner (`AgentConfig.goal_point`; None: the checkpoint's);
+    `goal_until` how long a goal is held (`AgentConfig.goal_until`; None: the checkpoint's, 'period').
     """
     if decision_every is not None and decision_every < 1:
         raise ValueError(f"decision period {decision_every}: must be >= 1 steps")
     if horizon is not None and horizon < 0:
         raise ValueError(f"step horizon {horizon}: must be >= 0 steps (0 = never held)")
     agent = _make_agent(name, env, map_cfg, checkpoint, frontier, localize)
-    changes = {k: v for k, v in (("local_steps", decision_every), ("horizon", horizon)) if v is not None}
+    changes = {k: v for k, v in (("local_steps", decision_every), ("horizon", horizon), ("goal_point", goal_point),
+                                        ("goal_until", goal_until))
+               if v is not None}
     if not changes:
         return agent
     if not isinstance(agent, TVENetAgent):
-        raise ValueError(f"agent {name!r} has no learned policies: a decision period or step horizon applies to the "
-                         "learned agents and their diagnostics")
+        raise ValueError(f"agent {name!r} has no learned policies: a decision period, step horizon or goal rule "
+                         "applies to the learned agents and their diagnostics")
     return dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, **changes))
 
 

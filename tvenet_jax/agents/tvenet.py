@@ -28,9 +28,15 @@ from tvenet_jax.agents import base
 from tvenet_jax.agents.frontier import frontier_cells
 from tvenet_jax.constants import NUM_ACTIONS, STOP
 from tvenet_jax.core.config import AgentConfig  # noqa: F401  (re-exported)
+from tvenet_jax.core.frames import cell_to_world
 from tvenet_jax.core.grid import path_nearness
 from tvenet_jax.core.localize import match_pose
-from tvenet_jax.core.modes import GOAL_MASKS  # noqa: F401  (re-exported)
+from tvenet_jax.core.modes import (
+    FRONTIER_POINT_MIN_M,
+    GOAL_ARRIVAL_M,
+    GOAL_MASKS,  # noqa: F401  (re-exported)
+    NEAR_PENALTY_M,
+)
 from tvenet_jax.core.pose_rule import bounded_correction, correction_weight
 from tvenet_jax.maps.frames import compose, world_to_cell_index, wrap_angle
 from tvenet_jax.maps.ground_truth import smooth_ego_map
@@ -179,6 +185,59 @@ def goal_cell_of(cfg: AgentConfig, index) -> jnp.ndarray:
     return jnp.stack([(index // grid + 0.5) * cell, (index % grid + 0.5) * cell]).astype(jnp.int32)
 
 
+
+
+def frontier_cost(cfg: AgentConfig, maps: base.MapState, min_goal_m: float = 1.0) -> jnp.ndarray:
+    """float32[M, M] path length (metres, on the planner's grid) from the robot to every frontier cell of its map
+    (`goal_frontier`; inf elsewhere and where unreachable), + NEAR_PENALTY_M for those nearer than `min_goal_m`:
+    how the teacher and the 'frontier' goal point rank frontier cells."""
+    m, k = cfg.maps.map_size, cfg.planner_downsample
+    dist = robot_distance_m(cfg, maps)
+    dist = jnp.repeat(jnp.repeat(dist, k, axis=0), k, axis=1)[:m, :m]  # at map resolution
+    cost = jnp.where(goal_frontier(cfg, maps), dist, jnp.inf)
+    return jnp.where(cost < min_goal_m, cost + NEAR_PENALTY_M, cost)
+
+
+def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m: float = 1.0):
+    """int32[] the Global Policy's teacher (`ImitationConfig.global_coef`, the `teachergoal` diagnostic) for one
+    env: among the goal cells `mask` bool[grid^2] allows, the goal-grid index (row-major, as the logits) of the one
+    holding the frontier cell nearest to the robot by path (`frontier_cost`), preferring frontier cells at least
+    `min_goal_m` away; -1 where no frontier cell is reachable.
+
+    Classical frontier exploration (`agents.frontier`) drives to the frontier it reaches soonest, so this label
+    lets the global PPO loss start from its choices (an imitation term, as the Local Policy's) and hand over to
+    eq. 14's coverage reward as its weight decays. `mask` keeps the label among the cells the policy may choose
+    (a label outside would cost the masked logit's -1e9 in the cross-entropy)."""
+    grid = cfg.nets.global_policy.grid
+    idx = goal_cell_span(cfg)
+    cell = (idx[:, None] * grid + idx[None, :]).reshape(-1)
+    per_cell = jax.ops.segment_min(frontier_cost(cfg, maps, min_goal_m).reshape(-1), cell, num_segments=grid * grid)
+    per_cell = jnp.where(mask, per_cell, jnp.inf)
+    best = jnp.argmin(per_cell)
+    return jnp.where(jnp.isfinite(per_cell[best]), best, -1).astype(jnp.int32)
+
+
+def frontier_point(cfg: AgentConfig, cost, index) -> jnp.ndarray:
+    """int32[2] the map cell a long-term goal `index` drives to with `goal_point` 'frontier': the cheapest frontier
+    cell inside goal cell `index` by `cost` float32[M, M] (`frontier_cost`), or the goal cell's centre
+    (`goal_cell_of`, the paper's goal) where it holds no reachable frontier."""
+    grid, m = cfg.nets.global_policy.grid, cfg.maps.map_size
+    span = goal_cell_span(cfg)
+    inside = (span[:, None] == index // grid) & (span[None, :] == index % grid)
+    c = jnp.where(inside, cost, jnp.inf).reshape(-1)
+    best = jnp.argmin(c)
+    return jnp.where(jnp.isfinite(c[best]), jnp.stack([best // m, best % m]).astype(jnp.int32),
+                     goal_cell_of(cfg, index))
+
+
+def goal_over(cfg: AgentConfig, agent_state: TVENetState) -> jnp.ndarray:
+    """bool[] whether the held long-term goal is over before its period (`goal_until` 'arrival', one env): the
+    robot is within GOAL_ARRIVAL_M of the goal point, or the goal cell no longer holds frontier of its map."""
+    xy = cell_to_world(agent_state.goal_cell, cfg.maps.mapg)
+    arrived = jnp.linalg.norm(xy - agent_state.maps.pose[:2]) < GOAL_ARRIVAL_M
+    return arrived | ~goal_mask(cfg, agent_state.maps)[agent_state.goal_index]
+
+
 def masked_logits(logits, mask):
     return jnp.where(mask, logits, -1e9)
 
@@ -209,8 +268,17 @@ def decide_goals(
     index = jax.random.categorical(jnp.where(random, jax.random.fold_in(key, 1), key), logits).astype(jnp.int32)
     greedy = _switch(variables, "greedy_goal") & ~random
     index = jnp.where(greedy, jnp.argmax(logits, axis=-1).astype(jnp.int32), index)
+    if "teacher_goal" in variables.get("diagnostics", {}):  # a branch: the teacher's wavefront only when switched on
+        teacher = jax.lax.cond(_switch(variables, "teacher_goal"),
+                               lambda: jax.vmap(lambda m, a: frontier_goal_index(cfg, m, a))(agent_state.maps, mask),
+                               lambda: jnp.full_like(index, -1))
+        index = jnp.where(teacher >= 0, teacher, index)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), index[:, None], axis=-1)[:, 0]
-    cells = jax.vmap(lambda i: goal_cell_of(cfg, i))(index)
+    if cfg.goal_point == "frontier":
+        cost = jax.vmap(lambda m: frontier_cost(cfg, m, FRONTIER_POINT_MIN_M))(agent_state.maps)
+        cells = jax.vmap(lambda c, i: frontier_point(cfg, c, i))(cost, index)
+    else:
+        cells = jax.vmap(lambda i: goal_cell_of(cfg, i))(index)
     agent_state = agent_state.replace(goal_index=index, goal_cell=cells, new_goal=jnp.ones_like(agent_state.new_goal))
     return agent_state, GoalDecision(input=gp_in, mask=mask, action=index, logp=logp, value=value)
 
@@ -219,15 +287,16 @@ def decide_goals(
 
 
 def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False,
-                     greedy_goal: bool = False, greedy_action: bool = False) -> dict:
+                     greedy_goal: bool = False, greedy_action: bool = False, teacher_goal: bool = False) -> dict:
     """Agent variables with the evaluation switches set: `gt_map` registers the ground-truth ego map instead of
     the mapper's (isolates the policies), `random_goal` draws long-term goals uniformly among the allowed cells
     (isolates the Global Policy), `any_goal` allows every goal cell (lifts the frontier mask; with `random_goal`:
     a random global policy over the whole map), `greedy_goal` takes the Global Policy's most likely allowed goal
     instead of a sample (its mode; ignored with `random_goal`), `greedy_action` the Local Policy's most likely
-    action. They are traced, so all variants share one compiled rollout."""
+    action, `teacher_goal` the frontier teacher's goal cell (`frontier_goal_index`; the policy's own choice where
+    the teacher has none). They are traced, so all variants share one compiled rollout."""
     flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal, "greedy_goal": greedy_goal,
-             "greedy_action": greedy_action}
+             "greedy_action": greedy_action, "teacher_goal": teacher_goal}
     return {**variables, "diagnostics": {k: jnp.float32(v) for k, v in flags.items()}}
 
 
@@ -364,8 +433,10 @@ class TVENetAgent:
                 lambda x: x[None], ast), k_goal)
             return jax.tree_util.tree_map(lambda x: x[0], decided)
 
-        if step is None:  # per-env clocks: evaluate and select
+        if step is None or self.cfg.goal_until == "arrival":  # per-env clocks: evaluate and select
             now = (agent_state.t % self.cfg.local_steps) == 0
+            if self.cfg.goal_until == "arrival":
+                now = now | goal_over(self.cfg, agent_state)
             agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new, old), decide(agent_state),
                                                  agent_state)
         else:  # the batch's clock: a branch, so the Global Policy runs on 1 step in local_steps

@@ -18,7 +18,7 @@ import typing
 from tvenet_jax.constants import MAP_RES_M, NUM_ACTIONS, NUM_SEMANTIC_CLASSES
 from tvenet_jax.core.frames import EgoGeometry, MapGeometry, array_namespace
 from tvenet_jax.core.localize import LocalizeConfig
-from tvenet_jax.core.modes import GOAL_MASKS
+from tvenet_jax.core.modes import GOAL_MASKS, GOAL_POINTS, GOAL_UNTIL
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 
 # ImageNet normalisation applied inside every image network (Flax and torch alike), and the norm layers' epsilon.
@@ -519,10 +519,13 @@ class AgentConfig:
     """The agent's settings (a view of the TrainConfig, `agent_config`), read alike by the JAX agent
     (`agents.tvenet`) and the robot runtime (`deploy.runtime`, from the export's manifest). `goal_mask`: 'frontier'
     restricts long-term goals to goal cells holding frontier of the agent's map (all cells while it has none),
-    'none' allows every cell; `register_pose`: one of `core.pose_rule.REGISTER_POSE_MODES`; `marker_radius`: the
-    robot's disk in the Global Policy's view (G cells); `horizon`: the training episodes' length — the Local
-    Policy's step input is held at `horizon - 1` past it, because its step embedding never saw later steps in
-    training (0: no limit)."""
+    'none' allows every cell; `goal_point`: where a chosen goal cell sends the planner, its centre ('centre', the
+    paper) or its frontier cell nearest by path ('frontier', `agents.tvenet.frontier_point`); `goal_until`: how long
+    a goal is held, `local_steps` ('period', the paper; the only one training supports) or until it is reached or its
+    cell holds no frontier, at most `local_steps` ('arrival', evaluation and runtime only); `register_pose`: one
+    of `core.pose_rule.REGISTER_POSE_MODES`; `marker_radius`: the robot's disk in the Global Policy's view (G
+    cells); `horizon`: the training episodes' length — the Local Policy's step input is held at `horizon - 1` past
+    it, because its step embedding never saw later steps in training (0: no limit)."""
 
     maps: MapConfig
     nets: NetworksConfig
@@ -538,6 +541,8 @@ class AgentConfig:
     success_radius: float = 0.25
     stg_timeout: int = 12
     goal_mask: str = "frontier"
+    goal_point: str = "centre"
+    goal_until: str = "period"
     frontier_min_unknown: int = 8
     marker_radius: float = 2.0
     localize: LocalizeConfig = LocalizeConfig()
@@ -559,6 +564,8 @@ class AgentConfig:
         )
         need(self.register_pose in REGISTER_POSE_MODES, "register_pose", f"use one of {REGISTER_POSE_MODES}")
         need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
+        need(self.goal_point in GOAL_POINTS, "goal_point", f"use one of {GOAL_POINTS}")
+        need(self.goal_until in GOAL_UNTIL, "goal_until", f"use one of {GOAL_UNTIL}")
         need(self.stg_timeout >= 1, "stg_timeout", "must be >= 1")
         need(self.success_radius > 0, "success_radius", "must be > 0 metres")
         need(self.marker_radius >= 0, "marker_radius", "must be >= 0 G cells")
@@ -617,6 +624,7 @@ def agent_config(cfg) -> AgentConfig:
         success_radius=cfg.rewards.success_radius,
         stg_timeout=cfg.planner.stg_timeout,
         goal_mask=cfg.goal_mask,
+        goal_point=cfg.goal_point,
         localize=cfg.localize,
         horizon=cfg.episode_steps,
     )

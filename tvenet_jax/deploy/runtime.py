@@ -31,8 +31,9 @@ import torch
 from tvenet_jax.core.astar import MapPlan, plan_on_map
 from tvenet_jax.core.camera import center_square
 from tvenet_jax.core.config import AgentConfig
-from tvenet_jax.core.frames import compose, world_to_cell_index
+from tvenet_jax.core.frames import cell_to_world, compose, world_to_cell_index
 from tvenet_jax.core.localize import match_pose
+from tvenet_jax.core.modes import GOAL_ARRIVAL_M
 from tvenet_jax.core.pose_rule import bounded_correction
 from tvenet_jax.deploy import mapping
 from tvenet_jax.deploy.engines import load_engine, read_manifest
@@ -164,6 +165,7 @@ class RobotAgent:
         self.prev_ego = np.zeros((v, v, 2), np.float32)
         self.h = np.zeros((1, a.lp_hidden), np.float32)
         self.goal_cell = (m // 2, m // 2)
+        self.goal_index = 0
         # the held short-term goal (JAX TVENetState.stg_*): map-frame xy, held?, A* result, steps held
         self.stg_xy = self.pose[:2].copy()
         self.stg_valid = False
@@ -195,8 +197,20 @@ class RobotAgent:
         logits, _ = self.global_policy(view.transpose(2, 0, 1)[None])
         logits = np.where(mask, logits[0].astype(np.float64), -1e9)  # tvenet.masked_logits
         index = int(self.rng.choice(logits.shape[-1], p=softmax(logits)))
-        self.goal_cell = mapping.goal_cell_of(index, a.maps.map_size, a.goal_grid)
+        self.goal_index = index
+        if a.goal_point == "frontier":
+            self.goal_cell = mapping.frontier_point(self.global_map, self.pose, index, a)
+        else:
+            self.goal_cell = mapping.goal_cell_of(index, a.maps.map_size, a.goal_grid)
         return mask
+
+    def _goal_over(self) -> bool:
+        """Whether the held long-term goal is over before its period (`tvenet.goal_over`): the robot is within
+        GOAL_ARRIVAL_M of the goal point, or the goal cell holds no frontier of the map any more."""
+        a = self.config
+        d = cell_to_world(np.asarray(self.goal_cell), a.maps.mapg) - self.pose[:2]
+        mask = mapping.goal_mask(self.global_map, a.goal_grid, a.goal_mask, a.frontier_min_unknown)
+        return bool(np.hypot(d[0], d[1]) < GOAL_ARRIVAL_M) or not bool(mask[self.goal_index])
 
     def _perceive(self, ego: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The pose of this frame (`tvenet.perceive`): odometry composed with the estimator's correction,
@@ -264,7 +278,7 @@ class RobotAgent:
         mapping.mark_visited(self.visited, self.pose, a.maps)
         self.prev_ego = ego
         lap("register")
-        new_goal = self.t % a.local_steps == 0
+        new_goal = self.t % a.local_steps == 0 or (a.goal_until == "arrival" and self._goal_over())
         mask = self._decide_goal() if new_goal else None
         lap("global")
         replanned = self._plan(new_goal)

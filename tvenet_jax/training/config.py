@@ -30,7 +30,7 @@ from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig
     to_dict,
 )
 from tvenet_jax.core.localize import LocalizeConfig
-from tvenet_jax.core.modes import GOAL_MASKS, PRECISIONS
+from tvenet_jax.core.modes import GOAL_MASKS, GOAL_POINTS, PRECISIONS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
@@ -54,6 +54,7 @@ class TrainConfig:
     # 'estimated': always; 'odometry': never
     register_pose: str = "gated"
     goal_mask: str = "frontier"  # long-term goals: 'frontier' cells of the agent's map, or 'none' (any cell)
+    goal_point: str = "centre"  # a chosen goal cell drives to its 'centre' (the paper) or its nearest 'frontier'
     localize: LocalizeConfig = LocalizeConfig()  # map matching of the pose before registration (core.localize)
     # Network compute: 'bfloat16' (float32 parameters, gradients and optimizer state; bf16 convolutions, attention
     # and matmuls), 'float32', or 'auto' = bfloat16 on a GPU/TPU and float32 on the CPU.
@@ -121,6 +122,7 @@ class TrainConfig:
         )
         need(self.register_pose in REGISTER_POSE_MODES, "register_pose", f"use one of {REGISTER_POSE_MODES}")
         need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
+        need(self.goal_point in GOAL_POINTS, "goal_point", f"use one of {GOAL_POINTS}")
         need(self.precision in PRECISIONS, "precision", f"use one of {PRECISIONS}")
         need(
             self.eval.steps % EVAL_EVERY == 0,

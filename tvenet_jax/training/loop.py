@@ -22,13 +22,13 @@ import jax.numpy as jnp
 import optax
 
 from tvenet_jax.agents import base
-from tvenet_jax.agents.goal_teacher import frontier_goal_index
 from tvenet_jax.agents.tvenet import (
     ActRecord,
     Nets,
     Percept,
     TVENetState,
     decide_goals,
+    frontier_goal_index,
     global_input,
     mask_actions,
     masked_logits,
