@@ -1,5 +1,7 @@
 """Config presets, dotted overrides with clear errors, and the JSON round trip."""
 
+import dataclasses
+
 import pytest
 
 from train.run import load_config
@@ -37,6 +39,14 @@ def test_inconsistent_config_is_an_error():
     with pytest.raises(C.ConfigError, match="goal_point.*use one of"):
         load_config("debug", ["goal_point=center"])
     assert load_config("debug", ["goal_point=frontier"]).goal_point == "frontier"
+    # goal_until 'arrival' is an evaluation / runtime rule: a trainer refuses it (fixed-period decisions).
+    from tvenet_jax.sim.env import JetbotEnv
+    from tvenet_jax.training.loop import make_trainer
+
+    cfg = load_config("debug", [])
+    trainer = make_trainer(cfg, JetbotEnv(cfg.env))
+    with pytest.raises(ValueError, match="goal_until='arrival'"):
+        dataclasses.replace(trainer, agent_cfg=dataclasses.replace(trainer.agent_cfg, goal_until="arrival"))
 
 
 def test_paper_preset_scales_its_batch_with_the_env_count():

@@ -155,7 +155,8 @@ def test_frontier_teacher_picks_the_goal_cell_of_the_nearest_frontier_by_path():
     boxed = _corridor(wall_col=70)
     boxed[36:61, 20:22, 0] = 1.0
     assert teach(boxed, 0.6) == -1  # both ends walled off: no reachable frontier
-    # The teachergoal diagnostic decides by the teacher, whatever the policy's logits; without a label, the policy.
+    # The teachergoal diagnostic decides by the teacher, whatever the policy's logits (this policy's own choices
+    # differ in envs 1 and 2); without a label, the policy.
     nets = Nets(CFG.nets)
     variables = with_diagnostics(nets.init(jax.random.PRNGKey(0)), teacher_goal=True)
     states = [_state(_corridor(), pose=(0.6, 0.0, 0.0)), _state(_corridor(), pose=(1.8, 0.0, 0.0)),
@@ -174,13 +175,16 @@ def test_frontier_teacher_picks_the_goal_cell_of_the_nearest_frontier_by_path():
 
 def test_a_goal_held_until_arrival_ends_when_reached_or_its_frontier_is_gone():
     """`goal_until` 'arrival': the held goal is over once the robot is within GOAL_ARRIVAL_M of its goal point or
-    its goal cell holds no frontier; the agent then decides again before its period."""
+    its goal cell holds no frontier (not under the any_goal diagnostic, whose goals need hold none); the runtime's
+    re-decision is tested in tests/test_deploy.py."""
     east = dict(goal_index=jnp.int32(5), goal_cell=jnp.asarray([48, 91], jnp.int32))  # the east end's frontier
     far = _state(_corridor(), pose=(0.6, 0.0, 0.0)).replace(**east)  # 1.6 m from it
     near = _state(_corridor(), pose=(2.0, 0.0, 0.0)).replace(**east)  # 0.18 m from it
     gone = _state(_corridor(), pose=(0.6, 0.0, 0.0)).replace(goal_index=jnp.int32(4),
                                                             goal_cell=jnp.asarray([48, 48], jnp.int32))
     assert not bool(goal_over(CFG, far)) and bool(goal_over(CFG, near)) and bool(goal_over(CFG, gone))
+    any_goal = with_diagnostics({}, random_goal=True, any_goal=True)
+    assert not bool(goal_over(CFG, gone, any_goal)) and bool(goal_over(CFG, near, any_goal))
 
 
 def _policy_inputs(seed):

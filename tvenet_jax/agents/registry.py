@@ -34,7 +34,8 @@ DIAGNOSTICS = {
                   "sample",
     "greedyaction": "the learned agent taking the Local Policy's most likely action (its mode) instead of a sample",
     "teachergoal": "the learned agent with the Global Policy's frontier teacher choosing its goals (the goal cell of "
-                   "the nearest frontier by path, every decision; what imitating the teacher at best buys)",
+                   "the nearest frontier by path, 1 m or farther preferred as imitation.global_min_goal_m's default, "
+                   "every decision; what imitating the teacher at best buys)",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",
     "frontier-learned": "frontier exploration on the learned mapper's map (isolates the mapper)",
 }

@@ -185,8 +185,6 @@ def goal_cell_of(cfg: AgentConfig, index) -> jnp.ndarray:
     return jnp.stack([(index // grid + 0.5) * cell, (index % grid + 0.5) * cell]).astype(jnp.int32)
 
 
-
-
 def frontier_cost(cfg: AgentConfig, maps: base.MapState, min_goal_m: float = 1.0) -> jnp.ndarray:
     """float32[M, M] path length (metres, on the planner's grid) from the robot to every frontier cell of its map
     (`goal_frontier`; inf elsewhere and where unreachable), + NEAR_PENALTY_M for those nearer than `min_goal_m`:
@@ -230,12 +228,14 @@ def frontier_point(cfg: AgentConfig, cost, index) -> jnp.ndarray:
                      goal_cell_of(cfg, index))
 
 
-def goal_over(cfg: AgentConfig, agent_state: TVENetState) -> jnp.ndarray:
+def goal_over(cfg: AgentConfig, agent_state: TVENetState, variables=None) -> jnp.ndarray:
     """bool[] whether the held long-term goal is over before its period (`goal_until` 'arrival', one env): the
-    robot is within GOAL_ARRIVAL_M of the goal point, or the goal cell no longer holds frontier of its map."""
+    robot is within GOAL_ARRIVAL_M of the goal point, or, under the frontier goal mask, the goal cell holds no
+    frontier of its map any more (not with the `any_goal` diagnostic, whose goals need not hold frontier)."""
     xy = cell_to_world(agent_state.goal_cell, cfg.maps.mapg)
     arrived = jnp.linalg.norm(xy - agent_state.maps.pose[:2]) < GOAL_ARRIVAL_M
-    return arrived | ~goal_mask(cfg, agent_state.maps)[agent_state.goal_index]
+    gone = ~goal_mask(cfg, agent_state.maps)[agent_state.goal_index] & ~_switch(variables or {}, "any_goal")
+    return arrived | gone
 
 
 def masked_logits(logits, mask):
@@ -435,8 +435,8 @@ class TVENetAgent:
 
         if step is None or self.cfg.goal_until == "arrival":  # per-env clocks: evaluate and select
             now = (agent_state.t % self.cfg.local_steps) == 0
-            if self.cfg.goal_until == "arrival":
-                now = now | goal_over(self.cfg, agent_state)
+            if self.cfg.goal_until == "arrival":  # decided every step and selected: the Global Policy (and with
+                now = now | goal_over(self.cfg, agent_state, self.variables)  # it any wavefront) runs each step
             agent_state = jax.tree_util.tree_map(lambda new, old: jnp.where(now, new, old), decide(agent_state),
                                                  agent_state)
         else:  # the batch's clock: a branch, so the Global Policy runs on 1 step in local_steps

@@ -418,10 +418,10 @@ class ImitationConfig:
     drive" (docs/RESULTS.md); ANS trains its local policy by imitation only; this starts like ANS and hands over
     to eq. 13. coef 0 and warmup_steps 0 are the paper's pure RL.
 
-    The Global Policy's counterpart (`agents.goal_teacher`; off by default): each decision is labelled with the
-    goal cell of the frontier nearest by path (at least `global_min_goal_m` away where one is), and the global PPO
-    loss adds `global_coef` x the cross-entropy to it, decaying linearly to 0 over `global_decay_steps` env steps
-    per env (0: constant)."""
+    The Global Policy's counterpart (`agents.tvenet.frontier_goal_index`; off by default): each decision is labelled
+    with the goal cell of the frontier nearest by path (at least `global_min_goal_m` away where one is), and the
+    global PPO loss adds `global_coef` x the cross-entropy to it, decaying linearly to 0 over `global_decay_steps`
+    env steps per env (0: constant)."""
 
     coef: float = 1.0
     decay_steps: int = 25_000

@@ -206,7 +206,8 @@ class RobotAgent:
 
     def _goal_over(self) -> bool:
         """Whether the held long-term goal is over before its period (`tvenet.goal_over`): the robot is within
-        GOAL_ARRIVAL_M of the goal point, or the goal cell holds no frontier of the map any more."""
+        GOAL_ARRIVAL_M of the goal point, or, under the frontier goal mask, the goal cell holds no frontier of the
+        map any more."""
         a = self.config
         d = cell_to_world(np.asarray(self.goal_cell), a.maps.mapg) - self.pose[:2]
         mask = mapping.goal_mask(self.global_map, a.goal_grid, a.goal_mask, a.frontier_min_unknown)

@@ -105,7 +105,8 @@ class GlobalStep:
     """One Global Policy decision of all envs (leading axis B): input [G, G, 4] in the Global Policy's compute dtype
     (float32, or bfloat16 under mixed precision), mask bool[grid^2],
     action int32, logp, value and reward float32 (eq. 14 over the segment that followed), expert int32 the
-    frontier teacher's goal cell (`agents.goal_teacher`; -1: no label, always while `imitation.global_coef` is 0)."""
+    frontier teacher's goal cell (`agents.tvenet.frontier_goal_index`; -1: no label, always while
+    `imitation.global_coef` is 0)."""
 
     input: jnp.ndarray
     mask: jnp.ndarray
@@ -188,6 +189,11 @@ class Trainer:
     opt_mapper: optax.GradientTransformation
     opt_local: optax.GradientTransformation
     opt_global: optax.GradientTransformation
+
+    def __post_init__(self):
+        if self.agent_cfg.goal_until != "period":  # the global PPO's segments are fixed local_steps decisions
+            raise ValueError(f"AgentConfig.goal_until={self.agent_cfg.goal_until!r}: training supports 'period' only "
+                             "('arrival' is for evaluation and the robot runtime)")
 
     # -- init / reset -------------------------------------------------------------------------------------
     def init(self, key, params: EnvParams) -> Runner:
