@@ -735,3 +735,20 @@ def test_virtual_robot_in_a_flat_bigger_than_the_exported_map_is_a_clear_error(t
     assert "flat_a.xml" in err and f"the export's map_size={cfg.maps.map_size}" in err, err
     # 208 cells hold the flat; the next size that training accepts with G = 32 is 224
     assert cfg.nets.global_policy.map_size == 32 and "--set maps.map_size=224" in err, err
+
+
+def test_deploy_cli_sets_the_goal_rules(tiny_export, monkeypatch):
+    """`--goal-point` / `--goal-until` reach the runtime's agent config (the export's otherwise)."""
+    import tvenet_jax.deploy.__main__ as cli
+
+    seen = []
+
+    def devices(args, agent):
+        seen.append(agent.config)
+        raise ValueError("no devices in this test")
+
+    monkeypatch.setattr(cli, "_devices", devices)
+    argv = ["--backend", "jetbot", "--export", str(tiny_export[1]), "--steps", "1", "--threads", "1"]
+    assert cli.main(argv) == 1 and cli.main(argv + ["--goal-point", "frontier", "--goal-until", "arrival"]) == 1
+    assert (seen[0].goal_point, seen[0].goal_until) == ("centre", "period")
+    assert (seen[1].goal_point, seen[1].goal_until) == ("frontier", "arrival")
