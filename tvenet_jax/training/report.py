@@ -65,7 +65,7 @@ def report_agents(session, trained) -> dict:
     main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
     agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
     agents["frontier (GT depth)"] = frontier_on_gt_depth(agents)  # FrontierAgent on depth, in the same program
-    for name in ("greedygoal", "greedyaction"):  # `train.evaluate` diagnostics; each row would add its minute
+    for name in ("greedygoal", "greedyaction", "teachergoal"):  # `train.evaluate` diagnostics: a minute a row
         del agents[name]
     return agents
 
