@@ -262,7 +262,7 @@ def test_frontier_goal_point_matches_jax():
                        goal_point="frontier")
     grid = acfg.goal_grid
     rng = np.random.default_rng(11)
-    cost_of = jax.jit(lambda ms: tvenet.frontier_cost(acfg, ms, tvenet.FRONTIER_POINT_MIN_M))
+    cost_of = jax.jit(lambda ms: tvenet.frontier_cost(acfg, ms, tvenet.FRONTIER_MIN_GOAL_M))
     point = jax.jit(lambda c, i: tvenet.frontier_point(acfg, c, i))
     snapped = centred = 0
     for _ in range(3):

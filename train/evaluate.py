@@ -37,7 +37,7 @@ from tvenet_jax.agents.base import MapConfig  # noqa: E402
 from tvenet_jax.agents.layout import LAYOUT_METRICS, layout_labels, layout_scores  # noqa: E402
 from tvenet_jax.agents.registry import AGENTS, NEEDS_CHECKPOINT, AgentUnavailableError, describe, make_agent  # noqa: E402,E501
 from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
-from tvenet_jax.core.modes import GOAL_POINTS, GOAL_UNTIL  # noqa: E402
+from tvenet_jax.core.modes import add_goal_rule_args, goal_rule_overrides  # noqa: E402
 from tvenet_jax.core.stats import mean_ci95  # noqa: E402
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
 from tvenet_jax.sim import actuation  # noqa: E402
@@ -87,12 +87,7 @@ def _parse(argv):
                    help="hold the Local Policy's step input at N-1 past step N (default: the checkpoint's training "
                         "episode length, since its step embedding never saw later steps; 0: never, as before "
                         "2026-12-23; TVENet agents only)")
-    p.add_argument("--goal-point", choices=GOAL_POINTS,
-                   help="where a chosen goal cell sends the planner: its centre (the paper) or its frontier cell "
-                        "nearest by path (default: the checkpoint's goal_point; TVENet agents only)")
-    p.add_argument("--goal-until", choices=GOAL_UNTIL,
-                   help="how long a Global Policy goal is held: its decision period (the paper), or until the robot "
-                        "arrives or the goal cell holds no frontier, at most the period (TVENet agents only)")
+    add_goal_rule_args(p, "the checkpoint's; TVENet agents only")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
     p.add_argument("--min-area", type=float, default=15.0, help="generated apartment area range (m²)")
@@ -508,8 +503,8 @@ def prepare(args) -> Setup:
     params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
     localize = None if args.localize is None else args.localize == "on"
     agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize,
-                       decision_every=args.decision_every, horizon=args.step_horizon, goal_point=args.goal_point,
-                       goal_until=args.goal_until)
+                       decision_every=args.decision_every, horizon=args.step_horizon,
+                       **goal_rule_overrides(args))
     return Setup(settings, env_cfg, env, map_cfg, scenes, params, agent)
 
 

@@ -128,9 +128,8 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     if horizon is not None and horizon < 0:
         raise ValueError(f"step horizon {horizon}: must be >= 0 steps (0 = never held)")
     agent = _make_agent(name, env, map_cfg, checkpoint, frontier, localize)
-    changes = {k: v for k, v in (("local_steps", decision_every), ("horizon", horizon), ("goal_point", goal_point),
-                                        ("goal_until", goal_until))
-               if v is not None}
+    changes = {"local_steps": decision_every, "horizon": horizon, "goal_point": goal_point, "goal_until": goal_until}
+    changes = {k: v for k, v in changes.items() if v is not None}
     if not changes:
         return agent
     if not isinstance(agent, TVENetAgent):

@@ -32,7 +32,7 @@ from tvenet_jax.core.frames import cell_to_world
 from tvenet_jax.core.grid import path_nearness
 from tvenet_jax.core.localize import match_pose
 from tvenet_jax.core.modes import (
-    FRONTIER_POINT_MIN_M,
+    FRONTIER_MIN_GOAL_M,
     GOAL_ARRIVAL_M,
     GOAL_MASKS,  # noqa: F401  (re-exported)
     NEAR_PENALTY_M,
@@ -185,7 +185,7 @@ def goal_cell_of(cfg: AgentConfig, index) -> jnp.ndarray:
     return jnp.stack([(index // grid + 0.5) * cell, (index % grid + 0.5) * cell]).astype(jnp.int32)
 
 
-def frontier_cost(cfg: AgentConfig, maps: base.MapState, min_goal_m: float = 1.0) -> jnp.ndarray:
+def frontier_cost(cfg: AgentConfig, maps: base.MapState, min_goal_m: float = FRONTIER_MIN_GOAL_M) -> jnp.ndarray:
     """float32[M, M] path length (metres, on the planner's grid) from the robot to every frontier cell of its map
     (`goal_frontier`; inf elsewhere and where unreachable), + NEAR_PENALTY_M for those nearer than `min_goal_m`:
     how the teacher and the 'frontier' goal point rank frontier cells."""
@@ -196,7 +196,7 @@ def frontier_cost(cfg: AgentConfig, maps: base.MapState, min_goal_m: float = 1.0
     return jnp.where(cost < min_goal_m, cost + NEAR_PENALTY_M, cost)
 
 
-def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m: float = 1.0):
+def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m: float = FRONTIER_MIN_GOAL_M):
     """int32[] the Global Policy's teacher (`ImitationConfig.global_coef`, the `teachergoal` diagnostic) for one
     env: among the goal cells `mask` bool[grid^2] allows, the goal-grid index (row-major, as the logits) of the one
     holding the frontier cell nearest to the robot by path (`frontier_cost`), preferring frontier cells at least
@@ -206,10 +206,15 @@ def frontier_goal_index(cfg: AgentConfig, maps: base.MapState, mask, min_goal_m:
     lets the global PPO loss start from its choices (an imitation term, as the Local Policy's) and hand over to
     eq. 14's coverage reward as its weight decays. `mask` keeps the label among the cells the policy may choose
     (a label outside would cost the masked logit's -1e9 in the cross-entropy)."""
+    return nearest_goal_cell(cfg, frontier_cost(cfg, maps, min_goal_m), mask)
+
+
+def nearest_goal_cell(cfg: AgentConfig, cost, mask):
+    """`frontier_goal_index` from a `frontier_cost` float32[M, M] already computed."""
     grid = cfg.nets.global_policy.grid
     idx = goal_cell_span(cfg)
     cell = (idx[:, None] * grid + idx[None, :]).reshape(-1)
-    per_cell = jax.ops.segment_min(frontier_cost(cfg, maps, min_goal_m).reshape(-1), cell, num_segments=grid * grid)
+    per_cell = jax.ops.segment_min(cost.reshape(-1), cell, num_segments=grid * grid)
     per_cell = jnp.where(mask, per_cell, jnp.inf)
     best = jnp.argmin(per_cell)
     return jnp.where(jnp.isfinite(per_cell[best]), best, -1).astype(jnp.int32)
@@ -268,14 +273,19 @@ def decide_goals(
     index = jax.random.categorical(jnp.where(random, jax.random.fold_in(key, 1), key), logits).astype(jnp.int32)
     greedy = _switch(variables, "greedy_goal") & ~random
     index = jnp.where(greedy, jnp.argmax(logits, axis=-1).astype(jnp.int32), index)
+
+    def costs():  # the robot's wavefront: computed once for the frontier point and the teacher
+        return jax.vmap(lambda m: frontier_cost(cfg, m, FRONTIER_MIN_GOAL_M))(agent_state.maps)
+
+    cost = costs() if cfg.goal_point == "frontier" else None
     if "teacher_goal" in variables.get("diagnostics", {}):  # a branch: the teacher's wavefront only when switched on
-        teacher = jax.lax.cond(_switch(variables, "teacher_goal"),
-                               lambda: jax.vmap(lambda m, a: frontier_goal_index(cfg, m, a))(agent_state.maps, mask),
-                               lambda: jnp.full_like(index, -1))
+        def teach():
+            return jax.vmap(lambda c, a: nearest_goal_cell(cfg, c, a))(costs() if cost is None else cost, mask)
+
+        teacher = jax.lax.cond(_switch(variables, "teacher_goal"), teach, lambda: jnp.full_like(index, -1))
         index = jnp.where(teacher >= 0, teacher, index)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), index[:, None], axis=-1)[:, 0]
-    if cfg.goal_point == "frontier":
-        cost = jax.vmap(lambda m: frontier_cost(cfg, m, FRONTIER_POINT_MIN_M))(agent_state.maps)
+    if cost is not None:
         cells = jax.vmap(lambda c, i: frontier_point(cfg, c, i))(cost, index)
     else:
         cells = jax.vmap(lambda i: goal_cell_of(cfg, i))(index)

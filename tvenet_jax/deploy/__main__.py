@@ -17,7 +17,7 @@ import math
 import sys
 from pathlib import Path
 
-from tvenet_jax.core.modes import GOAL_POINTS, GOAL_UNTIL
+from tvenet_jax.core.modes import add_goal_rule_args, goal_rule_overrides
 from tvenet_jax.deploy.hardware import CameraLost, CameraSource, JetbotMotors, MotionCalibration, csi_pipeline
 from tvenet_jax.deploy.loop import format_table, run_loop
 from tvenet_jax.deploy.record import Recorder
@@ -56,12 +56,7 @@ def _parse(argv):
     p.add_argument(
         "--latency-frames", type=int, default=0, help="virtual: the camera delivers the frame of N actions ago"
     )
-    p.add_argument("--goal-point", choices=GOAL_POINTS,
-                   help="where a chosen goal cell sends the planner: its centre (the paper) or its frontier cell "
-                        "nearest by path (default: the export's)")
-    p.add_argument("--goal-until", choices=GOAL_UNTIL,
-                   help="how long a goal is held: the decision period (the paper), or until it is reached or its "
-                        "cell holds no frontier, at most the period (default: the export's)")
+    add_goal_rule_args(p, "the export's")
     p.add_argument("--frame-timeout", type=float, default=2.0, help="seconds without a frame = camera lost")
     p.add_argument("--motion-timeout", type=float, default=3.0, help="seconds one motion may take (watchdog)")
     cal = MotionCalibration()
@@ -160,8 +155,7 @@ def main(argv: list[str] | None = None) -> int:
 
             check_model(load_model(args.scene), f"--scene {args.scene}")
         agent = RobotAgent(args.export, engine=args.engine, seed=args.seed, num_threads=args.threads)
-        rules = {k: v for k, v in (("goal_point", args.goal_point), ("goal_until", args.goal_until)) if v is not None}
-        if rules:
+        if rules := goal_rule_overrides(args):
             agent.settings = agent.settings.replace(**rules)
     except (FileNotFoundError, ValueError, ImportError) as e:
         print(f"deploy: error: {e}", file=sys.stderr)

@@ -25,7 +25,7 @@ from tvenet_jax.core.frames import (
     wrap_angle,
 )
 from tvenet_jax.core.grid import path_nearness
-from tvenet_jax.core.modes import FRONTIER_POINT_MIN_M, GOAL_MASKS, NEAR_PENALTY_M
+from tvenet_jax.core.modes import FRONTIER_MIN_GOAL_M, GOAL_MASKS, NEAR_PENALTY_M
 from tvenet_jax.core.sampling import sample_bilinear
 
 EXPLORED = 1  # channel of the explored probability
@@ -185,12 +185,12 @@ def goal_cell_of(index: int, map_size: int, grid: int) -> tuple[int, int]:
 def frontier_point(global_map: np.ndarray, pose: np.ndarray, index: int, a: AgentConfig) -> tuple[int, int]:
     """Map cell (i, j) a long-term goal `index` drives to with `goal_point` 'frontier'
     (`agents.tvenet.frontier_point`): the frontier cell inside goal cell `index` nearest to the robot by path on
-    the host A*'s grid, preferring those at least FRONTIER_POINT_MIN_M away; its centre where it holds none."""
+    the host A*'s grid, preferring those at least FRONTIER_MIN_GOAL_M away; its centre where it holds none."""
     m, k, grid = a.maps.map_size, a.planner_downsample, a.goal_grid
     dist = robot_distance_m(global_map, pose, a.maps.mapg, a.robot_radius, k)
     dist = np.repeat(np.repeat(dist, k, axis=0), k, axis=1)[:m, :m]  # at map resolution
     cost = np.where(frontier_cells(global_map, a.frontier_min_unknown), dist, np.inf)
-    cost = np.where(cost < FRONTIER_POINT_MIN_M, cost + NEAR_PENALTY_M, cost)
+    cost = np.where(cost < FRONTIER_MIN_GOAL_M, cost + NEAR_PENALTY_M, cost)
     span = (np.arange(m) * grid) // m
     inside = (span[:, None] == index // grid) & (span[None, :] == index % grid)
     c = np.where(inside, cost, np.inf).reshape(-1)
