@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from train.evaluate import main
+from train.evaluate import main, pose_errors
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "examples" / "two_rooms.xml"
 # The settings of tests/test_baselines.py: in one session the CLI reuses its compiled random-agent rollout
@@ -37,6 +37,7 @@ def test_cli_writes_metrics_curve_and_figures(tmp_path, capsys):
         assert r["iou_mean"] == pytest.approx((r["iou_free"] + r["iou_occ"]) / 2, abs=1e-6)
         x, y, _ = r["start_pose"]
         assert -3.0 < x < 3.5 and -2.0 < y < 2.0
+        assert 0.0 <= r["pose_err_m"] < 1.0 and 0.0 <= r["heading_err_deg"] <= 180.0  # odometry drift
     assert rows[0]["start_pose"] != rows[1]["start_pose"]  # different episode seeds
     assert report["mean"]["coverage_m2"] == pytest.approx(np.mean([r["coverage_m2"] for r in rows]))
 
@@ -54,6 +55,14 @@ def test_cli_writes_metrics_curve_and_figures(tmp_path, capsys):
     gt = img[28:284, 128:384]
     assert np.any(np.all(gt == (245, 245, 245), axis=-1))
     assert np.any((gt[..., 2] > 180) & (gt[..., 1] < 90))
+
+
+def test_pose_errors_compare_the_estimate_with_the_truth_in_the_map_frame():
+    # The map frame is centred on the apartment; headings wrap (3.1 and -3.1 rad are 4.8 degrees apart).
+    err = pose_errors([0.1, 0.2, 3.1], [1.1, 2.2, -3.1], [1.0, 2.0])
+    assert err["pose_err_m"] == pytest.approx(0.0, abs=1e-9)
+    assert err["heading_err_deg"] == pytest.approx(np.degrees(2 * np.pi - 6.2))
+    assert pose_errors([0.3, -0.4, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0])["pose_err_m"] == pytest.approx(0.5)
 
 
 def test_cli_generates_held_out_scenes_deterministically(tmp_path, capsys):

@@ -25,11 +25,12 @@ from tvenet_jax.agents.tvenet import (
     track_short_term_goal,
     with_diagnostics,
 )
-from tvenet_jax.constants import FORWARD, TURN_LEFT
+from tvenet_jax.constants import FORWARD, TURN_LEFT, TURN_RIGHT
 from tvenet_jax.core.pose_rule import CORRECTION_LIMIT, bounded_correction, correction_weight
 from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.planning.distance_field import distance_at
-from tvenet_jax.training.config import RewardConfig
+from tvenet_jax.training.config import ImitationConfig, RewardConfig
+from tvenet_jax.training.imitation import teacher_actions
 from tvenet_jax.training.rewards import global_reward, local_reward
 
 M, V = 96, 32
@@ -227,6 +228,26 @@ def test_greedy_action_takes_the_local_policys_mode():
     assert len({int(r.action) for r in sampled}) > 1 and len(greedy_actions) == 1
     best = max(sampled, key=lambda r: float(r.logp))  # the mode: the action with the highest log-probability
     assert greedy_actions == {int(best.action)} and float(greedy[0].logp) == pytest.approx(float(best.logp), abs=1e-6)
+
+
+def test_teacher_action_drives_by_the_planners_direction():
+    """The teacheraction diagnostic takes the Local Policy's imitation label for the held short-term goal (turn
+    towards it while it is more than the cone off, else forward) and the policy's own action while none is held."""
+    nets, variables, rgb, ast = _policy_inputs(2)
+    teach = with_diagnostics(variables, teacher_action=True)
+    cone = np.radians(ImitationConfig().cone_deg)
+
+    def act(v, bearing, valid=True, key=0):
+        goal = jnp.asarray([np.cos(bearing), np.sin(bearing)], jnp.float32)  # 1 m away at `bearing` (heading 0)
+        a = ast.replace(stg_xy=goal, stg_valid=jnp.bool_(valid))
+        return int(local_policy_step(CFG, nets, v, rgb, a, jax.random.key(key))[0])
+
+    bearings = [0.0, 0.8 * cone, 1.2 * cone, -1.2 * cone, 2.5, -2.5]
+    assert [act(teach, b) for b in bearings] == [FORWARD, FORWARD, TURN_LEFT, TURN_RIGHT, TURN_LEFT, TURN_RIGHT]
+    labels = teacher_actions(ImitationConfig(), jnp.asarray(bearings), jnp.ones(len(bearings), bool))
+    assert np.asarray(labels).tolist() == [act(teach, b) for b in bearings]  # the training label, the same rule
+    own = [act(with_diagnostics(variables), 1.2 * cone, key=k) for k in range(16)]
+    assert [act(teach, 1.2 * cone, valid=False, key=k) for k in range(16)] == own and len(set(own)) > 1
 
 
 def test_pose_correction_is_bounded_and_gated():

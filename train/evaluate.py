@@ -49,6 +49,7 @@ from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, LoadedScene, SceneError, l
 from tvenet_jax.training.scene_set import map_fit_problem  # noqa: E402
 
 METRICS = ("iou_mean", "iou_free", "iou_occ", "acc_m2", "coverage_m2", "coverage_ratio")
+POSE_METRICS = ("pose_err_m", "heading_err_deg")  # the agent's pose estimate at the episode's end
 DEFAULTS = {"image_size": 64, "map_size": 192, "ego_size": 64, "register_mode": MapConfig().register_mode}
 DEFAULT_MAX_GEOMS = 96
 
@@ -363,6 +364,15 @@ class EpisodeOut:
     center: np.ndarray
 
 
+def pose_errors(estimate, true_pose, center) -> dict:
+    """POSE_METRICS at an episode's end: the agent's pose estimate float[3] (map frame) against the true pose of
+    the last observation it registered, float[3] (world frame; the map frame is centred on `center`)."""
+    d = np.asarray(estimate, np.float64) - np.asarray(true_pose, np.float64)
+    d[:2] += np.asarray(center, np.float64)
+    yaw = (d[2] + np.pi) % (2 * np.pi) - np.pi
+    return {"pose_err_m": float(np.hypot(d[0], d[1])), "heading_err_deg": float(abs(np.degrees(yaw)))}
+
+
 def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene], params: list,
              episodes: int, steps: int, every: int, seed: int, batch: int) -> tuple[list[EpisodeOut], dict]:
     """Run `episodes` episodes (episode e in scene e mod len(scenes), key fold_in(PRNGKey(seed), e)), `batch`
@@ -397,6 +407,7 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
             final.update(layout_scores(pred_map, layouts[e % len(scenes)], map_cfg.res))
             row = {"episode": e, "scene": scene.name, "scene_path": str(scene.path), "agent": agent.name,
                    "start_pose": [round(float(v), 4) for v in res.trajectory[0, b]], **final,
+                   **pose_errors(np.asarray(maps.pose[b]), res.trajectory[-1, b], np.asarray(p.center[b])),
                    "collisions": int(np.sum(res.collided[:, b])),
                    "forward_steps": int(np.sum(res.actions[:, b] == 0))}
             curve = np.stack([np.asarray(getattr(res.metrics, k))[:, b] for k in METRICS], -1)
@@ -412,7 +423,7 @@ def evaluate(env: JetbotEnv, agent, map_cfg: MapConfig, scenes: list[LoadedScene
 
 def summarize(outs: list[EpisodeOut]) -> tuple[dict, dict, dict]:
     """Per-metric mean, standard deviation and 95 % confidence half-width (t interval) over episodes."""
-    keys = METRICS + LAYOUT_METRICS + ("collisions",)
+    keys = METRICS + LAYOUT_METRICS + POSE_METRICS + ("collisions",)
     table = np.array([[o.row[k] for k in keys] for o in outs], np.float64)
     mean = {k: float(v) for k, v in zip(keys, table.mean(0), strict=True)}
     std = {k: float(v) for k, v in zip(keys, table.std(0), strict=True)}
@@ -455,6 +466,8 @@ def print_summary(report: dict) -> None:
     print("IoU against OccAnt's environment layout (the surfaces visible from the floor): "
           + ", ".join(f"{name} {100 * m[k]:.1f} +- {100 * c[k]:.1f} %" for name, k in
                       zip(("mean", "free", "occ"), LAYOUT_METRICS, strict=True)))
+    print(f"final pose error {m['pose_err_m']:.3f} +- {c['pose_err_m']:.3f} m, heading "
+          f"{m['heading_err_deg']:.1f} +- {c['heading_err_deg']:.1f} deg")
     t = report["runtime"]
     print(f"compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s ({t['env_steps_per_s']:.1f} env steps/s), "
           f"total {t['total_s']:.1f} s\n")

@@ -36,6 +36,11 @@ DIAGNOSTICS = {
     "teachergoal": "the learned agent with the Global Policy's frontier teacher choosing its goals (the goal cell of "
                    "the nearest frontier by path, 1 m or farther preferred as imitation.global_min_goal_m's default, "
                    "every decision; what imitating the teacher at best buys)",
+    "teacheraction": "the learned agent with the Local Policy's teacher choosing its actions (the planner's direction "
+                     "to the short-term goal: turn while it is more than 15 degrees off, else forward; what imitating "
+                     "it at best buys)",
+    "teacher": "the learned agent's mapper, goal period and planner driven by both teachers (teachergoal and "
+               "teacheraction together: its pipeline with classical policies, to set beside frontier-learned)",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",
     "frontier-learned": "frontier exploration on the learned mapper's map (isolates the mapper)",
 }
@@ -76,6 +81,10 @@ def learned_family(agent, untrained_variables, map_cfg: MapConfig, cam_forward: 
                                             name="greedyaction"),
         "teachergoal": dataclasses.replace(agent, variables=with_diagnostics(v, teacher_goal=True),
                                            name="teachergoal"),
+        "teacheraction": dataclasses.replace(agent, variables=with_diagnostics(v, teacher_action=True),
+                                             name="teacheraction"),
+        "teacher": dataclasses.replace(agent, variables=with_diagnostics(v, teacher_goal=True, teacher_action=True),
+                                       name="teacher"),
         "untrained": dataclasses.replace(agent, variables=with_diagnostics(untrained_variables), name="untrained"),
         "frontier-learned": FrontierAgent(map_cfg=map_cfg, cam_forward=cam_forward, far=far, name="frontier-learned",
                                           cfg=FrontierConfig(localize=agent.cfg.localize), mapper=agent.nets.mapper,

@@ -18,6 +18,7 @@ instead of the mapper's, a uniformly random global policy) are traced switches i
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import flax.struct
@@ -25,9 +26,9 @@ import jax
 import jax.numpy as jnp
 
 from tvenet_jax.agents import base
-from tvenet_jax.agents.frontier import frontier_cells
+from tvenet_jax.agents.frontier import frontier_cells, steer
 from tvenet_jax.constants import NUM_ACTIONS, STOP
-from tvenet_jax.core.config import AgentConfig  # noqa: F401  (re-exported)
+from tvenet_jax.core.config import AgentConfig, ImitationConfig  # noqa: F401  (AgentConfig re-exported)
 from tvenet_jax.core.frames import cell_to_world
 from tvenet_jax.core.grid import path_nearness
 from tvenet_jax.core.localize import match_pose
@@ -297,16 +298,19 @@ def decide_goals(
 
 
 def with_diagnostics(variables, gt_map: bool = False, random_goal: bool = False, any_goal: bool = False,
-                     greedy_goal: bool = False, greedy_action: bool = False, teacher_goal: bool = False) -> dict:
+                     greedy_goal: bool = False, greedy_action: bool = False, teacher_goal: bool = False,
+                     teacher_action: bool = False) -> dict:
     """Agent variables with the evaluation switches set: `gt_map` registers the ground-truth ego map instead of
     the mapper's (isolates the policies), `random_goal` draws long-term goals uniformly among the allowed cells
     (isolates the Global Policy), `any_goal` allows every goal cell (lifts the frontier mask; with `random_goal`:
     a random global policy over the whole map), `greedy_goal` takes the Global Policy's most likely allowed goal
     instead of a sample (its mode; ignored with `random_goal`), `greedy_action` the Local Policy's most likely
     action, `teacher_goal` the frontier teacher's goal cell (`frontier_goal_index`; the policy's own choice where
-    the teacher has none). They are traced, so all variants share one compiled rollout."""
+    the teacher has none), `teacher_action` the Local Policy's teacher's action (`teacher_action`: the planner's
+    direction to the short-term goal, while one is held). They are traced, so all variants share one compiled
+    rollout."""
     flags = {"gt_map": gt_map, "random_goal": random_goal, "any_goal": any_goal, "greedy_goal": greedy_goal,
-             "greedy_action": greedy_action, "teacher_goal": teacher_goal}
+             "greedy_action": greedy_action, "teacher_goal": teacher_goal, "teacher_action": teacher_action}
     return {**variables, "diagnostics": {k: jnp.float32(v) for k, v in flags.items()}}
 
 
@@ -398,10 +402,19 @@ def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state:
     logits = mask_actions(logits[0], cfg.allow_stop)
     action = jax.random.categorical(key, logits).astype(jnp.int32)
     action = jnp.where(_switch(variables, "greedy_action"), jnp.argmax(logits).astype(jnp.int32), action)
+    teach = _switch(variables, "teacher_action") & agent_state.stg_valid
+    action = jnp.where(teach, teacher_action(phi), action)
     logp = jax.nn.log_softmax(logits)[action]
     record = ActRecord(rgb=rgb, rho=rho, phi=phi, t=t, h=agent_state.h, action=action, logp=logp,
                        value=value[0])
     return action, agent_state.replace(h=h[0], t=agent_state.t + 1), record
+
+
+def teacher_action(phi) -> jnp.ndarray:
+    """int32 of phi's shape: the Local Policy's imitation label (`training.imitation.teacher_actions`) for a
+    short-term goal at bearing phi (rad): turn towards it while |phi| exceeds ImitationConfig's cone, else FORWARD
+    (the frontier agent's controller)."""
+    return steer(phi, math.radians(ImitationConfig.cone_deg))
 
 
 def plan_and_act(cfg: AgentConfig, nets: Nets, variables, state: EnvState, agent_state: TVENetState, key):

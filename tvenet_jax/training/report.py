@@ -55,6 +55,9 @@ def _inputs(session):
     return session._report_inputs
 
 
+REPORTED = ("gtmap", "randomgoal", "randomgoal-any", "untrained", "frontier-learned", "frontier (GT depth)")
+
+
 def report_agents(session, trained) -> dict:
     """The table's agents by name for trained variables `trained`: the trained agent, its diagnostics (ground-truth
     maps, random global policy over frontier cells and over every cell, untrained, frontier on its map) and the
@@ -65,9 +68,8 @@ def report_agents(session, trained) -> dict:
     main = TVENetAgent(agent_cfg, nets, trained, name="tvenet (trained)")
     agents = learned_family(main, session.untrained_variables, cfg.maps, cfg.env.robot.cam_forward, cfg.env.far)
     agents["frontier (GT depth)"] = frontier_on_gt_depth(agents)  # FrontierAgent on depth, in the same program
-    for name in ("greedygoal", "greedyaction", "teachergoal"):  # `train.evaluate` diagnostics: a minute a row
-        del agents[name]
-    return agents
+    # The other diagnostics (greedy and teacher variants) are `train.evaluate`'s: a minute a row here.
+    return {name: agent for name, agent in agents.items() if name in (main.name, *REPORTED)}
 
 
 def evaluate_and_report(session) -> dict:
