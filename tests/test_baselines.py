@@ -204,3 +204,15 @@ def test_decision_period_sets_how_long_a_learned_agent_holds_its_goal():
     assert ga.cfg.horizon == 0 and float(ga.variables["diagnostics"]["greedy_action"]) == 1.0
     with pytest.raises(ValueError, match="must be >= 0"):
         make_agent("tvenet", env, cfg.maps, ckpt, horizon=-1)
+    # `--planner KEY=VALUE`: the planner's settings (the checkpoint's by default)
+    from tvenet_jax.core.config import planner_overrides
+
+    teacher = make_agent("teacher", env, cfg.maps, ckpt, planner=planner_overrides(["downsample=4",
+                                                                                    "planner.robot_radius=0.1"]))
+    assert (teacher.cfg.planner_downsample, teacher.cfg.robot_radius) == (4, 0.1)
+    plain = make_agent("tvenet", env, cfg.maps, ckpt).cfg
+    assert (plain.planner_downsample, plain.robot_radius) == (cfg.planner.downsample, 0.12) == (2, 0.12)
+    with pytest.raises(ValueError, match="planner_downsample=0: must be a positive int"):
+        make_agent("tvenet", env, cfg.maps, ckpt, planner=planner_overrides(["downsample=0"]))
+    flags = teacher.variables["diagnostics"]
+    assert float(flags["teacher_goal"]) == float(flags["teacher_action"]) == 1.0

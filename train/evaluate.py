@@ -37,6 +37,7 @@ from tvenet_jax.agents.base import MapConfig  # noqa: E402
 from tvenet_jax.agents.layout import LAYOUT_METRICS, layout_labels, layout_scores  # noqa: E402
 from tvenet_jax.agents.registry import AGENTS, NEEDS_CHECKPOINT, AgentUnavailableError, describe, make_agent  # noqa: E402,E501
 from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
+from tvenet_jax.core.config import PLANNER_FIELDS, planner_overrides  # noqa: E402
 from tvenet_jax.core.modes import add_goal_rule_args, goal_rule_overrides  # noqa: E402
 from tvenet_jax.core.stats import mean_ci95  # noqa: E402
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
@@ -88,6 +89,9 @@ def _parse(argv):
                    help="hold the Local Policy's step input at N-1 past step N (default: the checkpoint's training "
                         "episode length, since its step embedding never saw later steps; 0: never, as before "
                         "2026-12-23; TVENet agents only)")
+    p.add_argument("--planner", action="append", metavar="KEY=VALUE",
+                   help="override a planner setting of the checkpoint (PlannerConfig: downsample, num_iters, step_m, "
+                        "robot_radius, stg_timeout; repeatable; TVENet agents only)")
     add_goal_rule_args(p, "the checkpoint's; TVENet agents only")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)
@@ -517,7 +521,7 @@ def prepare(args) -> Setup:
     localize = None if args.localize is None else args.localize == "on"
     agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize,
                        decision_every=args.decision_every, horizon=args.step_horizon,
-                       **goal_rule_overrides(args))
+                       planner=planner_overrides(args.planner), **goal_rule_overrides(args))
     return Setup(settings, env_cfg, env, map_cfg, scenes, params, agent)
 
 
@@ -556,6 +560,8 @@ def main(argv: list[str] | None = None) -> int:
                      "step_horizon": getattr(getattr(agent, "cfg", None), "horizon", None),
                      "goal_point": getattr(getattr(agent, "cfg", None), "goal_point", None),
                      "goal_until": getattr(getattr(agent, "cfg", None), "goal_until", None),
+                     "planner": {k: getattr(agent.cfg, f) for k, f in PLANNER_FIELDS.items()}
+                     if hasattr(agent, "cfg") and hasattr(agent.cfg, "stg_timeout") else None,
                      "max_geoms": env_cfg.max_geoms, "max_triangles": env_cfg.max_triangles,
                      "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
                                        env_cfg.physics.sphere_slots]},

@@ -120,7 +120,8 @@ def load_agent(checkpoint, env: JetbotEnv, map_cfg: MapConfig, mapper_kind: str 
 def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | Path | None = None,
                frontier: FrontierConfig | None = None, localize: bool | None = None,
                decision_every: int | None = None, horizon: int | None = None,
-               goal_point: str | None = None, goal_until: str | None = None) -> Agent:
+               goal_point: str | None = None, goal_until: str | None = None,
+               planner: dict | None = None) -> Agent:
     """The agent called `name` (one of AGENTS) for `env` and the map layout `map_cfg`.
 
     `checkpoint` is required for the learned agents ('tvenet': TFPM mapper, 'occant': ResNet-18 mapper) and
@@ -130,20 +131,22 @@ def make_agent(name: str, env: JetbotEnv, map_cfg: MapConfig, checkpoint: str | 
     the period it was trained with; TVENet agents only); `horizon` the step past which the Local Policy's step input
     is held (`AgentConfig.horizon`; None: the checkpoint's training episode length, 0: never; TVENet agents only);
     `goal_point` where a chosen goal cell sends the planner (`AgentConfig.goal_point`; None: the checkpoint's);
-    `goal_until` how long a goal is held (`AgentConfig.goal_until`; None: the checkpoint's, 'period').
+    `goal_until` how long a goal is held (`AgentConfig.goal_until`; None: the checkpoint's, 'period');
+    `planner` AgentConfig planner fields to change (`core.config.planner_overrides`; None: the checkpoint's).
     """
     if decision_every is not None and decision_every < 1:
         raise ValueError(f"decision period {decision_every}: must be >= 1 steps")
     if horizon is not None and horizon < 0:
         raise ValueError(f"step horizon {horizon}: must be >= 0 steps (0 = never held)")
     agent = _make_agent(name, env, map_cfg, checkpoint, frontier, localize)
-    changes = {"local_steps": decision_every, "horizon": horizon, "goal_point": goal_point, "goal_until": goal_until}
+    changes = {"local_steps": decision_every, "horizon": horizon, "goal_point": goal_point, "goal_until": goal_until,
+               **(planner or {})}
     changes = {k: v for k, v in changes.items() if v is not None}
     if not changes:
         return agent
     if not isinstance(agent, TVENetAgent):
-        raise ValueError(f"agent {name!r} has no learned policies: a decision period, step horizon or goal rule "
-                         "applies to the learned agents and their diagnostics")
+        raise ValueError(f"agent {name!r} has no learned policies: a decision period, step horizon, goal rule or "
+                         "planner setting applies to the learned agents and their diagnostics")
     return dataclasses.replace(agent, cfg=dataclasses.replace(agent.cfg, **changes))
 
 

@@ -607,6 +607,30 @@ class AgentConfig:
         return self.nets.local_policy.hidden
 
 
+# PlannerConfig field -> the AgentConfig field it sets (`agent_config`); what `planner_overrides` accepts.
+PLANNER_FIELDS = {"downsample": "planner_downsample", "num_iters": "planner_iters", "step_m": "step_m",
+                  "robot_radius": "robot_radius", "stg_timeout": "stg_timeout"}
+
+
+def planner_overrides(pairs) -> dict:
+    """AgentConfig changes from `KEY=VALUE` strings over PlannerConfig's fields (e.g. ['downsample=2',
+    'robot_radius=0.1']), typed as PlannerConfig's defaults; a ValueError names an unknown key or a bad value."""
+    defaults = PlannerConfig()
+    out = {}
+    for pair in pairs or ():
+        key, sep, raw = pair.partition("=")
+        key = key.strip().removeprefix("planner.")
+        require(sep == "=" and key in PLANNER_FIELDS,
+                f"planner setting {pair!r}: use KEY=VALUE with KEY one of {', '.join(PLANNER_FIELDS)}")
+        kind = type(getattr(defaults, key))
+        try:
+            value = kind(raw) if kind is float else int(raw)
+        except ValueError:
+            raise ValueError(f"planner setting {pair!r}: {key} takes a {kind.__name__}") from None
+        out[PLANNER_FIELDS[key]] = value
+    return out
+
+
 def agent_config(cfg) -> AgentConfig:
     """The agent's view of a `training.config.TrainConfig` (read by attribute, so this module needs no import of it)."""
     return AgentConfig(
