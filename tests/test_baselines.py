@@ -212,7 +212,10 @@ def test_decision_period_sets_how_long_a_learned_agent_holds_its_goal():
     assert (teacher.cfg.planner_downsample, teacher.cfg.robot_radius) == (4, 0.1)
     plain = make_agent("tvenet", env, cfg.maps, ckpt).cfg
     assert (plain.planner_downsample, plain.robot_radius) == (cfg.planner.downsample, 0.12) == (2, 0.12)
-    with pytest.raises(ValueError, match="planner_downsample=0: must be a positive int"):
-        make_agent("tvenet", env, cfg.maps, ckpt, planner=planner_overrides(["downsample=0"]))
+    for bad, message in (("downsample=0", "planner_downsample=0: must be a positive int"),
+                         ("num_iters=-1", "planner_iters=-1: must be >= 0"),
+                         ("step_m=nan", "step_m=nan: must be a finite distance")):
+        with pytest.raises(ValueError, match=message):
+            make_agent("tvenet", env, cfg.maps, ckpt, planner=planner_overrides([bad]))
     flags = teacher.variables["diagnostics"]
     assert float(flags["teacher_goal"]) == float(flags["teacher_action"]) == 1.0

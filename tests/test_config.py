@@ -83,3 +83,16 @@ def test_init_from_widens_the_global_policy_view_and_nothing_else():
     assert not _widens_view(nets(wide), nets(base))
     assert not _widens_view(nets(base), nets(other))
     assert not _widens_view(nets(base), nets(base))
+
+
+def test_planner_overrides_cover_the_planner_config():
+    """`train.evaluate --planner KEY=VALUE` accepts every PlannerConfig field, each onto the AgentConfig field
+    `agent_config` fills from it."""
+    from tvenet_jax.core.config import PLANNER_FIELDS, PlannerConfig, agent_config, planner_overrides
+    from tvenet_jax.training.config import TrainConfig
+
+    assert set(PLANNER_FIELDS) == {f.name for f in dataclasses.fields(PlannerConfig)}
+    planner = PlannerConfig(downsample=3, num_iters=7, step_m=0.4, robot_radius=0.2, stg_timeout=5)
+    agent = agent_config(dataclasses.replace(TrainConfig(), planner=planner))
+    assert {f: getattr(agent, f) for f in PLANNER_FIELDS.values()} == planner_overrides(
+        [f"{k}={getattr(planner, k)}" for k in PLANNER_FIELDS])

@@ -87,7 +87,7 @@ def test_cli_generates_held_out_scenes_deterministically(tmp_path, capsys):
         (["--step-horizon", "100"], "agent 'random' has no learned policies"),
         (["--planner", "downsample=2"], "agent 'random' has no learned policies"),
         (["--planner", "downsampel=2"], "planner setting 'downsampel=2': use KEY=VALUE with KEY one of downsample"),
-        (["--planner", "stg_timeout=soon"], "stg_timeout takes a int"),
+        (["--planner", "stg_timeout=soon"], "stg_timeout takes an int"),
         (["--step-horizon", "-1"], "step horizon -1: must be >= 0"),
     ],
 )

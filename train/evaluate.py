@@ -91,7 +91,9 @@ def _parse(argv):
                         "2026-12-23; TVENet agents only)")
     p.add_argument("--planner", action="append", metavar="KEY=VALUE",
                    help="override a planner setting of the checkpoint (PlannerConfig: downsample, num_iters, step_m, "
-                        "robot_radius, stg_timeout; repeatable; TVENet agents only)")
+                        "robot_radius, stg_timeout; repeatable; TVENet agents only). The path distances it sets "
+                        "also feed the frontier teacher's cost, the frontier goal point and a 5-channel Global "
+                        "Policy's path-nearness view")
     add_goal_rule_args(p, "the checkpoint's; TVENet agents only")
     p.add_argument("--min-rooms", type=int, default=1)
     p.add_argument("--max-rooms", type=int, default=2)

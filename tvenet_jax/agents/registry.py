@@ -16,7 +16,7 @@ from tvenet_jax.agents.base import Agent, MapConfig
 from tvenet_jax.agents.frontier import FrontierAgent, FrontierConfig, make_frontier_agent, mapper_variables
 from tvenet_jax.agents.random_agent import make_random_agent
 from tvenet_jax.agents.tvenet import Nets, TVENetAgent, with_diagnostics
-from tvenet_jax.core.config import agent_config
+from tvenet_jax.core.config import ImitationConfig, agent_config
 from tvenet_jax.core.localize import with_localize
 from tvenet_jax.sim.env import JetbotEnv
 from tvenet_jax.training.checkpoint import load_variables
@@ -37,8 +37,8 @@ DIAGNOSTICS = {
                    "the nearest frontier by path, 1 m or farther preferred as imitation.global_min_goal_m's default, "
                    "every decision; what imitating the teacher at best buys)",
     "teacheraction": "the learned agent with the Local Policy's teacher choosing its actions (the planner's direction "
-                     "to the short-term goal: turn while it is more than 15 degrees off, else forward; what imitating "
-                     "it at best buys)",
+                     f"to the short-term goal: turn while it is more than {ImitationConfig.cone_deg:g} degrees off, "
+                     "else forward, imitation.cone_deg's default; what imitating it at best buys)",
     "teacher": "the learned agent's mapper, goal period and planner driven by both teachers (teachergoal and "
                "teacheraction together: its pipeline with classical policies, to set beside frontier-learned)",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",

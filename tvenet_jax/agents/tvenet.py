@@ -411,9 +411,9 @@ def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state:
 
 
 def teacher_action(phi) -> jnp.ndarray:
-    """int32 of phi's shape: the Local Policy's imitation label (`training.imitation.teacher_actions`) for a
-    short-term goal at bearing phi (rad): turn towards it while |phi| exceeds ImitationConfig's cone, else FORWARD
-    (the frontier agent's controller)."""
+    """int32 of phi's shape: the rule of the Local Policy's imitation label (`training.imitation.teacher_actions`,
+    at ImitationConfig's default cone) for a short-term goal at bearing phi (rad): turn towards it while |phi|
+    exceeds the cone, else FORWARD (the frontier agent's controller)."""
     return steer(phi, math.radians(ImitationConfig.cone_deg))
 
 

@@ -570,6 +570,10 @@ class AgentConfig:
         need(self.success_radius > 0, "success_radius", "must be > 0 metres")
         need(self.marker_radius >= 0, "marker_radius", "must be >= 0 G cells")
         need(self.planner_downsample >= 1, "planner_downsample", "must be a positive int")
+        need(self.planner_iters >= 0, "planner_iters", "must be >= 0 (0 = enough sweeps for an exact field)")
+        need(math.isfinite(self.step_m) and self.step_m > 0, "step_m", "must be a finite distance > 0 metres")
+        need(math.isfinite(self.robot_radius) and self.robot_radius >= 0, "robot_radius",
+             "must be a finite radius >= 0 metres")
         need(self.local_steps >= 1, "local_steps", "must be >= 1")
         need(self.horizon >= 0, "horizon", "must be >= 0 steps (0 = no limit)")
 
@@ -626,7 +630,8 @@ def planner_overrides(pairs) -> dict:
         try:
             value = kind(raw) if kind is float else int(raw)
         except ValueError:
-            raise ValueError(f"planner setting {pair!r}: {key} takes a {kind.__name__}") from None
+            raise ValueError(f"planner setting {pair!r}: {key} takes {'a number' if kind is float else 'an int'}"
+                             ) from None
         out[PLANNER_FIELDS[key]] = value
     return out
 
