@@ -37,6 +37,7 @@ from tvenet_jax.agents.base import MapConfig  # noqa: E402
 from tvenet_jax.agents.layout import LAYOUT_METRICS, layout_labels, layout_scores  # noqa: E402
 from tvenet_jax.agents.registry import AGENTS, NEEDS_CHECKPOINT, AgentUnavailableError, describe, make_agent  # noqa: E402,E501
 from tvenet_jax.agents.rollout import agent_maps, make_rollout, metric_steps  # noqa: E402
+from tvenet_jax.agents.tvenet import TVENetAgent  # noqa: E402
 from tvenet_jax.core.config import PLANNER_FIELDS, planner_overrides  # noqa: E402
 from tvenet_jax.core.modes import add_goal_rule_args, goal_rule_overrides  # noqa: E402
 from tvenet_jax.core.stats import mean_ci95  # noqa: E402
@@ -563,7 +564,7 @@ def main(argv: list[str] | None = None) -> int:
                      "goal_point": getattr(getattr(agent, "cfg", None), "goal_point", None),
                      "goal_until": getattr(getattr(agent, "cfg", None), "goal_until", None),
                      "planner": {k: getattr(agent.cfg, f) for k, f in PLANNER_FIELDS.items()}
-                     if hasattr(agent, "cfg") and hasattr(agent.cfg, "stg_timeout") else None,
+                     if isinstance(agent, TVENetAgent) else None,
                      "max_geoms": env_cfg.max_geoms, "max_triangles": env_cfg.max_triangles,
                      "physics_slots": [env_cfg.physics.box_slots, env_cfg.physics.cylinder_slots,
                                        env_cfg.physics.sphere_slots]},

@@ -410,11 +410,11 @@ def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state:
     return action, agent_state.replace(h=h[0], t=agent_state.t + 1), record
 
 
-def teacher_action(phi) -> jnp.ndarray:
-    """int32 of phi's shape: the rule of the Local Policy's imitation label (`training.imitation.teacher_actions`,
-    at ImitationConfig's default cone) for a short-term goal at bearing phi (rad): turn towards it while |phi|
-    exceeds the cone, else FORWARD (the frontier agent's controller)."""
-    return steer(phi, math.radians(ImitationConfig.cone_deg))
+def teacher_action(phi, cone_deg: float = ImitationConfig.cone_deg) -> jnp.ndarray:
+    """int32 of phi's shape: the Local Policy's imitation rule (its labels in `training.imitation`; the
+    teacheraction diagnostic at ImitationConfig's default cone) for a short-term goal at bearing phi (rad): turn
+    towards it while |phi| exceeds `cone_deg`, else FORWARD (the frontier agent's controller)."""
+    return steer(phi, math.radians(cone_deg))
 
 
 def plan_and_act(cfg: AgentConfig, nets: Nets, variables, state: EnvState, agent_state: TVENetState, key):

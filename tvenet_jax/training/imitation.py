@@ -1,7 +1,7 @@
 """The Local Policy's teacher: the planner's direction to the short-term goal (`ImitationConfig`).
 
-Labels are the geometric rule the frontier agent drives by (`agents.frontier.steer`): turn towards the short-term
-goal while its bearing exceeds the cone, else FORWARD. They depend on the bearing only, so the warm start can
+Labels are the geometric rule the frontier agent drives by (`agents.tvenet.teacher_action`): turn towards the
+short-term goal while its bearing exceeds the cone, else FORWARD. They depend on the bearing only, so the warm start can
 teach them on any rendered frames with random goals before the first rollout; during training the same labels
 on the policy's own states enter the local PPO loss (`ppo.ppo_loss`'s imitation term).
 """
@@ -14,14 +14,14 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from tvenet_jax.agents.frontier import steer
+from tvenet_jax.agents.tvenet import teacher_action
 from tvenet_jax.core.config import ImitationConfig
 from tvenet_jax.networks.local_policy import LocalPolicyNetwork
 
 
 def teacher_actions(cfg: ImitationConfig, phi, found):
     """int32 labels of phi's shape: the planner's action for bearing phi (rad), -1 where no plan was found."""
-    return jnp.where(found, steer(phi, math.radians(cfg.cone_deg)), -1)
+    return jnp.where(found, teacher_action(phi, cfg.cone_deg), -1)
 
 
 def warm_start_local(
@@ -37,7 +37,6 @@ def warm_start_local(
     params = variables["params"]
     feats = net.apply(variables, frames_rgb.astype(jnp.float32) / 255.0, method="encode")
     n, b, tt = feats.shape[0], cfg.warmup_batch, cfg.warmup_seq
-    cone = math.radians(cfg.cone_deg)
 
     def step(carry, k):
         p, o = carry
@@ -46,7 +45,7 @@ def warm_start_local(
         rho = jax.random.uniform(k_rho, (tt, b), minval=0.02, maxval=max_rho)
         phi = jax.random.uniform(k_phi, (tt, b), minval=-math.pi, maxval=math.pi)
         t = jax.random.randint(k_t, (tt, b), 0, max_t)
-        labels = steer(phi, cone)
+        labels = teacher_action(phi, cfg.cone_deg)
 
         def loss_fn(q):
             v = {**variables, "params": q}
