@@ -26,10 +26,11 @@ from tvenet_jax.agents.tvenet import (
     with_diagnostics,
 )
 from tvenet_jax.constants import FORWARD, TURN_LEFT, TURN_RIGHT
+from tvenet_jax.core.config import agent_config
 from tvenet_jax.core.pose_rule import CORRECTION_LIMIT, bounded_correction, correction_weight
 from tvenet_jax.networks.factory import NetworksConfig
 from tvenet_jax.planning.distance_field import distance_at
-from tvenet_jax.training.config import ImitationConfig, RewardConfig
+from tvenet_jax.training.config import ImitationConfig, RewardConfig, TrainConfig
 from tvenet_jax.training.imitation import teacher_actions
 from tvenet_jax.training.rewards import global_reward, local_reward
 
@@ -248,6 +249,15 @@ def test_teacher_action_drives_by_the_planners_direction():
     assert np.asarray(labels).tolist() == [act(teach, b) for b in bearings]  # the training label, the same rule
     own = [act(with_diagnostics(variables), 1.2 * cone, key=k) for k in range(16)]
     assert [act(teach, 1.2 * cone, valid=False, key=k) for k in range(16)] == own and len(set(own)) > 1
+    # The checkpoint's cone (`imitation.cone_deg` -> AgentConfig.teacher_cone_deg), not the default, sets the rule.
+    wide = dataclasses.replace(CFG, teacher_cone_deg=2.0 * ImitationConfig().cone_deg)
+    assert int(local_policy_step(wide, nets, teach, rgb, ast.replace(
+        stg_xy=jnp.asarray([np.cos(1.2 * cone), np.sin(1.2 * cone)], jnp.float32), stg_valid=jnp.bool_(True)),
+        jax.random.key(0))[0]) == FORWARD
+    train_cfg = TrainConfig(imitation=ImitationConfig(cone_deg=25.0))
+    assert agent_config(train_cfg).teacher_cone_deg == 25.0
+    with pytest.raises(ValueError, match="teacher_cone_deg=0.0: must be in"):
+        dataclasses.replace(CFG, teacher_cone_deg=0.0)
 
 
 def test_pose_correction_is_bounded_and_gated():

@@ -37,8 +37,9 @@ DIAGNOSTICS = {
                    "the nearest frontier by path, 1 m or farther preferred as imitation.global_min_goal_m's default, "
                    "every decision; what imitating the teacher at best buys)",
     "teacheraction": "the learned agent with the Local Policy's teacher choosing its actions (the planner's direction "
-                     f"to the short-term goal: turn while it is more than {ImitationConfig.cone_deg:g} degrees off, "
-                     "else forward, imitation.cone_deg's default; what imitating it at best buys)",
+                     f"to the short-term goal: turn while it is more than the checkpoint's imitation.cone_deg "
+                     f"({ImitationConfig.cone_deg:g} degrees by default) off, else forward; what imitating it at best "
+                     "buys)",
     "teacher": "the learned agent's mapper, goal period and planner driven by both teachers (teachergoal and "
                "teacheraction together: its pipeline with classical policies, to set beside frontier-learned)",
     "untrained": "the same agent with freshly initialised networks (the checkpoint's config, seed 0)",

@@ -403,7 +403,7 @@ def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state:
     action = jax.random.categorical(key, logits).astype(jnp.int32)
     action = jnp.where(_switch(variables, "greedy_action"), jnp.argmax(logits).astype(jnp.int32), action)
     teach = _switch(variables, "teacher_action") & agent_state.stg_valid
-    action = jnp.where(teach, teacher_action(phi), action)
+    action = jnp.where(teach, teacher_action(phi, cfg.teacher_cone_deg), action)
     logp = jax.nn.log_softmax(logits)[action]
     record = ActRecord(rgb=rgb, rho=rho, phi=phi, t=t, h=agent_state.h, action=action, logp=logp,
                        value=value[0])
@@ -411,9 +411,9 @@ def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state:
 
 
 def teacher_action(phi, cone_deg: float = ImitationConfig.cone_deg) -> jnp.ndarray:
-    """int32 of phi's shape: the Local Policy's imitation rule (its labels in `training.imitation`; the
-    teacheraction diagnostic at ImitationConfig's default cone) for a short-term goal at bearing phi (rad): turn
-    towards it while |phi| exceeds `cone_deg`, else FORWARD (the frontier agent's controller)."""
+    """int32 of phi's shape: the Local Policy's imitation rule for a short-term goal at bearing phi (rad): turn
+    towards it while |phi| exceeds `cone_deg`, else FORWARD (the frontier agent's controller). Its labels in
+    `training.imitation`; the teacheraction diagnostic at the checkpoint's cone, `AgentConfig.teacher_cone_deg`."""
     return steer(phi, math.radians(cone_deg))
 
 

@@ -525,7 +525,8 @@ class AgentConfig:
     cell holds no frontier, at most `local_steps` ('arrival', evaluation and runtime only); `register_pose`: one
     of `core.pose_rule.REGISTER_POSE_MODES`; `marker_radius`: the robot's disk in the Global Policy's view (G
     cells); `horizon`: the training episodes' length — the Local Policy's step input is held at `horizon - 1` past
-    it, because its step embedding never saw later steps in training (0: no limit)."""
+    it, because its step embedding never saw later steps in training (0: no limit); `teacher_cone_deg`: the Local
+    Policy's imitation cone (`ImitationConfig.cone_deg`), for the `teacheraction` diagnostic."""
 
     maps: MapConfig
     nets: NetworksConfig
@@ -547,6 +548,7 @@ class AgentConfig:
     marker_radius: float = 2.0
     localize: LocalizeConfig = LocalizeConfig()
     horizon: int = 0
+    teacher_cone_deg: float = ImitationConfig.cone_deg
 
     def __post_init__(self):
         def need(ok, field, fix):
@@ -576,6 +578,7 @@ class AgentConfig:
              "must be a finite radius >= 0 metres")
         need(self.local_steps >= 1, "local_steps", "must be >= 1")
         need(self.horizon >= 0, "horizon", "must be >= 0 steps (0 = no limit)")
+        need(0 < self.teacher_cone_deg < 180, "teacher_cone_deg", "must be in (0, 180) degrees")
 
     def policy_step(self, t: int) -> int:
         """The step index the Local Policy sees at episode step t (held at `horizon - 1` past the horizon)."""
@@ -652,6 +655,7 @@ def agent_config(cfg) -> AgentConfig:
         goal_point=cfg.goal_point,
         localize=cfg.localize,
         horizon=cfg.episode_steps,
+        teacher_cone_deg=cfg.imitation.cone_deg,
     )
 
 
