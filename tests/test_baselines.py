@@ -208,10 +208,10 @@ def test_decision_period_sets_how_long_a_learned_agent_holds_its_goal():
     from tvenet_jax.core.config import planner_overrides
 
     teacher = make_agent("teacher", env, cfg.maps, ckpt, planner=planner_overrides(["downsample=4",
-                                                                                    "planner.robot_radius=0.1"]))
-    assert (teacher.cfg.planner_downsample, teacher.cfg.robot_radius) == (4, 0.1)
+                                                                                    "planner.robot_radius=0.12"]))
+    assert (teacher.cfg.planner_downsample, teacher.cfg.robot_radius) == (4, 0.12)
     plain = make_agent("tvenet", env, cfg.maps, ckpt).cfg
-    assert (plain.planner_downsample, plain.robot_radius) == (cfg.planner.downsample, 0.12) == (2, 0.12)
+    assert (plain.planner_downsample, plain.robot_radius) == (cfg.planner.downsample, 0.1) == (2, 0.1)
     for bad, message in (("downsample=0", "planner_downsample=0: must be a positive int"),
                          ("num_iters=-1", "planner_iters=-1: must be >= 0"),
                          ("step_m=nan", "step_m=nan: must be a finite distance")):
