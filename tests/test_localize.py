@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tvenet_jax.core.frames import EgoGeometry, MapGeometry, body_to_world, compose, ego_cell_centers, relative
-from tvenet_jax.core.localize import LocalizeConfig, match_pose
+from tvenet_jax.core.localize import LocalizeConfig, match_motion, match_pose
 from tvenet_jax.maps.registration import register
 
 MAPG = MapGeometry.centered(240, 0.05, (0.0, 0.0))
@@ -72,3 +72,24 @@ def test_no_correction_without_a_map_to_match(room_map):
 def test_bad_settings_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"LocalizeConfig.{field}"):
         LocalizeConfig(**{field: value})
+
+
+def test_a_blocked_forward_is_not_registered_as_a_move(room_map):
+    """`match_motion` (commanded odometry on the robot): of the full, half or no commanded translation it keeps
+    the one the view agrees with; the full command without a map to match."""
+    gmap, pose = room_map
+    forward = np.array([0.25, 0.0, 0.0], np.float32)
+    for frac in (1.0, 0.5, 0.0):
+        view = room_view(compose(pose, frac * forward))
+        got = match_motion(gmap, view, pose, forward, MAPG, EGO, LocalizeConfig())
+        np.testing.assert_allclose(got, frac * forward, atol=1e-6)
+        got_jax = match_motion(jnp.asarray(gmap), jnp.asarray(view), jnp.asarray(pose), jnp.asarray(forward), MAPG,
+                               EGO, LocalizeConfig())
+        np.testing.assert_allclose(np.asarray(got_jax), got, atol=1e-6)
+    turn = np.array([0.0, 0.0, 0.17], np.float32)  # turns keep their rotation
+    np.testing.assert_allclose(match_motion(gmap, room_view(pose), pose, turn, MAPG, EGO, LocalizeConfig()), turn)
+    empty = np.zeros_like(gmap)
+    np.testing.assert_allclose(match_motion(empty, room_view(pose), pose, forward, MAPG, EGO, LocalizeConfig()),
+                               forward)
+    with pytest.raises(ValueError, match="motion_margin"):
+        LocalizeConfig(motion_margin=1.0)

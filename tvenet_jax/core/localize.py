@@ -50,6 +50,9 @@ class LocalizeConfig:
     step_cost: float = 0.03  # relative cost a correction pays per grid step squared (a prior towards none)
     min_overlap: int = 200  # cells explored in both before any correction
     coarse_stride: int = 2  # the first grid scores every coarse_stride-th ego cell per axis (the fine grid all)
+    # Commanded odometry only (`match_motion`, the robot runtime without wheel encoders): a shorter move than
+    # commanded is taken when its cost is this much lower, relative to the full command's.
+    motion_margin: float = 0.1
 
     def __post_init__(self):
         for name in ("yaw_step", "xy_step"):
@@ -61,6 +64,8 @@ class LocalizeConfig:
                                  f"got {getattr(self, name)!r}")
         if not self.step_cost >= 0.0:
             raise ValueError(f"LocalizeConfig.step_cost must be >= 0, got {self.step_cost!r}")
+        if not 0.0 <= self.motion_margin < 1.0:
+            raise ValueError(f"LocalizeConfig.motion_margin must be in [0, 1), got {self.motion_margin!r}")
 
 
 def with_localize(cfg, enabled: bool | None):
@@ -124,3 +129,25 @@ def match_pose(global_map, ego_map, pose, mapg: MapGeometry, ego: EgoGeometry, c
     cost, overlap = costs(cands)
     d = pick(cands, cost)
     return xp.where(overlap[0] >= cfg.min_overlap, compose(pose, d), pose).astype(xp.float32)
+
+
+MOTION_FRACTIONS = (1.0, 0.5, 0.0)  # of a commanded translation; the first, the full command, is the reference
+
+
+def match_motion(global_map, ego_map, pose, delta, mapg: MapGeometry, ego: EgoGeometry, cfg: LocalizeConfig,
+                 fractions=MOTION_FRACTIONS):
+    """The body-frame motion float32[3] to compose onto `pose` for a commanded motion `delta` float[3] whose
+    execution nobody measured (a Jetbot without wheel encoders): delta with its translation scaled by the one of
+    `fractions` under which ego_map agrees best with global_map (`match_costs`), so that a FORWARD into a wall,
+    which moved the robot by nothing, is not registered 0.25 m further on. The full command stays unless another
+    fraction's cost is lower by `motion_margin` relative to its, or while the view and the map overlap in fewer
+    than `min_overlap` cells; the rotation is kept (in-place turns are not blocked)."""
+    xp = array_namespace(global_map, ego_map, pose)
+    pose = xp.asarray(pose, dtype=xp.float32)
+    delta = xp.asarray(delta, dtype=xp.float32)
+    f = xp.asarray(fractions, dtype=xp.float32)
+    cands = xp.stack([delta[0] * f, delta[1] * f, xp.zeros_like(f) + delta[2]], axis=-1)  # [K, 3]
+    cost, overlap = match_costs(global_map, ego_map, compose(pose[None], cands), mapg, ego, cfg)
+    score = cost / xp.maximum(cost[0], 1e-6) + xp.where(xp.arange(f.shape[0]) == 0, -cfg.motion_margin, 0.0)
+    best = cands[xp.argmin(score)]
+    return xp.where(overlap[0] >= cfg.min_overlap, best, cands[0]).astype(xp.float32)

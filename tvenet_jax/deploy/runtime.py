@@ -6,7 +6,9 @@ Mirrors `tvenet_jax.agents.tvenet` (the JAX agent's `TVENetAgent.act`) step by s
    0.25 m / 10 deg, unless measured odometry is given) composes the pose, and the pose estimator's correction
    (from the current ego map and the previous one warped by odometry) is bounded and weighted by the shared rule
    of `core.pose_rule` (`bounded_correction`, `correction_weight` of the exported register_pose / pose_gate),
-   then map matching against the map so far (`core.localize`, where the agent config enables it); the ego map
+   then map matching against the map so far (`core.localize`, where the agent config enables it; with commanded
+   odometry it first tests whether the commanded move happened in full, half or not at all, `match_motion`,
+   since a FORWARD into a wall moves a robot without wheel encoders by nothing); the ego map
    is registered into the global map with that pose; the held short-term goal counts as reached if the new pose
    is within `success_radius` of it;
 2. every `local_steps` steps the Global Policy samples a long-term goal cell from the G x G view of the
@@ -32,7 +34,7 @@ from tvenet_jax.core.astar import MapPlan, plan_on_map
 from tvenet_jax.core.camera import center_square
 from tvenet_jax.core.config import AgentConfig
 from tvenet_jax.core.frames import cell_to_world, compose, world_to_cell_index
-from tvenet_jax.core.localize import match_pose
+from tvenet_jax.core.localize import match_motion, match_pose
 from tvenet_jax.core.modes import GOAL_ARRIVAL_M
 from tvenet_jax.core.pose_rule import bounded_correction
 from tvenet_jax.deploy import mapping
@@ -270,7 +272,13 @@ class RobotAgent:
 
         ego = np.ascontiguousarray(self.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0))
         lap("mapper")
-        delta = self.commanded_delta() if odom_delta is None else np.asarray(odom_delta, np.float64)
+        if odom_delta is None:
+            delta = self.commanded_delta()
+            if a.localize.enabled and self.t > 0 and np.any(delta[:2]):
+                delta = match_motion(self.global_map, ego.astype(np.float32), self.pose.astype(np.float32), delta,
+                                     a.maps.mapg, a.maps.ego, a.localize).astype(np.float64)
+        else:
+            delta = np.asarray(odom_delta, np.float64)
         pose, correction = self._perceive(ego, delta)
         reached = self._track_short_term_goal(pose)
         self.pose = pose
