@@ -215,13 +215,18 @@ class RobotAgent:
         mask = mapping.goal_mask(self.global_map, a.goal_grid, a.goal_mask, a.frontier_min_unknown)
         return bool(np.hypot(d[0], d[1]) < GOAL_ARRIVAL_M) or not bool(mask[self.goal_index])
 
-    def _perceive(self, ego: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _perceive(self, ego: np.ndarray, delta: np.ndarray, commanded: bool) -> tuple[np.ndarray, np.ndarray]:
         """The pose of this frame (`tvenet.perceive`): odometry composed with the estimator's correction,
-        bounded to 3 sigma of odometry noise and weighted by the exported rule, then map matching. Returns (pose,
-        correction)."""
+        bounded to 3 sigma of odometry noise and weighted by the exported rule, then map matching (a `commanded`
+        odometry's translation first tested against the map, `match_motion`). Returns (pose, correction)."""
         correction = np.zeros(3)
         if self.t == 0:
             return self.pose, correction
+        a = self.config
+        ego32 = ego.astype(np.float32)
+        if a.localize.enabled and commanded and np.any(delta[:2]):
+            delta = match_motion(self.global_map, ego32, self.pose.astype(np.float32), delta, a.maps.mapg,
+                                 a.maps.ego, a.localize).astype(np.float64)
         weight = self.settings.correction_weight
         if weight:
             warped = mapping.warp_ego_by_delta(self.prev_ego, delta, self.config.maps)
@@ -229,10 +234,9 @@ class RobotAgent:
             raw = np.asarray(self.pose_net(nchw(ego), nchw(warped))[0][0], np.float32)
             correction = weight * bounded_correction(raw).astype(np.float64)
         pose = compose(compose(self.pose, delta), correction)
-        a = self.config
         if a.localize.enabled:  # map matching against the map so far (`core.localize`, as the JAX agent)
-            pose = match_pose(self.global_map, ego.astype(np.float32), pose.astype(np.float32), a.maps.mapg,
-                              a.maps.ego, a.localize).astype(np.float64)
+            pose = match_pose(self.global_map, ego32, pose.astype(np.float32), a.maps.mapg, a.maps.ego,
+                              a.localize).astype(np.float64)
         return pose, correction
 
     def _track_short_term_goal(self, new_pose: np.ndarray) -> bool:
@@ -272,14 +276,9 @@ class RobotAgent:
 
         ego = np.ascontiguousarray(self.mapper(inp.mapper_rgb)[0][0].transpose(1, 2, 0))
         lap("mapper")
-        if odom_delta is None:
-            delta = self.commanded_delta()
-            if a.localize.enabled and self.t > 0 and np.any(delta[:2]):
-                delta = match_motion(self.global_map, ego.astype(np.float32), self.pose.astype(np.float32), delta,
-                                     a.maps.mapg, a.maps.ego, a.localize).astype(np.float64)
-        else:
-            delta = np.asarray(odom_delta, np.float64)
-        pose, correction = self._perceive(ego, delta)
+        commanded = odom_delta is None
+        delta = self.commanded_delta() if commanded else np.asarray(odom_delta, np.float64)
+        pose, correction = self._perceive(ego, delta, commanded)
         reached = self._track_short_term_goal(pose)
         self.pose = pose
         lap("pose")
