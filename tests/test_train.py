@@ -29,7 +29,7 @@ def session(tmp_path_factory):
     imitation = dataclasses.replace(base.imitation, global_coef=1.0)
     cfg = tiny_config(aux=aux, mapper=mapper, imitation=imitation)
     s = TrainingSession(cfg, tmp_path_factory.mktemp("run_a"))
-    s.prepare()
+    s.prepare(compile_ahead=True)
     s.initial_runner = jax.device_get(s.runner)
     return s
 
@@ -40,7 +40,19 @@ def _rows(path):
 
 def test_training_lowers_mapper_loss_and_resume_is_exact(session, tmp_path):
     s = session
-    s.train()
+    s.wait_for_epoch_compile()  # prepare() compiled the epoch on a thread: its first call must find it
+    compiled = []
+
+    def listen(event, seconds, **kw):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiled.append(kw.get("fun_name"))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        s.train()
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert "jit(epoch)" not in compiled, compiled
     rows = [r for r in _rows(s.workdir / "metrics.jsonl") if "mapper/bce" in r]
     assert len(rows) == s.cfg.num_epochs
     assert rows[-1]["mapper/bce"] < rows[0]["mapper/bce"]

@@ -13,7 +13,9 @@
    measures what its camera saw exactly as the evaluation measures the JAX agent (coverage_m2).
 The two agents draw their actions from different random streams and the sim's noise differs, so single episodes
 differ; the comparison is the mean coverage with the 95 % CI of the paired difference (issue bar: within 10 %).
-Writes <out>/deploy_check.json and prints one row per episode.
+Writes <out>/deploy_check.json and prints one row per episode. `--jax-from EARLIER_OUT` takes step 1 from an earlier
+check with the same checkpoint files and episode flags (checked: train.evaluate's arguments and a sha256 of the
+weights) and runs only steps 2 and 3, e.g. after a change to the robot runtime.
 """
 
 from __future__ import annotations
@@ -49,7 +51,52 @@ def _parse(argv):
                         "odometry (as the JAX agent gets)")
     p.add_argument("--localize", choices=("on", "off"),
                    help="map matching of the pose in both runs (core.localize; default: the checkpoint's setting)")
+    p.add_argument("--jax-from", type=Path, metavar="DIR",
+                   help="reuse the JAX agent's episodes of an earlier check's --out DIR (same checkpoint files and "
+                        "episode flags) instead of running them again: half the time when only the runtime changed")
     return p.parse_args(argv)
+
+
+def _fingerprint(checkpoint: Path) -> str:
+    """sha256 of a weights folder's files (weights.npz, config.json), or of a run's config.json and checkpoint
+    step names: what says the JAX half of an earlier check ran these networks."""
+    import hashlib
+
+    h = hashlib.sha256()
+    files = [checkpoint / n for n in ("weights.npz", "config.json")]
+    if not files[0].is_file():
+        steps = sorted(p.name for p in (checkpoint / "checkpoints").glob("*") if p.name.isdigit())
+        h.update(",".join(steps).encode())
+        files = [checkpoint / "config.json"]
+    for f in files:
+        if f.is_file():
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _jax_record(argv: list[str], checkpoint: Path) -> dict:
+    """What the JAX half ran: train.evaluate's arguments without --out, and the checkpoint's fingerprint."""
+    i = argv.index("--out")
+    return {"evaluate_argv": argv[:i] + argv[i + 2:], "checkpoint_sha256": _fingerprint(checkpoint)}
+
+
+def reuse_jax_episodes(src: Path, record: dict) -> list[dict]:
+    """The per-episode rows of an earlier check's JAX half in `src`, if it ran what `record` describes; else a
+    ValueError that names the difference."""
+    old_path = src / "jax" / "deploy_check_jax.json"
+    if not old_path.is_file():
+        raise ValueError(f"--jax-from {src}: no {old_path.relative_to(src)} (not the --out folder of a "
+                         "train.deploy_check run of this version); run without --jax-from")
+    old = json.loads(old_path.read_text())
+    if old["checkpoint_sha256"] != record["checkpoint_sha256"]:
+        raise ValueError(f"--jax-from {src}: its JAX half ran other checkpoint files (sha256 differs); run without "
+                         "--jax-from")
+    if old["evaluate_argv"] != record["evaluate_argv"]:
+        a, b = old["evaluate_argv"], record["evaluate_argv"]
+        diff = [f"{x} -> {y}" for x, y in zip(a, b, strict=False) if x != y] or [f"{len(a)} -> {len(b)} arguments"]
+        raise ValueError(f"--jax-from {src}: its JAX half ran other episodes ({'; '.join(diff[:4])}); pass the "
+                         f"same flags, or run without --jax-from")
+    return json.loads((src / "jax" / "metrics.json").read_text())["per_episode"]
 
 
 def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
@@ -58,9 +105,13 @@ def jax_episodes(args, agent_name: str) -> tuple[list[dict], float]:
 
     extra = ("--localize", args.localize) if args.localize else ()
     argv = E.final_map_argv(agent_name, args, args.out / "jax", "--noise-scale", str(args.noise_scale), *extra)
+    record = _jax_record(argv, args.checkpoint)
+    if args.jax_from is not None:
+        return reuse_jax_episodes(args.jax_from, record), 0.0
     t0 = time.perf_counter()
     if E.main(argv) != 0:
         raise RuntimeError("train.evaluate failed (its error is printed above)")
+    (args.out / "jax" / "deploy_check_jax.json").write_text(json.dumps(record, indent=1))
     rows = json.loads((args.out / "jax" / "metrics.json").read_text())["per_episode"]
     return rows, time.perf_counter() - t0
 
@@ -99,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     agent_name = learned_agent_name(cfg.nets.mapper.kind)
     try:
         jax_rows, jax_s = jax_episodes(args, agent_name)
-    except RuntimeError as e:
+    except (RuntimeError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     export = args.out / "export"
@@ -130,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoint": str(args.checkpoint), "split": args.split, "episodes": args.episodes, "steps": args.steps,
         "seed": args.seed, "engine": args.engine, "noise_scale": args.noise_scale, "odometry": args.odometry,
         "localize": robot.config.localize.enabled,
-        "jax": {"coverage_m2": jm, "ci95": jc, "seconds": jax_s},
+        "jax": {"coverage_m2": jm, "ci95": jc, "seconds": jax_s,
+                "from": str(args.jax_from or args.out) + "/jax"},
         "robot_runtime": {"coverage_m2": bm, "ci95": bc, "seconds": sum(r["seconds"] for r in robot_rows)},
         "paired_difference_m2": {"mean": dm, "ci95": dc, "relative": dm / jm if jm else float("nan")},
         "per_episode": [{"jax": j, "robot_runtime": b} for j, b in zip(jax_rows, robot_rows, strict=True)],

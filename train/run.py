@@ -51,6 +51,9 @@ def parse_args(argv):
                         "e.g. to continue training on a machine the full checkpoint cannot travel to")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     p.add_argument("--stop-after", type=int, default=0, help="stop after this many epochs (testing resume)")
+    p.add_argument("--compile-ahead", action="store_true",
+                   help="compile the epoch program on a thread during the set-up (Aux stage, warm start, checkpoint "
+                        "restore) instead of in the first epoch: for hosts with idle cores beside an accelerator")
     p.add_argument("--budget-minutes", type=float, default=0.0,
                    help="stop (checkpointed) after the epoch that passes this wall-clock budget; --resume continues")
     return p.parse_args(argv)
@@ -113,7 +116,8 @@ def main(argv=None) -> int:
         return 2
     session = TrainingSession(cfg, workdir)
     try:
-        session.prepare(resume=args.resume, overwrite=args.overwrite, init_from=args.init_from)
+        session.prepare(resume=args.resume, overwrite=args.overwrite, init_from=args.init_from,
+                        compile_ahead=args.compile_ahead)
     except (C.ConfigError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

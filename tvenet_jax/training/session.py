@@ -30,6 +30,7 @@ from tvenet_jax.training.curves import write_run_curves
 from tvenet_jax.training.logger import Logger, flatten_metrics
 from tvenet_jax.training.loop import make_trainer
 from tvenet_jax.training.mapper import train_mapper
+from tvenet_jax.training.precompile import BackgroundCompile
 from tvenet_jax.training.replay import seed_views
 from tvenet_jax.training.scene_set import ensure_scenes, map_fit_problem, map_multiple
 from tvenet_jax.training.sharding import replicate, shard_params, shard_runner
@@ -119,10 +120,13 @@ class TrainingSession:
         chosen = [self.train_params[(i + episode) % k] for i in range(self.cfg.num_envs)]
         return shard_params(jax.tree_util.tree_map(jnp.asarray, stack_params(chosen)))
 
-    def prepare(self, resume: bool = False, overwrite: bool = False, init_from: str | Path | None = None) -> None:
+    def prepare(self, resume: bool = False, overwrite: bool = False, init_from: str | Path | None = None,
+                compile_ahead: bool = False) -> None:
         """Accept the workdir, load the scenes, compile, and build the runner: restored from the workdir's latest
         checkpoint (`resume`), or new — with its networks from `init_from` (a weights folder or a run; a fresh
-        optimizer, replay and schedule, no Aux stage or imitation warm start) or initialised and pretrained."""
+        optimizer, replay and schedule, no Aux stage or imitation warm start) or initialised and pretrained.
+        `compile_ahead`: compile the epoch program on a thread meanwhile (`train()` waits for it): for a host with
+        cores to spare while the accelerator runs the pretraining; on a 2-core CPU the two compete (no gain)."""
         # The config saved with the run says which precision 'auto' chose on this device.
         self.cfg = cfg = dataclasses.replace(self.cfg, precision=resolve_compute_dtype(self.cfg.precision) or "float32")
         if init_from is not None and resume:
@@ -162,6 +166,10 @@ class TrainingSession:
         first = replicate(self.trainer.first_episode_key(key))
         runner = self.start_fn(shard_runner(self.init_fn(key, params)), params, first)
         self.untrained_variables = jax.tree_util.tree_map(np.asarray, runner.variables)
+        # The runner keeps its shapes and placement through restore and pretraining (shard_runner below), so the
+        # epoch can compile now, while the checkpoint loads or the pretraining stages run on the accelerator.
+        self._epoch_compile = (BackgroundCompile(self.epoch_fn, shard_runner(runner), params, name="epoch")
+                               if compile_ahead else None)
         if mode == "resume":
             runner = self.ckpt.restore_runner(runner, cfg)
             step = self.ckpt.restored_step
@@ -319,6 +327,14 @@ class TrainingSession:
         self.logger.write(0, {"mapper/pretrain_bce_first": bces[0], "mapper/pretrain_bce_last": bces[-1]})
         return runner
 
+    def wait_for_epoch_compile(self) -> None:
+        """Block until the epoch program `prepare(compile_ahead=True)` started compiling is ready."""
+        job, self._epoch_compile = getattr(self, "_epoch_compile", None), None
+        if job is not None:
+            waited = job.wait()
+            if job.error is None:
+                print(f"epoch program compiled alongside the set-up ({job.seconds:.0f} s; waited {waited:.0f} s)")
+
     def reset_fn(self, runner, params):
         """`Trainer.reset` through the program that started the first episodes."""
         key, k = jax.random.split(runner.key)
@@ -331,6 +347,7 @@ class TrainingSession:
         from tqdm import tqdm
 
         t_start = time.time()
+        self.wait_for_epoch_compile()
         start = int(self.runner.epoch)
         total = self.cfg.num_epochs
         bar = tqdm(range(start, total), initial=start, total=total, desc="epochs", dynamic_ncols=True)
