@@ -92,6 +92,7 @@ class TrainingSession:
     def __init__(self, cfg: C.TrainConfig, workdir: str | Path):
         self.cfg = cfg
         self.workdir = Path(workdir)  # nothing is written before prepare() accepts the workdir
+        self._epoch_compile: BackgroundCompile | None = None  # prepare(compile_ahead=True)'s job
 
     # -- setup --------------------------------------------------------------------------------------------
     def _scene_params(self, split: str, count: int, randomize: bool):
@@ -329,11 +330,14 @@ class TrainingSession:
 
     def wait_for_epoch_compile(self) -> None:
         """Block until the epoch program `prepare(compile_ahead=True)` started compiling is ready."""
-        job, self._epoch_compile = getattr(self, "_epoch_compile", None), None
-        if job is not None:
-            waited = job.wait()
-            if job.error is None:
-                print(f"epoch program compiled alongside the set-up ({job.seconds:.0f} s; waited {waited:.0f} s)")
+        job, self._epoch_compile = self._epoch_compile, None
+        if job is None:
+            return
+        waited = job.wait()
+        if job.error is None:
+            print(f"epoch program compiled alongside the set-up ({job.seconds:.0f} s; waited {waited:.0f} s)")
+        else:
+            print(f"note: compiling the epoch ahead failed ({type(job.error).__name__}); the first epoch compiles it")
 
     def reset_fn(self, runner, params):
         """`Trainer.reset` through the program that started the first episodes."""
