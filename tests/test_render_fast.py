@@ -122,3 +122,26 @@ def test_supports_fast_path_flags_tilted_geoms(parity_room):
     c, s = np.cos(0.3), np.sin(0.3)
     rot[i] = rot[i] @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]], np.float32)  # tilt about local x
     assert not supports_fast_path(scene.geoms.replace(rot=rot))
+
+
+def test_cutting_unused_light_slots_keeps_the_pictures(apartments):
+    """`sim.batch.fit_light_slots`: the set's light slots cut to its most lit scene's count (the loader keeps
+    MAX_LIGHTS), pixel for pixel the same batched render."""
+    from tvenet_jax.sim.batch import fit_light_slots, make_params, stack_params
+    from tvenet_jax.sim.env import EnvConfig, JetbotEnv, default_randomization
+
+    cfg = EnvConfig(image_size=SIZE, max_geoms=CAP)
+    full = [make_params(s, cfg, randomization=default_randomization(), seed=i) for i, s in enumerate(apartments)]
+    cut = fit_light_slots(full)
+    counts = [int(p.lights.valid.sum()) for p in full]
+    assert all(p.lights.valid.shape == (max(counts),) for p in cut) and max(counts) < full[0].lights.valid.shape[0]
+    env = JetbotEnv(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(3), 2 * len(full))
+
+    def frames(params):
+        p = jax.tree_util.tree_map(jnp.asarray, stack_params([params[i % len(params)] for i in range(len(keys))]))
+        return jax.jit(jax.vmap(env.reset))(p, keys).obs
+
+    a, b = frames(full), frames(cut)
+    for name in ("rgb", "depth", "seg"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), err_msg=name)

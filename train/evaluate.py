@@ -44,7 +44,7 @@ from tvenet_jax.core.stats import mean_ci95  # noqa: E402
 from tvenet_jax.maps.ground_truth import FREE, OCCUPIED  # noqa: E402
 from tvenet_jax.sim import actuation  # noqa: E402
 from tvenet_jax.sim import geoms as G  # noqa: E402
-from tvenet_jax.sim.batch import make_params, stack_params  # noqa: E402
+from tvenet_jax.sim.batch import fit_light_slots, make_params, stack_params  # noqa: E402
 from tvenet_jax.sim.env import EnvConfig, JetbotEnv  # noqa: E402
 from tvenet_jax.sim.physics import PhysicsConfig  # noqa: E402
 from tvenet_jax.sim.scene_loader import MAP_MARGIN_M, LoadedScene, SceneError, load_scene  # noqa: E402
@@ -520,7 +520,7 @@ def prepare(args) -> Setup:
     check_map_fits(scenes, map_cfg)
     env = JetbotEnv(env_cfg)
     noise = actuation.locobot_noise(args.noise_scale)
-    params = [make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)]
+    params = fit_light_slots([make_params(s, env_cfg, noise=noise, seed=i) for i, s in enumerate(scenes)])
     localize = None if args.localize is None else args.localize == "on"
     agent = make_agent(args.agent, env, map_cfg, args.checkpoint, localize=localize,
                        decision_every=args.decision_every, horizon=args.step_horizon,

@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     import mujoco
     import numpy as np
 
-    from tvenet_jax.sim.batch import stack_params
+    from tvenet_jax.sim.batch import fit_light_slots, stack_params
     from tvenet_jax.sim.env import EnvConfig, JetbotEnv
 
     cfg = EnvConfig(image_size=args.image_size[0], render_method=args.renderer, render_outputs=args.outputs)
@@ -336,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{max(s.num_triangles for s, _ in scenes)} (table {scenes[0][0].geoms.triangle_capacity}), "
             f"loaded in {time.perf_counter() - t0:.1f} s"
         )
-    stacked = stack_params([p for _, p in scenes])
+    stacked = stack_params(fit_light_slots([p for _, p in scenes]))
 
     rows, gl = [], {}
     for size in args.image_size:

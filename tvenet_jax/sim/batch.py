@@ -1,4 +1,4 @@
-"""Build per-scene `EnvParams` and stack different scenes into one vmappable batch."""
+"""Build per-scene `EnvParams`, fit a scene set to shared capacities and stack scenes into one vmappable batch."""
 
 from __future__ import annotations
 
@@ -38,3 +38,22 @@ def make_params(
 def stack_params(params: Sequence[EnvParams]) -> EnvParams:
     """Stack per-scene params along a new leading axis (all scenes must share the config's capacities)."""
     return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *params)
+
+
+# The per-slot fields of `render.shading.Lights` (the others are the headlight's and the global ambient).
+_LIGHT_SLOT_FIELDS = ("pos", "dir", "directional", "diffuse", "valid", "light_ambient", "specular", "attenuation",
+                      "cutoff_cos", "exponent", "castshadow")
+
+
+def fit_light_slots(params: Sequence[EnvParams]) -> list[EnvParams]:
+    """The scenes of one set with their light slots cut to the most lit scene's count (at least one).
+
+    Every pixel's shading loops over the light slots, valid or not, and the loader keeps `MAX_LIGHTS` of them;
+    generated apartments light 1-3, so the empty slots cost a fifth of an RGB frame on a CPU. Valid lights fill
+    the first slots (`scene_loader.extract_lights`), so the pictures do not change. Apply it to the whole set a
+    run stacks its batches from (not to each batch), so that every batch has the same shapes."""
+    if not params:
+        return []
+    k = max(1, max(int(np.asarray(p.lights.valid).sum()) for p in params))
+    return [p.replace(lights=p.lights.replace(**{f: np.asarray(getattr(p.lights, f))[:k]
+                                                  for f in _LIGHT_SLOT_FIELDS})) for p in params]

@@ -21,7 +21,7 @@ from tvenet_jax.agents.base import gt_ego_map
 from tvenet_jax.networks.base import resolve_compute_dtype
 from tvenet_jax.networks.global_policy import add_view_channel
 from tvenet_jax.sim import actuation
-from tvenet_jax.sim.batch import make_params, stack_params
+from tvenet_jax.sim.batch import fit_light_slots, make_params, stack_params
 from tvenet_jax.sim.env import JetbotEnv, default_randomization, no_randomization
 from tvenet_jax.sim.scene_loader import SceneError, load_scene
 from tvenet_jax.training import config as C
@@ -111,7 +111,7 @@ class TrainingSession:
             raise SceneError(problem)
         if problem:
             print(f"warning: {problem}")
-        params = [make_params(s, cfg.env, noise, dr, seed=i) for i, s in enumerate(scenes)]
+        params = fit_light_slots([make_params(s, cfg.env, noise, dr, seed=i) for i, s in enumerate(scenes)])
         return scenes, params
 
     def params_for_epoch(self, epoch: int):
