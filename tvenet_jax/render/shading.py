@@ -75,6 +75,11 @@ class Lights:
     castshadow: jnp.ndarray
 
 
+# The per-slot fields of `Lights` (leading axis L); the others are the headlight's and the global ambient.
+LIGHT_SLOT_FIELDS = ("pos", "dir", "directional", "diffuse", "valid", "light_ambient", "specular", "attenuation",
+                     "cutoff_cos", "exponent", "castshadow")
+
+
 def _dot(a, b):
     """Dot product over the leading (component) axis: float[3, ...] x float[3, ...] -> float[...]. Written out:
     XLA:CPU (jax 0.10) miscompiles some small-axis reductions of [3, 3, R] arrays for R >= 16384."""
@@ -127,8 +132,7 @@ def vertex_light(lights: Lights, p, n, eye, forward, shin):
         spc = spc + sp[None] * _col(li["specular"], nd)
         return (amb, spc), None
 
-    slots = {k: getattr(lights, k) for k in ("pos", "dir", "directional", "diffuse", "valid", "light_ambient",
-                                              "specular", "attenuation", "cutoff_cos", "exponent")}
+    slots = {k: getattr(lights, k) for k in LIGHT_SLOT_FIELDS if k != "castshadow"}  # shadows: not rendered
     (amb, spc), _ = jax.lax.scan(one_light, (amb, spc), slots)  # a loop: one light's code, whatever L
     return amb, spc
 

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import jax
 import numpy as np
 
+from tvenet_jax.render.shading import LIGHT_SLOT_FIELDS
 from tvenet_jax.sim import actuation
 from tvenet_jax.sim.env import EnvConfig, EnvParams, RandomizationParams, no_randomization
 from tvenet_jax.sim.physics import slot_params
@@ -40,20 +41,16 @@ def stack_params(params: Sequence[EnvParams]) -> EnvParams:
     return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *params)
 
 
-# The per-slot fields of `render.shading.Lights` (the others are the headlight's and the global ambient).
-_LIGHT_SLOT_FIELDS = ("pos", "dir", "directional", "diffuse", "valid", "light_ambient", "specular", "attenuation",
-                      "cutoff_cos", "exponent", "castshadow")
-
 
 def fit_light_slots(params: Sequence[EnvParams]) -> list[EnvParams]:
     """The scenes of one set with their light slots cut to the most lit scene's count (at least one).
 
     Every pixel's shading loops over the light slots, valid or not, and the loader keeps `MAX_LIGHTS` of them;
-    generated apartments light 1-3, so the empty slots cost a fifth of an RGB frame on a CPU. Valid lights fill
+    generated apartments light 1-3, so the empty slots cost up to a fifth of an RGB frame on a CPU. Valid lights fill
     the first slots (`scene_loader.extract_lights`), so the pictures do not change. Apply it to the whole set a
     run stacks its batches from (not to each batch), so that every batch has the same shapes."""
     if not params:
         return []
     k = max(1, max(int(np.asarray(p.lights.valid).sum()) for p in params))
     return [p.replace(lights=p.lights.replace(**{f: np.asarray(getattr(p.lights, f))[:k]
-                                                  for f in _LIGHT_SLOT_FIELDS})) for p in params]
+                                                  for f in LIGHT_SLOT_FIELDS})) for p in params]
