@@ -279,6 +279,41 @@ def test_render_depth_is_the_depth_of_opencvs_ray(apartments, name):
     assert ferr.size > 100 and np.max(ferr) <= 1e-3
 
 
+def test_ray_table_culling_is_exact_and_its_key_bounds_every_entry(apartments):
+    """A ray table's footprints are tested per scanned chunk and its slots ordered by a cheap per-slot bound
+    (`fast._wedge_key`): the bound is below every ray's true entry (the exact per-pixel table's minimum), culls the
+    slots outside the view, and small chunks give the single-pass picture."""
+    import jax
+    import jax.numpy as jnp
+
+    from tvenet_jax.render import fast
+    from tvenet_jax.render.raycast import yaw_camera_rot
+    from tvenet_jax.sim.geoms import CYLINDER, type_ranges
+
+    table = jnp.asarray(_net_cams()["fisheye"].body_ray_table())
+    lat = table[..., 1] / table[..., 0]
+    scene = apartments[1]
+    g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    n = type_ranges(g.capacity)[CYLINDER][1]
+    xy, yaw = _views(scene, 4, seed=3)
+    culled = 0
+    for p, y in zip(xy, yaw, strict=True):
+        o, rot = jnp.array([*p, 0.21]), yaw_camera_rot(jnp.float32(y))
+        dh = rot[:2, 0] + lat[..., None] * rot[:2, 1]
+        wedge = (rot[:2, 0], rot[:2, 1], jnp.min(lat), jnp.max(lat))
+        bound = np.asarray(fast._footprints(g, n, o, dh, wedge).key)
+        exact = np.asarray(fast._footprints(g, n, o, dh).key)  # every pixel against every slot, tabled
+        met = exact < 1e8
+        assert np.all(bound[met] <= np.maximum(exact[met], 0.0) + 1e-5)
+        culled += int(np.sum(bound >= 1e8))
+        views = [fast.render_fast(g, lights, o, rot, jnp.float32(1.5), size=S, chunk=c, rays=table) for c in (4, n)]
+        np.testing.assert_array_equal(np.asarray(views[0].seg), np.asarray(views[1].seg))
+        np.testing.assert_allclose(np.asarray(views[0].depth), np.asarray(views[1].depth), atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(views[0].rgb), np.asarray(views[1].rgb))
+    assert culled > 0  # some drawn slots lie outside the fisheye's ~130-degree wedge or behind it
+
+
 def test_ideal_pinhole_as_a_table_renders_the_hfov_picture(apartments):
     import jax
     import jax.numpy as jnp

@@ -59,6 +59,9 @@ def _parse(argv):
         choices=("rgb_depth_seg", "depth_seg", "rgb_depth"),
         help="EnvConfig.render_outputs",
     )
+    p.add_argument("--camera", type=Path, default=None, metavar="CALIB.yaml",
+                   help="EnvConfig.camera from a calibration file (e.g. tvenet_jax/deploy/calibrations/"
+                        "jetbot_imx219_160.yaml: the ray-table path); default the ideal pinhole")
     p.add_argument("--scenes", type=int, default=16, help="K different generated apartments")
     p.add_argument("--split", default="train", choices=("train", "val", "test"))
     p.add_argument("--scene-files", default="", help="comma-separated MJCF files to run instead of generated "
@@ -308,6 +311,10 @@ def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.sim.env import EnvConfig, JetbotEnv
 
     cfg = EnvConfig(image_size=args.image_size[0], render_method=args.renderer, render_outputs=args.outputs)
+    if args.camera is not None:
+        from tvenet_jax.core.camera import load_calibration
+
+        cfg = dataclasses.replace(cfg, camera=load_calibration(args.camera))
     print(f"date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
     print(f"command: python -m tvenet_jax.bench.sim {' '.join(sys.argv[1:] if argv is None else argv)}")
     print(f"code: {_source_rev()}")
@@ -323,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
     print(
-        f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}), "
+        f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}), camera "
+        f"{args.camera or 'ideal pinhole'}, "
         f"max_geoms {cfg.max_geoms}, render_chunk {cfg.render_chunk}, "
         f"physics {cfg.physics}, steps/call {args.steps}, repeats {args.repeats}"
     )

@@ -68,8 +68,12 @@ def main(argv=None) -> int:
             params = s.params_for_epoch(0)
             compiled = s.epoch_fn.lower(s.runner, params).compile()
             compile_s = time.time() - t
+            print(f"envs={n}: setup+compile {compile_s:.0f} s", flush=True)
+            t = time.time()
             runner, m = compiled(s.runner, params)  # warm-up epoch
             jax.block_until_ready(m)
+            # Printed at once: a paper-sized count's timed epochs may not fit in what is left of a GPU call.
+            print(f"envs={n}: warm-up epoch {time.time() - t:.2f} s", flush=True)
             t = time.time()
             for _ in range(args.epochs):
                 runner, m = compiled(runner, params)

@@ -29,8 +29,9 @@ texture lookups; rgb is zeros) for ground truth / frontier paths, "rgb_depth" (s
 Geoms that are not vertical extrusions are not drawn by this path; `supports_fast_path` checks a table host-side.
 
 Calibrated cameras (`rays=`, a per-pixel ray table from `core.camera`): a distorted or fisheye pixel grid does not
-share horizontal rays along columns, so steps 1 and 3 use one horizontal ray per pixel ([H, W] instead of [1, W]
-and [H, 1], by broadcasting); everything else, culling and exactness included, is unchanged.
+share horizontal rays along columns, so step 1 runs per pixel, inside each scanned chunk's hit search for that
+chunk's slots only (an [H, W, slots] table would be ~40 MB at 128^2), and the culling order uses a cheap per-slot
+lower bound of the nearest entry (`_wedge_key`) instead of the exact minimum over rays; exactness is unchanged.
 """
 
 from __future__ import annotations
@@ -56,36 +57,29 @@ def _safe(d):
     return jnp.where(jnp.abs(d) < _EPS, jnp.where(d < 0, -_EPS, _EPS), d)
 
 
-@flax.struct.dataclass
-class Footprints:
-    """2-D footprint test of the N box/cylinder slots (slots [0, N)) against the horizontal ray of each of the W
-    image columns (leading axis 1), or of each pixel (leading axis H: a calibrated camera's ray table).
+def _footprint(fields, o, dh, tabled: bool):
+    """2-D footprint test of horizontal rays (forward component 1) against box/cylinder slots.
 
-    t0, t1: float32[1 or H, W, N] planar depths where the horizontal ray enters / leaves slot n's footprint
-    (t0 = +inf, t1 = -inf where it misses, the slot is invalid or not upright, or the footprint is behind);
-    nx, ny: float32[1 or H, W, N] world side-face normal (x, y) at the entry; zlo, zhi: float32[N] vertical
-    extent; key: float32[N] nearest entry over all rays (+inf: no ray meets the slot).
+    fields: the slots' (type, pos, rot, size, valid), leading axis F (`geoms.type[:n]`, ...); o float[3] camera
+    position; dh float[..., 2] the rays' world (x, y). tabled: every ray against every slot through matmuls
+    (dh [..., W, 2] -> [..., W, F], the pinhole's per-column table); else elementwise, dh broadcasting against F
+    ([H, W, 1, 2] -> [H, W, F] for a chunk of slots, [F, 2] for one slot per ray), which fuses into its consumer.
+    Returns (t0, t1, nx, ny): planar depths where each ray enters / leaves the footprint (t0 = +inf, t1 = -inf where
+    it misses, the slot is invalid or not upright, or the footprint is behind) and the world side-face normal at
+    entry.
     """
-
-    t0: jnp.ndarray
-    t1: jnp.ndarray
-    nx: jnp.ndarray
-    ny: jnp.ndarray
-    zlo: jnp.ndarray
-    zhi: jnp.ndarray
-    key: jnp.ndarray
-
-
-def _footprints(geoms: SceneGeoms, n: int, o, dh) -> Footprints:
-    """o float[3] camera position; dh float[..., W, 2] horizontal ray directions (forward component 1): [1, W, 2]
-    one per image column (pinhole), [H, W, 2] one per pixel (a calibrated camera's ray table); the fields then
-    have dh's leading axes, [..., W, N]."""
-    typ, pos, rot, size, valid = geoms.type[:n], geoms.pos[:n], geoms.rot[:n], geoms.size[:n], geoms.valid[:n]
-    rel = o[None, :2] - pos[:, :2]  # [N, 2]
-    ax, ay = rot[:, :2, 0], rot[:, :2, 1]  # [N, 2] horizontal parts of the local x and y axes
+    typ, pos, rot, size, valid = fields
+    if tabled:
+        dot, per_ray = (lambda d, w: d @ w.T), (lambda x: x[..., None])
+        norm2 = jnp.sum(dh * dh, -1)
+    else:  # two-term sums, not a reduction: a reduce would end the fusion and write [H, W, F] arrays to memory
+        dot, per_ray = (lambda d, w: d[..., 0] * w[:, 0] + d[..., 1] * w[:, 1]), (lambda x: x)
+        norm2 = dh[..., 0] * dh[..., 0] + dh[..., 1] * dh[..., 1]
+    rel = o[None, :2] - pos[:, :2]  # [F, 2]
+    ax, ay = rot[:, :2, 0], rot[:, :2, 1]  # [F, 2] horizontal parts of the local x and y axes
     # Box: slab test in the box's yaw frame.
-    olx, oly = jnp.sum(rel * ax, -1), jnp.sum(rel * ay, -1)  # [N]
-    dlx, dly = dh @ ax.T, dh @ ay.T  # [W, N]
+    olx, oly = jnp.sum(rel * ax, -1), jnp.sum(rel * ay, -1)  # [F]
+    dlx, dly = dot(dh, ax), dot(dh, ay)
     ix, iy = 1.0 / _safe(dlx), 1.0 / _safe(dly)
     tx1, tx2 = (-size[:, 0] - olx) * ix, (size[:, 0] - olx) * ix
     ty1, ty2 = (-size[:, 1] - oly) * iy, (size[:, 1] - oly) * iy
@@ -94,38 +88,102 @@ def _footprints(geoms: SceneGeoms, n: int, o, dh) -> Footprints:
     b_t1 = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
     use_y = tyn > txn  # the reference's argmax picks x on ties
     sx, sy = -jnp.sign(dlx), -jnp.sign(dly)
-    b_nx = jnp.where(use_y, sy * ay[None, :, 0], sx * ax[None, :, 0])
-    b_ny = jnp.where(use_y, sy * ay[None, :, 1], sx * ax[None, :, 1])
+    b_nx = jnp.where(use_y, sy * ay[:, 0], sx * ax[:, 0])
+    b_ny = jnp.where(use_y, sy * ay[:, 1], sx * ax[:, 1])
     # Cylinder: the circle of radius size[0].
     r = size[:, 0]
-    a = jnp.sum(dh * dh, -1)[..., None]  # [..., W, 1]
-    b = 2.0 * (dh @ rel.T)  # [W, N]
+    a = per_ray(norm2)
+    b = 2.0 * dot(dh, rel)
     c = jnp.sum(rel * rel, -1) - r**2
     disc = b * b - 4.0 * a * c
     sq = jnp.sqrt(jnp.maximum(disc, 0.0))
     den = jnp.maximum(2.0 * a, _EPS)
     c_t0, c_t1 = (-b - sq) / den, (-b + sq) / den
     rr = jnp.maximum(r, _EPS)
-    c_nx = (rel[:, 0] + c_t0 * dh[..., None, 0]) / rr
-    c_ny = (rel[:, 1] + c_t0 * dh[..., None, 1]) / rr
+    c_nx = (rel[:, 0] + c_t0 * per_ray(dh[..., 0])) / rr
+    c_ny = (rel[:, 1] + c_t0 * per_ray(dh[..., 1])) / rr
 
     is_box, is_cyl = typ == BOX, typ == CYLINDER
     t0 = jnp.where(is_box, b_t0, c_t0)
     t1 = jnp.where(is_box, b_t1, c_t1)
     upright = jnp.abs(rot[:, 2, 2]) > _UPRIGHT
-    ok = (valid & upright & (is_box | is_cyl))[None] & (t0 <= t1) & (t1 > _EPS) & (is_box | (disc > 0))
-    t0 = jnp.where(ok, t0, _INF)
-    t1 = jnp.where(ok, t1, -_INF)
-    half_h = jnp.where(is_box, size[:, 2], size[:, 1])
-    return Footprints(
-        t0=t0,
-        t1=t1,
-        nx=jnp.where(is_box, b_nx, c_nx),
-        ny=jnp.where(is_box, b_ny, c_ny),
-        zlo=pos[:, 2] - half_h,
-        zhi=pos[:, 2] + half_h,
-        key=jnp.min(t0.reshape(-1, t0.shape[-1]), axis=0),
-    )
+    ok = (valid & upright & (is_box | is_cyl)) & (t0 <= t1) & (t1 > _EPS) & (is_box | (disc > 0))
+    return (jnp.where(ok, t0, _INF), jnp.where(ok, t1, -_INF), jnp.where(is_box, b_nx, c_nx),
+            jnp.where(is_box, b_ny, c_ny))
+
+
+def _wedge_key(fields, o, fwd, left, lat_lo, lat_hi):
+    """float[N]: a lower bound of each slot's nearest footprint entry over every horizontal ray o + t (fwd + lat
+    left), lat in [lat_lo, lat_hi] (+inf where the slot's bounding circle misses that wedge, or the slot is not
+    drawn). Cheap per slot, where the exact key of a per-pixel ray table would cost a pass over pixels x slots."""
+    typ, pos, rot, size, valid = fields
+    relx, rely = pos[:, 0] - o[0], pos[:, 1] - o[1]
+    u, v = relx * fwd[0] + rely * fwd[1], relx * left[0] + rely * left[1]  # centre in the camera's (forward, left)
+    is_box, is_cyl = typ == BOX, typ == CYLINDER
+    radius = jnp.where(is_box, jnp.sqrt(size[:, 0] ** 2 + size[:, 1] ** 2), size[:, 0])
+
+    def ray_dist(lat):  # distance from the centre to the half-line s (1, lat), s >= 0
+        n = jnp.sqrt(1.0 + lat * lat)
+        s = jnp.maximum((u + v * lat) / n, 0.0)
+        return jnp.sqrt((u - s / n) ** 2 + (v - s * lat / n) ** 2)
+
+    inside = (u > 0) & (v >= lat_lo * u) & (v <= lat_hi * u)
+    meets = jnp.minimum(ray_dist(lat_lo), ray_dist(lat_hi)) <= radius + 1e-3
+    drawn = valid & (jnp.abs(rot[:, 2, 2]) > _UPRIGHT) & (is_box | is_cyl)
+    # 1 mm below the disc's nearest point: the float32 entry depths of the footprint tests round by ~1e-4 m.
+    return jnp.where(drawn & (meets | inside), jnp.maximum(u - radius - 1e-3, 0.0), _INF)
+
+
+@flax.struct.dataclass
+class Footprints:
+    """The 2-D footprint tests of the N box/cylinder slots (slots [0, N)) for one view.
+
+    Pinhole camera: tabled per image column (their horizontal rays are shared by each column): t0, t1, nx, ny
+    float32[1, W, N] (see `_footprint`). A calibrated camera's ray table has one horizontal ray per pixel, so the
+    tests are not tabled (an [H, W, N] table is ~40 MB at 128^2): t0 ... are None and `entry_exit` tests the slots
+    of each scanned chunk, from fields (the N slots' type, pos, rot, size, valid), o and dh float32[H, W, 2].
+    zlo, zhi: float32[N] vertical extent; key: float32[N] nearest entry over all rays (pinhole) or a lower bound
+    of it (`_wedge_key`); +inf: no ray meets the slot.
+    """
+
+    zlo: jnp.ndarray
+    zhi: jnp.ndarray
+    key: jnp.ndarray
+    t0: jnp.ndarray | None = None
+    t1: jnp.ndarray | None = None
+    nx: jnp.ndarray | None = None
+    ny: jnp.ndarray | None = None
+    fields: tuple | None = None
+    o: jnp.ndarray | None = None
+    dh: jnp.ndarray | None = None
+
+    def entry_exit(self, slots):
+        """(t0, t1) float[1 or H, W, M] of the slots int[M]."""
+        if self.t0 is not None:
+            return self.t0[..., slots], self.t1[..., slots]
+        t0, t1, _, _ = _footprint(tuple(x[slots] for x in self.fields), self.o, self.dh[..., None, :], False)
+        return t0, t1
+
+    def at(self, rows, cols, slots):
+        """(t0, nx, ny) float[R] of pixels (rows, cols int[R]) against one slot each (slots int[R])."""
+        if self.t0 is not None:
+            return self.t0[0, cols, slots], self.nx[0, cols, slots], self.ny[0, cols, slots]
+        t0, _, nx, ny = _footprint(tuple(x[slots] for x in self.fields), self.o, self.dh[rows, cols], False)
+        return t0, nx, ny
+
+
+def _footprints(geoms: SceneGeoms, n: int, o, dh, wedge=None) -> Footprints:
+    """o float[3] camera position; dh float[1, W, 2] one horizontal ray per image column (pinhole: tabled), or
+    float[H, W, 2] one per pixel (a calibrated camera's ray table) with wedge = (fwd, left, lat_lo, lat_hi) the
+    camera's horizontal axes and the range of its rays' left / forward ratios (for the key's bound)."""
+    fields = (geoms.type[:n], geoms.pos[:n], geoms.rot[:n], geoms.size[:n], geoms.valid[:n])
+    typ, pos, size = fields[0], fields[1], fields[3]
+    half_h = jnp.where(typ == BOX, size[:, 2], size[:, 1])
+    zlo, zhi = pos[:, 2] - half_h, pos[:, 2] + half_h
+    if wedge is None:
+        t0, t1, nx, ny = _footprint(fields, o, dh, True)
+        return Footprints(zlo=zlo, zhi=zhi, key=jnp.min(t0.reshape(-1, n), axis=0), t0=t0, t1=t1, nx=nx, ny=ny)
+    return Footprints(zlo=zlo, zhi=zhi, key=_wedge_key(fields, o, *wedge), fields=fields, o=o, dh=dh)
 
 
 def _chunk_hits(fp: Footprints, slots, oz, inv_dz):
@@ -134,8 +192,9 @@ def _chunk_hits(fp: Footprints, slots, oz, inv_dz):
     tza = (fp.zlo[slots] - oz) * inv_dz[..., None]  # [H, 1 or W, M]
     tzb = (fp.zhi[slots] - oz) * inv_dz[..., None]
     tlo, thi = jnp.minimum(tza, tzb), jnp.maximum(tza, tzb)
-    enter = jnp.maximum(fp.t0[..., slots], tlo)  # [H, W, M]
-    leave = jnp.minimum(fp.t1[..., slots], thi)
+    t0, t1 = fp.entry_exit(slots)
+    enter = jnp.maximum(t0, tlo)  # [H, W, M]
+    leave = jnp.minimum(t1, thi)
     t = jnp.where((enter <= leave) & (enter > _EPS), enter, _INF)
     k = jnp.argmin(t, axis=-1)
     return jnp.min(t, axis=-1), slots[k].astype(jnp.int32)
@@ -234,7 +293,7 @@ def render_fast(
     (nearest first; exact for any value). `outputs` see the module doc. rays: optional float[S, S, 3] body-frame
     ray of every pixel (forward > 0, any length; `core.camera.sim_ray_table` of a calibrated camera) instead of
     the hfov pinhole; depth stays planar (along forward). Its pixels do not share columns, so the footprint test
-    runs per pixel instead of per column (about the cost of one extra pass over all slots).
+    runs per pixel and scanned chunk instead of once per column.
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
     if geoms.mesh is not None:
@@ -257,7 +316,8 @@ def render_fast(
         dz = up * cam_rot[2, 2]  # [H, W]
     ranges = type_ranges(geoms.capacity)
     n = ranges[CYLINDER][1]  # box and cylinder slots are [0, n)
-    fp = _footprints(geoms, n, cam_pos, dh)
+    wedge = None if rays is None else (cam_rot[:2, 0], cam_rot[:2, 1], jnp.min(lat), jnp.max(lat))
+    fp = _footprints(geoms, n, cam_pos, dh, wedge)
     t, idx = _nearest(geoms, fp, n, cam_pos, dh, dz, chunk)
     hit = idx >= 0
     safe = jnp.maximum(idx, 0)
@@ -279,7 +339,8 @@ def render_fast(
     dzp = dz[rows, cols if dz.shape[1] > 1 else 0]
     inv = 1.0 / _safe(dzp)
     tlo = jnp.minimum((fp.zlo[sb] - cam_pos[2]) * inv, (fp.zhi[sb] - cam_pos[2]) * inv)
-    from_z = tlo > fp.t0[pr, cols, sb]
+    fp_t0, fp_nx, fp_ny = fp.at(rows, cols, sb)
+    from_z = tlo > fp_t0
     zero = jnp.zeros_like(dzp)
     d = (dh[pr, cols, 0], dh[pr, cols, 1], dzp)
     p = tuple(cam_pos[c] + t * d[c] for c in range(3))
@@ -287,8 +348,8 @@ def render_fast(
     is_sph, is_pl = (gt == SPHERE) | (gt == ELLIPSOID), gt == PLANE
     n_pl = geoms.rot[ranges[PLANE][0], :, 2]  # the one plane slot's normal
     n_bc = (
-        jnp.where(from_z, zero, fp.nx[pr, cols, sb]),
-        jnp.where(from_z, zero, fp.ny[pr, cols, sb]),
+        jnp.where(from_z, zero, fp_nx),
+        jnp.where(from_z, zero, fp_ny),
         jnp.where(from_z, -jnp.sign(dzp), zero),
     )
     # ellipsoid normal: R diag(1/r^2) R^T (p - centre)
