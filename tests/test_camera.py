@@ -302,8 +302,9 @@ def test_ray_table_culling_is_exact_and_its_key_bounds_every_entry(apartments):
         o, rot = jnp.array([*p, 0.21]), yaw_camera_rot(jnp.float32(y))
         dh = rot[:2, 0] + lat[..., None] * rot[:2, 1]
         wedge = (rot[:2, 0], rot[:2, 1], jnp.min(lat), jnp.max(lat))
-        bound = np.asarray(fast._footprints(g, n, o, dh, wedge).key)
-        exact = np.asarray(fast._footprints(g, n, o, dh).key)  # every pixel against every slot, tabled
+        with jax.default_matmul_precision("float32"):  # as render_fast traces (GPUs default to TF32)
+            bound = np.asarray(fast._footprints(g, n, o, dh, wedge).key)
+            exact = np.asarray(fast._footprints(g, n, o, dh).key)  # every pixel against every slot, tabled
         met = exact < 1e8
         assert np.all(bound[met] <= np.maximum(exact[met], 0.0) + 1e-5)
         culled += int(np.sum(bound >= 1e8))

@@ -63,7 +63,10 @@ def _overfit(kind: str, steps: int, lr: float):
     net = make_mapper(cfg)
     rgb, tgt = synthetic_batch(4, cfg.image_size, cfg.map_size)
     variables = net.init(jax.random.key(0), rgb)
-    opt = optax.flatten(optax.adam(lr))  # one flat vector: far fewer XLA fusions to compile
+    # One flat vector: far fewer XLA fusions to compile. Clipped: batch-norm over 4 frames makes plain Adam spike
+    # late in the run (tiny TFPM: BCE 0.01 -> 0.26 at step 180), so whether a fixed step count ended near zero
+    # depended on float rounding (XLA's optimisation level flipped this test).
+    opt = optax.flatten(optax.chain(optax.clip_by_global_norm(1.0), optax.adam(lr)))
 
     def loss_fn(params, stats):
         out, upd = net.apply({"params": params, "batch_stats": stats}, rgb, train=True)
@@ -86,8 +89,9 @@ def _overfit(kind: str, steps: int, lr: float):
     return float(losses[0]), float(losses[-5:].mean()), float(final_eval)
 
 
-# ~30 s (TFPM) and ~15 s (ResNet) on the idle 2-core dev machine, most of it XLA compilation.
-@pytest.mark.parametrize("kind, steps", [("tfpm", 100), ("resnet18", 60)])
+# ~30 s (TFPM) and ~15 s (ResNet) on the idle 2-core dev machine, most of it XLA compilation. Measured final
+# train BCE: TFPM 0.004-0.010, ResNet 0.014-0.016 (default and the suite's XLA flags), bars 0.063 / 0.069.
+@pytest.mark.parametrize("kind, steps", [("tfpm", 150), ("resnet18", 60)])
 def test_mapper_overfits_fixed_batch(kind, steps):
     initial, final_train, final_eval = _overfit(kind, steps=steps, lr=5e-3)
     assert initial > 0.4  # untrained: near log(2)
