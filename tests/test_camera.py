@@ -288,7 +288,7 @@ def test_ray_table_culling_is_exact_and_its_key_bounds_every_entry(apartments):
 
     from tvenet_jax.render import fast
     from tvenet_jax.render.raycast import yaw_camera_rot
-    from tvenet_jax.sim.geoms import CYLINDER, type_ranges
+    from tvenet_jax.sim.geoms import BOX, CYLINDER, type_ranges
 
     table = jnp.asarray(_net_cams()["fisheye"].body_ray_table())
     lat = table[..., 1] / table[..., 0]
@@ -297,6 +297,13 @@ def test_ray_table_culling_is_exact_and_its_key_bounds_every_entry(apartments):
     lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
     n = type_ranges(g.capacity)[CYLINDER][1]
     xy, yaw = _views(scene, 4, seed=3)
+    # and one view along the longest wall, 0.15 m off its face: inside its bounding circle, the wall seen end-on
+    box = np.asarray(scene.geoms.type[:n]) == BOX
+    sizes = np.where(box[:, None] & np.asarray(scene.geoms.valid[:n])[:, None], np.asarray(scene.geoms.size[:n]), 0)
+    w = int(np.argmax(sizes[:, 0]))
+    rot_w, pos_w = np.asarray(scene.geoms.rot[w]), np.asarray(scene.geoms.pos[w])
+    xy = np.concatenate([xy, [pos_w[:2] + (sizes[w, 1] + 0.15) * rot_w[:2, 1]]])
+    yaw = np.append(yaw, np.arctan2(rot_w[1, 0], rot_w[0, 0]))
     culled = 0
     for p, y in zip(xy, yaw, strict=True):
         o, rot = jnp.array([*p, 0.21]), yaw_camera_rot(jnp.float32(y))

@@ -30,8 +30,9 @@ Geoms that are not vertical extrusions are not drawn by this path; `supports_fas
 
 Calibrated cameras (`rays=`, a per-pixel ray table from `core.camera`): a distorted or fisheye pixel grid does not
 share horizontal rays along columns, so step 1 runs per pixel, inside each scanned chunk's hit search for that
-chunk's slots only (an [H, W, slots] table would be ~40 MB at 128^2), and the culling order uses a cheap per-slot
-lower bound of the nearest entry (`_wedge_key`) instead of the exact minimum over rays; exactness is unchanged.
+chunk's slots only (an [H, W, slots] table would be ~40 MB at 128^2 with 150 slots), and the culling order uses
+a cheap per-slot lower bound of the nearest entry (`_wedge_key`) instead of the exact minimum over rays; exactness
+is unchanged.
 """
 
 from __future__ import annotations
@@ -115,7 +116,9 @@ def _footprint(fields, o, dh, tabled: bool):
 def _wedge_key(fields, o, fwd, left, lat_lo, lat_hi):
     """float[N]: a lower bound of each slot's nearest footprint entry over every horizontal ray o + t (fwd + lat
     left), lat in [lat_lo, lat_hi] (+inf where the slot's bounding circle misses that wedge, or the slot is not
-    drawn). Cheap per slot, where the exact key of a per-pixel ray table would cost a pass over pixels x slots."""
+    drawn). Cheap per slot, where the exact key of a per-pixel ray table would cost a pass over pixels x slots.
+    (The rectangle's own reach along fwd, tighter for long walls, scanned no fewer chunks on generated
+    apartments: same speed on the CPU.)"""
     typ, pos, rot, size, valid = fields
     relx, rely = pos[:, 0] - o[0], pos[:, 1] - o[1]
     u, v = relx * fwd[0] + rely * fwd[1], relx * left[0] + rely * left[1]  # centre in the camera's (forward, left)
@@ -140,10 +143,11 @@ class Footprints:
 
     Pinhole camera: tabled per image column (their horizontal rays are shared by each column): t0, t1, nx, ny
     float32[1, W, N] (see `_footprint`). A calibrated camera's ray table has one horizontal ray per pixel, so the
-    tests are not tabled (an [H, W, N] table is ~40 MB at 128^2): t0 ... are None and `entry_exit` tests the slots
-    of each scanned chunk, from fields (the N slots' type, pos, rot, size, valid), o and dh float32[H, W, 2].
-    zlo, zhi: float32[N] vertical extent; key: float32[N] nearest entry over all rays (pinhole) or a lower bound
-    of it (`_wedge_key`); +inf: no ray meets the slot.
+    tests are not tabled (an [H, W, N] table is ~40 MB at 128^2 for N = 150): t0 ... are None and `entry_exit`
+    tests the slots of each scanned chunk, from fields (the N slots' type, pos, rot, size, valid), o and dh
+    float32[H, W, 2]. zlo, zhi: float32[N] vertical extent; key: float32[N] the smallest t0 over all rays
+    (pinhole; negative where the camera is inside the footprint) or a lower bound of the entries
+    (`_wedge_key`); +inf: no ray meets the slot.
     """
 
     zlo: jnp.ndarray
@@ -330,11 +334,12 @@ def render_fast(
     if outputs == "depth_seg":
         return RenderOut(rgb=jnp.zeros((size, size, 3), jnp.uint8), depth=depth, seg=seg)
 
-    # Normals of the winners (components float[R]): box/cylinder side (per column) or top/bottom face, sphere, plane.
+    # Normals of the winners (components float[R]): box/cylinder side (from the footprint test) or top/bottom face,
+    # sphere, plane.
     r = size * size
     safe, hit, t = safe.reshape(r), hit.reshape(r), t.reshape(r)
     rows, cols = jnp.repeat(jnp.arange(size), size), jnp.tile(jnp.arange(size), size)
-    pr = rows if dh.shape[0] > 1 else 0  # footprints / horizontal rays per pixel, or per column (pinhole)
+    pr = rows if dh.shape[0] > 1 else 0  # horizontal rays per pixel, or per column (pinhole)
     sb = jnp.minimum(safe, n - 1)
     dzp = dz[rows, cols if dz.shape[1] > 1 else 0]
     inv = 1.0 / _safe(dzp)
