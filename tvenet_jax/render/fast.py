@@ -116,9 +116,7 @@ def _footprint(fields, o, dh, tabled: bool):
 def _wedge_key(fields, o, fwd, left, lat_lo, lat_hi):
     """float[N]: a lower bound of each slot's nearest footprint entry over every horizontal ray o + t (fwd + lat
     left), lat in [lat_lo, lat_hi] (+inf where the slot's bounding circle misses that wedge, or the slot is not
-    drawn). Cheap per slot, where the exact key of a per-pixel ray table would cost a pass over pixels x slots.
-    (The rectangle's own reach along fwd, tighter for long walls, scanned no fewer chunks on generated
-    apartments: same speed on the CPU.)"""
+    drawn). Cheap per slot, where the exact key of a per-pixel ray table would cost a pass over pixels x slots."""
     typ, pos, rot, size, valid = fields
     relx, rely = pos[:, 0] - o[0], pos[:, 1] - o[1]
     u, v = relx * fwd[0] + rely * fwd[1], relx * left[0] + rely * left[1]  # centre in the camera's (forward, left)
@@ -138,42 +136,55 @@ def _wedge_key(fields, o, fwd, left, lat_lo, lat_hi):
 
 
 @flax.struct.dataclass
-class Footprints:
-    """The 2-D footprint tests of the N box/cylinder slots (slots [0, N)) for one view.
-
-    Pinhole camera: tabled per image column (their horizontal rays are shared by each column): t0, t1, nx, ny
-    float32[1, W, N] (see `_footprint`). A calibrated camera's ray table has one horizontal ray per pixel, so the
-    tests are not tabled (an [H, W, N] table is ~40 MB at 128^2 for N = 150): t0 ... are None and `entry_exit`
-    tests the slots of each scanned chunk, from fields (the N slots' type, pos, rot, size, valid), o and dh
-    float32[H, W, 2]. zlo, zhi: float32[N] vertical extent; key: float32[N] the smallest t0 over all rays
-    (pinhole; negative where the camera is inside the footprint) or a lower bound of the entries
-    (`_wedge_key`); +inf: no ray meets the slot.
-    """
+class ColumnFootprints:
+    """A pinhole view's footprint tests of the N box/cylinder slots (slots [0, N)), tabled per image column (the
+    column's pixels share its horizontal ray): t0, t1, nx, ny float32[1, W, N] (see `_footprint`); zlo, zhi
+    float32[N] vertical extent; key float32[N] the smallest t0 over all columns (negative where the camera is
+    inside the footprint; +inf: no ray meets the slot), the scan's culling order."""
 
     zlo: jnp.ndarray
     zhi: jnp.ndarray
     key: jnp.ndarray
-    t0: jnp.ndarray | None = None
-    t1: jnp.ndarray | None = None
-    nx: jnp.ndarray | None = None
-    ny: jnp.ndarray | None = None
-    fields: tuple | None = None
-    o: jnp.ndarray | None = None
-    dh: jnp.ndarray | None = None
+    t0: jnp.ndarray
+    t1: jnp.ndarray
+    nx: jnp.ndarray
+    ny: jnp.ndarray
 
     def entry_exit(self, slots):
-        """(t0, t1) float[1 or H, W, M] of the slots int[M]."""
-        if self.t0 is not None:
-            return self.t0[..., slots], self.t1[..., slots]
+        """(t0, t1) float[1, W, M] of the slots int[M]."""
+        return self.t0[..., slots], self.t1[..., slots]
+
+    def at(self, rows, cols, slots):
+        """(t0, nx, ny) float[R] of pixels (rows, cols int[R]) against one slot each (slots int[R])."""
+        return self.t0[0, cols, slots], self.nx[0, cols, slots], self.ny[0, cols, slots]
+
+
+@flax.struct.dataclass
+class PixelFootprints:
+    """A calibrated camera's footprint tests: its ray table has one horizontal ray per pixel, so nothing is tabled
+    (an [H, W, N] table is ~40 MB at 128^2 for N = 150); `entry_exit` tests each scanned chunk's slots per pixel.
+    fields: the N slots' (type, pos, rot, size, valid); o float32[3]; dh float32[H, W, 2]; zlo, zhi as in
+    `ColumnFootprints`; key float32[N] a lower bound of every ray's entry (`_wedge_key`; +inf: no ray meets it)."""
+
+    zlo: jnp.ndarray
+    zhi: jnp.ndarray
+    key: jnp.ndarray
+    fields: tuple
+    o: jnp.ndarray
+    dh: jnp.ndarray
+
+    def entry_exit(self, slots):
+        """(t0, t1) float[H, W, M] of the slots int[M]."""
         t0, t1, _, _ = _footprint(tuple(x[slots] for x in self.fields), self.o, self.dh[..., None, :], False)
         return t0, t1
 
     def at(self, rows, cols, slots):
         """(t0, nx, ny) float[R] of pixels (rows, cols int[R]) against one slot each (slots int[R])."""
-        if self.t0 is not None:
-            return self.t0[0, cols, slots], self.nx[0, cols, slots], self.ny[0, cols, slots]
         t0, _, nx, ny = _footprint(tuple(x[slots] for x in self.fields), self.o, self.dh[rows, cols], False)
         return t0, nx, ny
+
+
+Footprints = ColumnFootprints | PixelFootprints
 
 
 def _footprints(geoms: SceneGeoms, n: int, o, dh, wedge=None) -> Footprints:
@@ -186,8 +197,9 @@ def _footprints(geoms: SceneGeoms, n: int, o, dh, wedge=None) -> Footprints:
     zlo, zhi = pos[:, 2] - half_h, pos[:, 2] + half_h
     if wedge is None:
         t0, t1, nx, ny = _footprint(fields, o, dh, True)
-        return Footprints(zlo=zlo, zhi=zhi, key=jnp.min(t0.reshape(-1, n), axis=0), t0=t0, t1=t1, nx=nx, ny=ny)
-    return Footprints(zlo=zlo, zhi=zhi, key=_wedge_key(fields, o, *wedge), fields=fields, o=o, dh=dh)
+        return ColumnFootprints(zlo=zlo, zhi=zhi, key=jnp.min(t0.reshape(-1, n), axis=0), t0=t0, t1=t1, nx=nx,
+                                ny=ny)
+    return PixelFootprints(zlo=zlo, zhi=zhi, key=_wedge_key(fields, o, *wedge), fields=fields, o=o, dh=dh)
 
 
 def _chunk_hits(fp: Footprints, slots, oz, inv_dz):
