@@ -11,11 +11,11 @@ rows measured in earlier calls (one GPU call rarely fits more than one paper-siz
 
     python -m tvenet_jax.bench.train --envs 0 --known 64:1216 --known 256:2620 --plot docs/img/train_scaling.png
 
-`--memory` runs nothing: it compiles the epoch for each env count from abstract shapes (`jax.eval_shape`, so no
-env is stepped and no buffer allocated) and prints XLA's memory analysis of it: the runner it carries (replay,
-agent and env states, networks) and the temp working set. On the machine that will train, that says which env
-count fits before trying; on the CPU (`--set precision=bfloat16` for a GPU run's dtypes) it is a proxy, since
-XLA:CPU assigns buffers differently.
+Each timed count also prints XLA's memory analysis of its compiled epoch. `--memory` runs nothing: it compiles the
+epoch for each env count from abstract shapes (`jax.eval_shape`, so no env is stepped and no buffer allocated) and
+prints XLA's memory analysis of it: the runner it carries (replay, agent and env states, networks) and the temp
+working set. On the machine that will train, that says which env count fits before trying; on the CPU (`--set
+precision=bfloat16` for a GPU run's dtypes) it is a proxy, since XLA:CPU assigns buffers differently.
 """
 
 from __future__ import annotations
@@ -68,12 +68,13 @@ def main(argv=None) -> int:
             params = s.params_for_epoch(0)
             compiled = s.epoch_fn.lower(s.runner, params).compile()
             compile_s = time.time() - t
-            print(f"envs={n}: setup+compile {compile_s:.0f} s", flush=True)
+            print(f"envs={n}: setup+compile {compile_s:.0f} s; {_memory_line(compiled)}", flush=True)
             t = time.time()
             runner, m = compiled(s.runner, params)  # warm-up epoch
             jax.block_until_ready(m)
             # Printed at once: a paper-sized count's timed epochs may not fit in what is left of a GPU call.
-            print(f"envs={n}: warm-up epoch {time.time() - t:.2f} s", flush=True)
+            warm = time.time() - t
+            print(f"envs={n}: warm-up epoch {warm:.2f} s, {cfg.epoch_steps * n / warm:,.0f} env frames/s", flush=True)
             t = time.time()
             for _ in range(args.epochs):
                 runner, m = compiled(runner, params)
@@ -159,11 +160,18 @@ def _print_memory(cfg, n: int) -> None:
     gib = lambda tree: sum(np.prod(x.shape) * np.dtype(x.dtype).itemsize  # noqa: E731
                            for x in jax.tree_util.tree_leaves(tree)) / 2**30
     parts = ", ".join(f"{name} {gib(getattr(runner, name)):.2f}" for name in ("replay", "agent", "env", "variables"))
-    compile_s, m = time.time() - t, compiled.memory_analysis()
-    arg, temp = m.argument_size_in_bytes / 2**30, m.temp_size_in_bytes / 2**30
+    compile_s = time.time() - t
     print(f"envs={n} ({jax.default_backend()}; trace + lower {lower_s:.0f} s, XLA compile {compile_s:.0f} s): "
-          f"runner {gib(runner):.2f} GiB ({parts}); arguments {arg:.2f} GiB, temp {temp:.2f} GiB, "
-          f"total {arg + temp:.2f} GiB", flush=True)
+          f"runner {gib(runner):.2f} GiB ({parts}); {_memory_line(compiled)}", flush=True)
+
+
+def _memory_line(compiled) -> str:
+    """XLA's memory analysis of a compiled program, in GiB (the backend's own buffer assignment)."""
+    m = compiled.memory_analysis()
+    if m is None:
+        return "no memory analysis on this backend"
+    arg, temp = m.argument_size_in_bytes / 2**30, m.temp_size_in_bytes / 2**30
+    return f"arguments {arg:.2f} GiB, temp {temp:.2f} GiB, total {arg + temp:.2f} GiB"
 
 
 def _decisions(s, n: int):
