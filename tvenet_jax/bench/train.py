@@ -36,6 +36,9 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--pieces", action="store_true", help="time the parts of an epoch instead of whole epochs")
+    p.add_argument("--profile", default="", metavar="DIR",
+                   help="with --pieces: a jax.profiler trace of each piece's timed call under DIR/<piece> "
+                        "(summarise with python -m tvenet_jax.bench.trace_top DIR)")
     p.add_argument("--memory", action="store_true", help="print the compiled epoch's memory analysis per env count")
     p.add_argument("--plot", default="", help="PNG of env frames/s vs env count (measured and --known rows)")
     p.add_argument("--known", action="append", default=[], metavar="ENVS:FPS",
@@ -63,7 +66,7 @@ def main(argv=None) -> int:
             t = time.time()
             s.prepare()
             if args.pieces:
-                _time_pieces(s, n)
+                _time_pieces(s, n, args.profile)
                 continue
             params = s.params_for_epoch(0)
             compiled = s.epoch_fn.lower(s.runner, params).compile()
@@ -108,7 +111,9 @@ def plot_scaling(points, out):
                                       xlabel="log2(envs)"))
 
 
-def _time_pieces(s, n: int) -> None:
+def _time_pieces(s, n: int, profile: str = "") -> None:
+    import re
+
     import jax
     import jax.numpy as jnp
 
@@ -132,6 +137,10 @@ def _time_pieces(s, n: int) -> None:
         t = time.time()
         jax.block_until_ready(compiled(*fargs))
         dt = time.time() - t
+        if profile:  # one more call, so the timing above carries no profiler overhead
+            slug = re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
+            with jax.profiler.trace(f"{profile}/envs_{n}/{slug}", create_perfetto_trace=True):
+                jax.block_until_ready(compiled(*fargs))
         rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
         print(f"envs={n} {name:38s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
 

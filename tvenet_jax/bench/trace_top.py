@@ -1,0 +1,76 @@
+"""Where a `jax.profiler` trace's device time goes: the top HLO ops (kernels grouped by the op that launched them).
+
+    python -m tvenet_jax.bench.trace_top DIR [--top 25]
+
+DIR is a trace written with `create_perfetto_trace=True` (`bench.train --pieces --profile DIR` writes one per
+piece); every `perfetto_trace.json.gz` under it is summarised on its own. Device events are those of processes
+whose name holds "/device:" (a GPU: its "XLA Ops" line, else its streams' kernels); without any (a CPU trace) the
+host threads' XLA op events. An event's op is its `hlo_op` argument where XLA wrote one, else its name; time is
+summed over calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import gzip
+import json
+from pathlib import Path
+
+WHERE = ("tf_op", "long_name", "source", "source_info")  # event arguments that say which JAX code an op is
+
+
+def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, float, int, str]]]:
+    """(device µs in all, number of events, [(op, µs, calls, where)] largest first) of one Chrome-format trace;
+    `where` is the first of an op's WHERE arguments found (its JAX name stack on a GPU), else ""."""
+    events = trace["traceEvents"] if isinstance(trace, dict) else trace
+    meta = [e for e in events if e.get("ph") == "M"]
+    procs = {e["pid"]: e.get("args", {}).get("name", "") for e in meta if e.get("name") == "process_name"}
+    threads = {(e["pid"], e["tid"]): e.get("args", {}).get("name", "") for e in meta if e.get("name") == "thread_name"}
+    device = {pid for pid, name in procs.items() if "/device:" in name}
+    if device:
+        # A GPU's lines overlap (modules, ops, streams): count one. Its "XLA Ops" line has one event per HLO op;
+        # without it, the streams' kernels.
+        ops = {k for k, name in threads.items() if k[0] in device and name == "XLA Ops"}
+        keep = ops or {k for k, name in threads.items() if k[0] in device and name.startswith("Stream")}
+    else:  # a CPU trace: XLA's ops run on the host's threads, beside Python's own events
+        keep = {k for k in threads if "/host:" in procs.get(k[0], "")}
+    skip = ("$", "ThunkExecutor", "PjitFunction", "TfrtCpu")
+    total, count = 0.0, 0
+    by_op: dict[str, list] = collections.defaultdict(lambda: [0.0, 0, ""])
+    for e in events:
+        if e.get("ph") != "X" or (e.get("pid"), e.get("tid")) not in keep:
+            continue
+        args = e.get("args", {})
+        op = args.get("hlo_op") or e.get("name", "?")
+        if not device and op.startswith(skip):
+            continue
+        dur = float(e.get("dur", 0.0))
+        by_op[op][0] += dur
+        by_op[op][1] += 1
+        by_op[op][2] = by_op[op][2] or next((str(args[k]) for k in WHERE if args.get(k)), "")
+        total += dur
+        count += 1
+    rows = sorted(((op, t, int(n), where) for op, (t, n, where) in by_op.items()), key=lambda r: -r[1])
+    return total, count, rows[:top]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dir", type=Path)
+    p.add_argument("--top", type=int, default=25)
+    args = p.parse_args(argv)
+    files = sorted(args.dir.rglob("perfetto_trace.json.gz"))
+    if not files:
+        p.error(f"no perfetto_trace.json.gz under {args.dir}: write the trace with create_perfetto_trace=True")
+    for f in files:
+        with gzip.open(f, "rt") as fh:
+            total, count, rows = summarise(json.load(fh), args.top)
+        print(f"\n{f.relative_to(args.dir)}: {total / 1e3:,.1f} ms of device time in {count:,} events")
+        for op, t, n, where in rows:
+            print(f"  {100 * t / max(total, 1e-9):5.1f} %  {t / 1e3:9.2f} ms  {n:6d} x  {op[:60]}  {where[-140:]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
