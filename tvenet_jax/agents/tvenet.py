@@ -260,6 +260,7 @@ class GoalDecision:
     value: jnp.ndarray
 
 
+@jax.named_scope("global_policy")  # names its ops in profiles (bench.trace_top)
 def decide_goals(
     cfg: AgentConfig, nets: Nets, variables, agent_state: TVENetState, key
 ) -> tuple[TVENetState, GoalDecision]:
@@ -319,6 +320,7 @@ def _switch(variables, name: str):
 
 
 
+@jax.named_scope("mapper")  # names its ops in profiles (bench.trace_top)
 def perceive(cfg: AgentConfig, nets: Nets, variables, params: EnvParams, state: EnvState, agent_state: TVENetState):
     """Mapper step (eq. 7), ground-truth bookkeeping and the held short-term goal's arrival. Returns
     (agent_state, Percept)."""
@@ -371,6 +373,7 @@ def goal_polar(pose, goal_xy):
     return jnp.linalg.norm(d), wrap_angle(jnp.arctan2(d[1], d[0]) - pose[2])
 
 
+@jax.named_scope("planner")  # names its ops in profiles (bench.trace_top)
 def plan(cfg: AgentConfig, agent_state: TVENetState) -> tuple[TVENetState, PlanStep]:
     """Plan on the agent's map to its long-term goal and update the held short-term goal: a new one when none
     is held, the last was reached, a new long-term goal was chosen, or it has been held `stg_timeout` steps."""
@@ -391,6 +394,7 @@ def plan(cfg: AgentConfig, agent_state: TVENetState) -> tuple[TVENetState, PlanS
     return agent_state, p
 
 
+@jax.named_scope("local_policy")  # names its ops in profiles (bench.trace_top)
 def local_policy_step(cfg: AgentConfig, nets: Nets, variables, rgb, agent_state: TVENetState, key):
     """Local Policy on the held short-term goal. Returns (action, agent_state, ActRecord)."""
     rho, phi = goal_polar(agent_state.maps.pose, agent_state.stg_xy)

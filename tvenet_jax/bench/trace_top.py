@@ -6,7 +6,9 @@ DIR is a trace written with `create_perfetto_trace=True` (`bench.train --pieces 
 piece); every `perfetto_trace.json.gz` under it is summarised on its own. Device events are those of processes
 whose name holds "/device:" (a GPU: its "XLA Ops" line, else its streams' kernels); without any (a CPU trace) the
 host threads' XLA op events. An event's op is its `hlo_op` argument where XLA wrote one, else its name; time is
-summed over calls.
+summed over calls. Where the trace's folder or one above it (up to DIR) holds the compiled program's text as
+`hlo.txt.gz` (`bench.train --profile` writes it), each op is also named by the JAX code it came from (its
+`op_name` metadata and source line).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import argparse
 import collections
 import gzip
 import json
+import re
 from pathlib import Path
 
 WHERE = ("tf_op", "long_name", "source", "source_info")  # event arguments that say which JAX code an op is
@@ -55,6 +58,31 @@ def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, f
     return total, count, rows[:top]
 
 
+_HLO_LINE = re.compile(r'^\s*(?:ROOT )?%?([\w.\-]+) = .*?metadata=\{op_name="([^"]*)"(?: source_file="([^"]*)" '
+                       r'source_line=(\d+))?')
+
+
+def hlo_sources(text: str) -> dict[str, str]:
+    """{instruction name: "op_name (file:line)"} from a compiled program's text (`Compiled.as_text()`)."""
+    out = {}
+    for line in text.splitlines():
+        m = _HLO_LINE.match(line)
+        if m:
+            name, op, file, lineno = m.groups()
+            out.setdefault(name, op + (f" ({Path(file).name}:{lineno})" if file else ""))
+    return out
+
+
+def _sources_near(trace_file: Path, root: Path) -> dict[str, str]:
+    for d in trace_file.parents:
+        if (d / "hlo.txt.gz").exists():
+            with gzip.open(d / "hlo.txt.gz", "rt") as fh:
+                return hlo_sources(fh.read())
+        if d == root:
+            break
+    return {}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dir", type=Path)
@@ -66,8 +94,10 @@ def main(argv=None) -> int:
     for f in files:
         with gzip.open(f, "rt") as fh:
             total, count, rows = summarise(json.load(fh), args.top)
+        sources = _sources_near(f, args.dir)
         print(f"\n{f.relative_to(args.dir)}: {total / 1e3:,.1f} ms of device time in {count:,} events")
         for op, t, n, where in rows:
+            where = sources.get(op, where)
             print(f"  {100 * t / max(total, 1e-9):5.1f} %  {t / 1e3:9.2f} ms  {n:6d} x  {op[:60]}  {where[-140:]}")
     return 0
 

@@ -36,6 +36,8 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--pieces", action="store_true", help="time the parts of an epoch instead of whole epochs")
+    p.add_argument("--only", default="", metavar="WORDS",
+                   help="with --pieces: only the pieces whose name holds one of these comma-separated words")
     p.add_argument("--profile", default="", metavar="DIR",
                    help="with --pieces: a jax.profiler trace of each piece's timed call under DIR/<piece> "
                         "(summarise with python -m tvenet_jax.bench.trace_top DIR)")
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
             t = time.time()
             s.prepare()
             if args.pieces:
-                _time_pieces(s, n, args.profile)
+                _time_pieces(s, n, args.profile, [w for w in args.only.split(",") if w])
                 continue
             params = s.params_for_epoch(0)
             compiled = s.epoch_fn.lower(s.runner, params).compile()
@@ -111,8 +113,10 @@ def plot_scaling(points, out):
                                       xlabel="log2(envs)"))
 
 
-def _time_pieces(s, n: int, profile: str = "") -> None:
+def _time_pieces(s, n: int, profile: str = "", only: list[str] | None = None) -> None:
+    import gzip
     import re
+    from pathlib import Path
 
     import jax
     import jax.numpy as jnp
@@ -130,6 +134,8 @@ def _time_pieces(s, n: int, profile: str = "") -> None:
          lambda rr, g: tr._global_update(rr, g, jnp.bool_(False), jnp.float32(0.0)), (r, _decisions(s, n)), 0),
     ]
     for name, fn, fargs, frames in pieces:
+        if only and not any(w in name for w in only):
+            continue
         t = time.time()
         compiled = jax.jit(fn).lower(*fargs).compile()
         compile_s = time.time() - t
@@ -138,9 +144,11 @@ def _time_pieces(s, n: int, profile: str = "") -> None:
         jax.block_until_ready(compiled(*fargs))
         dt = time.time() - t
         if profile:  # one more call, so the timing above carries no profiler overhead
-            slug = re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
-            with jax.profiler.trace(f"{profile}/envs_{n}/{slug}", create_perfetto_trace=True):
+            out = Path(profile) / f"envs_{n}" / re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
+            with jax.profiler.trace(str(out), create_perfetto_trace=True):
                 jax.block_until_ready(compiled(*fargs))
+            with gzip.open(out / "hlo.txt.gz", "wt") as f:  # names the trace's ops after the JAX code (trace_top)
+                f.write(compiled.as_text())
         rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
         print(f"envs={n} {name:38s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
 

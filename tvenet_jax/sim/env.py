@@ -216,6 +216,7 @@ class JetbotEnv:
             gain[axis] = nominal[axis] * self.duration / d.qpos[axis]
         return gain
 
+    @jax.named_scope("physics")  # names its ops in profiles (bench.trace_top)
     def _physics(self, params: EnvParams, qpos, delta):
         """Run the substeps realising body-frame motion `delta`; returns new qpos and the closest contact distance."""
         cfg = self.cfg
@@ -241,6 +242,7 @@ class JetbotEnv:
         pos = jnp.stack([pose[0] + fwd * jnp.cos(pose[2]), pose[1] + fwd * jnp.sin(pose[2]), appearance.cam_height])
         return pos, yaw_camera_rot(pose[2])
 
+    @jax.named_scope("render")  # names its ops in profiles (bench.trace_top)
     def render(self, params: EnvParams, pose, appearance: Appearance, outputs: str | None = None) -> RenderOut:
         """One view from `pose`; `outputs` overrides `EnvConfig.render_outputs` (e.g. "depth_seg")."""
         lights = params.lights.replace(diffuse=params.lights.diffuse * appearance.light_scale)

@@ -424,6 +424,7 @@ class Trainer:
         )
         return rec.value
 
+    @jax.named_scope("mapper_phase")  # names its ops in profiles (bench.trace_top)
     def _mapper_phase(self, runner: Runner, key):
         cfg = self.cfg
         n = tmf_updates(cfg.mapper.tmf, runner.loss_ema, runner.loss0)

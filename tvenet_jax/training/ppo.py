@@ -161,6 +161,7 @@ def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr, eps=1e-5))
 
 
+@jax.named_scope("ppo_update")  # names its ops in profiles (bench.trace_top)
 def ppo_update(
     params,
     opt_state,
