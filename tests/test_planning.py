@@ -238,3 +238,49 @@ def test_inflate_jax_matches_numpy():
     occ = rng.uniform(size=(17, 23)) < 0.05
     for r in (0.0, 1.0, 1.5, 2.3):
         np.testing.assert_array_equal(np.asarray(df.inflate(jnp.asarray(occ), r)), inflate_np(occ, r))
+
+
+def _wavefront_one_check_per_sweep(free, goal, num_iters):
+    """Reference for `df._wavefront`: numpy float32 sweeps, convergence checked after every one."""
+    from tvenet_jax.core.grid import MOVES
+
+    h, w = free.shape
+    masks = np.asarray(df._move_masks(jnp.asarray(free)))
+    d = np.full((h, w), np.inf, np.float32)
+    if free[goal]:
+        d[goal] = 0.0
+    changed, it = True, 0
+    while changed and it < num_iters:
+        pd = np.pad(d, 1, constant_values=np.inf)
+        nd = d.copy()
+        for k, (di, dj, c) in enumerate(MOVES):
+            nb = pd[1 + di : 1 + di + h, 1 + dj : 1 + dj + w] + np.float32(c)
+            nd = np.minimum(nd, np.where(masks[k], nb, np.inf)).astype(np.float32)
+        changed, d, it = bool((nd < d).any()), nd, it + 1
+    return d, not changed
+
+
+@pytest.mark.parametrize("num_iters", [1, 5, 8, 13, 17, 24 * 32])
+def test_wavefront_checks_every_few_sweeps_but_gives_the_plain_loops_field(num_iters):
+    """Checking convergence every SWEEPS_PER_CHECK sweeps changes neither the field (bit for bit), nor the cap,
+    nor the converged flag: capped runs (1–17 sweeps) and converged ones."""
+    assert df.SWEEPS_PER_CHECK > 1
+    def field(f, g):
+        src = jnp.zeros(f.shape, bool).at[g[0], g[1]].set(True)
+        return df._wavefront(f, jnp.where(src, 0.0, jnp.inf).astype(jnp.float32), num_iters)
+
+    fn = jax.jit(jax.vmap(field))
+    cases = _random_cases()[:12]
+    free = np.stack([~c[0] for c in cases])
+    goals = np.array([c[2] for c in cases], np.int32)
+    fields, converged = jax.device_get(fn(jnp.asarray(free), jnp.asarray(goals)))
+    flags = []
+    for f, g, field, conv in zip(free, goals, fields, converged, strict=True):
+        ref, ref_conv = _wavefront_one_check_per_sweep(f, tuple(g), num_iters)
+        np.testing.assert_array_equal(field, ref)
+        assert bool(conv) == ref_conv
+        flags.append(ref_conv)
+    if num_iters <= 5:  # the random grids need more sweeps than that: the cap must be what stopped them
+        assert not any(flags)
+    if num_iters == 24 * 32:
+        assert all(flags)

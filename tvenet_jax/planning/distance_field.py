@@ -100,9 +100,19 @@ def _move_masks(free):
     return jnp.stack(masks)
 
 
+SWEEPS_PER_CHECK = 8  # relaxation sweeps between convergence checks (`_wavefront`)
+
+
 def _wavefront(free, dist0, num_iters: int):
     """Relax dist0 float32[H, W] (0 at sources, inf elsewhere) to convergence or `num_iters` sweeps.
-    Returns (dist, converged)."""
+    Returns (dist, converged).
+
+    Convergence is checked after every SWEEPS_PER_CHECK sweeps (the inner ones a fixed-count loop), on the last
+    one: under vmap each check also selects every env's field, and on a GPU it reads the predicate back to the
+    host; a paper-sized field takes ~120 sweeps. A sweep of a converged field changes nothing, so the extra
+    sweeps leave the result bit for bit as a check after every sweep would; the last `num_iters %
+    SWEEPS_PER_CHECK` sweeps are checked one by one, so the cap and the flag mean what they did.
+    """
     h, w = free.shape
     masks = _move_masks(free)
     costs = [c for _, _, c in MOVES]
@@ -115,17 +125,29 @@ def _wavefront(free, dist0, num_iters: int):
             best = jnp.minimum(best, jnp.where(masks[k], nb, jnp.inf))
         return best
 
-    def cond(state):
-        _, changed, it = state
-        return changed & (it < num_iters)
-
-    def body(state):
-        d, _, it = state
+    def sweeps(d, n: int):
+        d = jax.lax.fori_loop(0, n - 1, lambda _, x: relax(x), d) if n > 1 else d
         nd = relax(d)
-        return nd, jnp.any(nd < d), it + 1
+        return nd, jnp.any(nd < d)
 
-    d0 = jnp.where(free, dist0, jnp.inf)
-    d, changed, _ = jax.lax.while_loop(cond, body, (d0, jnp.array(True), jnp.array(0, jnp.int32)))
+    def loop(state, n: int, limit: int):
+        def cond(st):
+            _, changed, it = st
+            return changed & (it < limit)
+
+        def body(st):
+            d, _, it = st
+            return (*sweeps(d, n), it + 1)
+
+        return jax.lax.while_loop(cond, body, state)
+
+    k = SWEEPS_PER_CHECK
+    state = (jnp.where(free, dist0, jnp.inf), jnp.array(True), jnp.array(0, jnp.int32))
+    if num_iters >= k:
+        state = loop(state, k, num_iters // k)
+    if num_iters % k:
+        state = loop(state[:2] + (jnp.array(0, jnp.int32),), 1, num_iters % k)
+    d, changed, _ = state
     return d, ~changed
 
 
