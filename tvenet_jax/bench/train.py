@@ -5,7 +5,9 @@
 Compiles once per env count, then times `--epochs` epochs (each `local_steps * global_segments` steps per env).
 `--pieces` instead times the jitted parts of an epoch separately (env step, agent + env step, one local segment
 with its PPO update, one mapper phase with the TMF start count of updates, the global PPO update of an epoch's
-decisions), to show what bounds the epoch.
+decisions), to show what bounds the epoch; `--only agent,mapper` keeps the pieces whose name holds a word, and
+`--profile DIR` traces one more call of each (with the compiled program's text, for
+`python -m tvenet_jax.bench.trace_top DIR`).
 `--plot FILE.png` draws env frames/s against the env count for the rows measured, plus any `--known ENVS:FPS`
 rows measured in earlier calls (one GPU call rarely fits more than one paper-sized env count):
 
