@@ -1,8 +1,9 @@
 """Forward-latency benchmark of every network: `python -m tvenet_jax.bench.models [--batch 1,256] [--small]`.
 
-Prints module, parameter count and median jitted eval-mode forward latency (ms, `block_until_ready`, after a
-warm-up call) per batch size, and the device. A batch whose estimated time (from the smaller batches)
-exceeds `--budget-s` per run is skipped and marked `skip`.
+Prints module, parameter count, forward GFLOP per sample (XLA's cost analysis of the compiled eval-mode forward
+at batch 8, divided by 8) and median jitted eval-mode forward latency (ms,
+`block_until_ready`, after a warm-up call) per batch size, and the device. A batch whose estimated time (from the
+smaller batches) exceeds `--budget-s` per run is skipped and marked `skip`.
 """
 
 from __future__ import annotations
@@ -30,6 +31,14 @@ def _time_forward(net, variables, batch: int, runs: int) -> float:
     return statistics.median(times) * 1e3
 
 
+def forward_gflop(net, variables, batch: int = 8) -> float | None:
+    """GFLOP per sample of the eval-mode forward, from XLA's cost analysis (None if the backend gives none)."""
+    inputs = net.example_inputs(jax.random.key(batch), batch)
+    cost = jax.jit(net.apply).lower(variables, *inputs).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return cost["flops"] / batch / 1e9 if cost and "flops" in cost else None
+
+
 def run(cfg: NetworksConfig, batches: list[int], runs: int, budget_s: float, only: list[str] | None) -> list:
     nets = make_networks(cfg)
     nets["aux"] = make_aux_model(cfg.mapper.tfpm, cfg.aux)
@@ -38,7 +47,7 @@ def run(cfg: NetworksConfig, batches: list[int], runs: int, budget_s: float, onl
         if only and name not in only:
             continue
         variables = net.init(jax.random.key(0))
-        row = {"module": name, "params": param_count(variables)}
+        row = {"module": name, "params": param_count(variables), "gflop": forward_gflop(net, variables)}
         per_item = None
         for b in sorted(batches):
             if per_item is not None and per_item * b / 1e3 > budget_s:
@@ -52,11 +61,13 @@ def run(cfg: NetworksConfig, batches: list[int], runs: int, budget_s: float, onl
 
 
 def format_table(rows: list, batches: list[int], title: str) -> str:
-    head = f"{'module':<14} {'params':>11} " + " ".join(f"{f'b={b} ms':>12}" for b in sorted(batches))
+    head = f"{'module':<14} {'params':>11} {'GFLOP/sample':>12} "
+    head += " ".join(f"{f'b={b} ms':>12}" for b in sorted(batches))
     lines = [title, head, "-" * len(head)]
     for r in rows:
         cells = " ".join(f"{'skip' if r[b] is None else f'{r[b]:.2f}':>12}" for b in sorted(batches))
-        lines.append(f"{r['module']:<14} {r['params']:>11,} {cells}")
+        gflop = "n/a" if r.get("gflop") is None else f"{r['gflop']:.3f}"
+        lines.append(f"{r['module']:<14} {r['params']:>11,} {gflop:>12} {cells}")
     return "\n".join(lines)
 
 
