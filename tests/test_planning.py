@@ -260,7 +260,7 @@ def _wavefront_one_check_per_sweep(free, goal, num_iters):
     return d, not changed
 
 
-@pytest.mark.parametrize("num_iters", [1, 5, 8, 13, 17, 24 * 32])
+@pytest.mark.parametrize("num_iters", [-3, 0, 1, 5, 8, 13, 16, 17, 24 * 32])
 def test_wavefront_checks_every_few_sweeps_but_gives_the_plain_loops_field(num_iters):
     """Checking convergence every SWEEPS_PER_CHECK sweeps changes neither the field (bit for bit), nor the cap,
     nor the converged flag: capped runs (1–17 sweeps) and converged ones."""
@@ -281,6 +281,9 @@ def test_wavefront_checks_every_few_sweeps_but_gives_the_plain_loops_field(num_i
         assert bool(conv) == ref_conv
         flags.append(ref_conv)
     if num_iters <= 5:  # the random grids need more sweeps than that: the cap must be what stopped them
+        if num_iters <= 0:
+            np.testing.assert_array_equal(fields, np.where(free & (np.arange(24)[:, None] == goals[:, :1, None])
+                                                           & (np.arange(32) == goals[:, 1:, None]), 0.0, np.inf))
         assert not any(flags)
     if num_iters == 24 * 32:
         assert all(flags)

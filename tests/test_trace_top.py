@@ -9,26 +9,46 @@ import jax.numpy as jnp
 from tvenet_jax.bench import trace_top
 
 
+def _m(pid, tid, kind, name):
+    return {"ph": "M", "pid": pid, "tid": tid, "name": kind, "args": {"name": name}}
+
+
+def _x(pid, tid, name, ts, dur, **args):
+    return {"ph": "X", "pid": pid, "tid": tid, "name": name, "ts": ts, "dur": dur, "args": args}
+
+
 def _trace():
-    m = lambda pid, tid, kind, name: {"ph": "M", "pid": pid, "tid": tid, "name": kind, "args": {"name": name}}  # noqa: E731
-    x = lambda pid, tid, name, dur, **args: {"ph": "X", "pid": pid, "tid": tid, "name": name, "dur": dur,  # noqa: E731
-                                             "ts": 0, "args": args}
     return {"traceEvents": [
-        m(1, 0, "process_name", "/host:CPU"), m(2, 0, "process_name", "/device:GPU:0"),
-        m(2, 1, "thread_name", "XLA Modules"), m(2, 2, "thread_name", "XLA Ops"),
-        m(2, 3, "thread_name", "Stream #14(Compute)"),
-        x(1, 0, "$python frame", 900.0),
-        x(2, 1, "jit_epoch", 100.0),  # the module spans its ops: not counted again
-        x(2, 2, "fusion.1", 30.0, hlo_op="fusion.1"), x(2, 2, "fusion.1", 20.0, hlo_op="fusion.1"),
-        x(2, 2, "conv.2", 40.0, hlo_op="conv.2"),
-        x(2, 3, "kernel_a", 50.0), x(2, 3, "kernel_b", 40.0),  # the same work as the ops' line
+        _m(1, 0, "process_name", "/host:CPU"), _m(2, 0, "process_name", "/device:GPU:0"),
+        _m(2, 1, "thread_name", "XLA Modules"), _m(2, 2, "thread_name", "XLA Ops"),
+        _m(2, 3, "thread_name", "Stream #14(Compute)"),
+        _x(1, 0, "$python frame", 0, 900.0),
+        _x(2, 1, "jit_epoch", 0, 200.0),  # the module spans its ops: not counted again
+        _x(2, 2, "while.3", 0, 100.0, hlo_op="while.3"),  # spans two of its body's ops: 50 us of its own
+        _x(2, 2, "fusion.1", 10, 30.0, hlo_op="fusion.1"), _x(2, 2, "fusion.1", 50, 20.0, hlo_op="fusion.1"),
+        _x(2, 2, "conv.2", 120, 40.0, hlo_op="conv.2"),
+        _x(2, 3, "kernel_a", 10, 50.0), _x(2, 3, "kernel_b", 120, 40.0),  # the same work as the ops' line
     ]}
 
 
-def test_gpu_trace_counts_the_ops_line_once_and_sorts_by_time():
+def test_gpu_trace_counts_the_ops_line_once_by_self_time():
     total, count, rows = trace_top.summarise(_trace())
-    assert (total, count) == (90.0, 3)
-    assert [(op, t, n) for op, t, n, _ in rows] == [("fusion.1", 50.0, 2), ("conv.2", 40.0, 1)]
+    assert (total, count) == (140.0, 4)
+    assert {op: (t, n) for op, t, n, _ in rows} == {"fusion.1": (50.0, 2), "while.3": (50.0, 1), "conv.2": (40.0, 1)}
+    assert [t for _, t, _, _ in rows] == sorted((t for _, t, _, _ in rows), reverse=True)
+
+
+def test_cpu_trace_counts_only_xla_ops_by_self_time():
+    trace = {"traceEvents": [
+        _m(1, 0, "process_name", "/host:CPU"), _m(1, 7, "thread_name", "worker"),
+        _x(1, 7, "$api.py block_until_ready", 0, 500.0),  # Python's and the runtime's events: no hlo_op
+        _x(1, 7, "ThunkExecutor::Execute", 0, 400.0),
+        _x(1, 7, "while.5", 0, 60.0, hlo_op="while.5"),
+        _x(1, 7, "fusion.7", 5, 20.0, hlo_op="fusion.7"), _x(1, 7, "fusion.7", 30, 20.0, hlo_op="fusion.7"),
+    ]}
+    total, count, rows = trace_top.summarise(trace)
+    assert (total, count) == (60.0, 3)
+    assert [(op, t, n) for op, t, n, _ in rows] == [("fusion.7", 40.0, 2), ("while.5", 20.0, 1)]
 
 
 def test_ops_are_named_by_the_compiled_programs_name_stack(tmp_path):

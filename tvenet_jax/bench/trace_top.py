@@ -3,12 +3,12 @@
     python -m tvenet_jax.bench.trace_top DIR [--top 25]
 
 DIR is a trace written with `create_perfetto_trace=True` (`bench.train --pieces --profile DIR` writes one per
-piece); every `perfetto_trace.json.gz` under it is summarised on its own. Device events are those of processes
-whose name holds "/device:" (a GPU: its "XLA Ops" line, else its streams' kernels); without any (a CPU trace) the
-host threads' XLA op events. An event's op is its `hlo_op` argument where XLA wrote one, else its name; time is
-summed over calls. Where the trace's folder or one above it (up to DIR) holds the compiled program's text as
-`hlo.txt.gz` (`bench.train --profile` writes it), each op is also named by the JAX code it came from (its
-`op_name` metadata and source line).
+piece); every `perfetto_trace.json.gz` under it is summarised on its own. Device events are those of processes whose
+name holds "/device:" (a GPU: its "XLA Ops" line, else its streams' kernels); without any (a CPU trace) the host
+threads' events that carry an `hlo_op`. Nested events count by self time. An event's op is its `hlo_op` argument
+where XLA wrote one, else its name; time is summed over calls. Where the trace's folder or one above it (up to DIR)
+holds the compiled program's text as `hlo.txt.gz` (`bench.train --profile` writes it), each op is also named by the
+JAX code it came from (its `op_name` metadata: the name stack, with the named scopes of the agent's parts).
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ WHERE = ("tf_op", "long_name", "source", "source_info")  # event arguments that 
 
 
 def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, float, int, str]]]:
-    """(device µs in all, number of events, [(op, µs, calls, where)] largest first) of one Chrome-format trace;
-    `where` is the first of an op's WHERE arguments found (its JAX name stack on a GPU), else ""."""
+    """(device µs in all, number of op events, [(op, µs, calls, where)] largest first) of one Chrome-format trace;
+    `where` is the first of an op's WHERE arguments found, else "". An op's time is its self time: its events'
+    durations less those of the events nested inside them on the same line (a `while` op spans its body's ops)."""
     events = trace["traceEvents"] if isinstance(trace, dict) else trace
     meta = [e for e in events if e.get("ph") == "M"]
     procs = {e["pid"]: e.get("args", {}).get("name", "") for e in meta if e.get("name") == "process_name"}
@@ -36,40 +37,48 @@ def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, f
         # without it, the streams' kernels.
         ops = {k for k, name in threads.items() if k[0] in device and name == "XLA Ops"}
         keep = ops or {k for k, name in threads.items() if k[0] in device and name.startswith("Stream")}
-    else:  # a CPU trace: XLA's ops run on the host's threads, beside Python's own events
+    else:  # a CPU trace: XLA's ops run on the host's threads, beside Python's and the runtime's own events
         keep = {k for k in threads if "/host:" in procs.get(k[0], "")}
-    skip = ("$", "ThunkExecutor", "PjitFunction", "TfrtCpu")
+    lines: dict[tuple, list] = collections.defaultdict(list)
+    for e in events:
+        if e.get("ph") == "X" and (e.get("pid"), e.get("tid")) in keep and (device or "hlo_op" in e.get("args", {})):
+            lines[(e["pid"], e["tid"])].append(e)
     total, count = 0.0, 0
     by_op: dict[str, list] = collections.defaultdict(lambda: [0.0, 0, ""])
-    for e in events:
-        if e.get("ph") != "X" or (e.get("pid"), e.get("tid")) not in keep:
-            continue
-        args = e.get("args", {})
-        op = args.get("hlo_op") or e.get("name", "?")
-        if not device and op.startswith(skip):
-            continue
-        dur = float(e.get("dur", 0.0))
-        by_op[op][0] += dur
-        by_op[op][1] += 1
-        by_op[op][2] = by_op[op][2] or next((str(args[k]) for k in WHERE if args.get(k)), "")
-        total += dur
-        count += 1
+    for line in lines.values():
+        line.sort(key=lambda e: (float(e.get("ts", 0.0)), -float(e.get("dur", 0.0))))
+        self_time = [float(e.get("dur", 0.0)) for e in line]
+        open_: list[int] = []  # indices of the events enclosing the current one
+        for i, e in enumerate(line):
+            ts = float(e.get("ts", 0.0))
+            while open_ and ts >= float(line[open_[-1]].get("ts", 0.0)) + float(line[open_[-1]].get("dur", 0.0)):
+                open_.pop()
+            if open_:
+                self_time[open_[-1]] -= float(e.get("dur", 0.0))
+            open_.append(i)
+        for e, t in zip(line, self_time, strict=True):
+            args = e.get("args", {})
+            op = args.get("hlo_op") or e.get("name", "?")
+            by_op[op][0] += t
+            by_op[op][1] += 1
+            by_op[op][2] = by_op[op][2] or next((str(args[k]) for k in WHERE if args.get(k)), "")
+            total += t
+            count += 1
     rows = sorted(((op, t, int(n), where) for op, (t, n, where) in by_op.items()), key=lambda r: -r[1])
     return total, count, rows[:top]
 
 
-_HLO_LINE = re.compile(r'^\s*(?:ROOT )?%?([\w.\-]+) = .*?metadata=\{op_name="([^"]*)"(?: source_file="([^"]*)" '
-                       r'source_line=(\d+))?')
+_HLO_LINE = re.compile(r'^\s*(?:ROOT )?%?([\w.\-]+) = .*?metadata=\{op_name="([^"]*)"')
 
 
 def hlo_sources(text: str) -> dict[str, str]:
-    """{instruction name: "op_name (file:line)"} from a compiled program's text (`Compiled.as_text()`)."""
+    """{instruction name: its op_name metadata (the JAX name stack)} from a compiled program's text
+    (`Compiled.as_text()`)."""
     out = {}
     for line in text.splitlines():
         m = _HLO_LINE.match(line)
         if m:
-            name, op, file, lineno = m.groups()
-            out.setdefault(name, op + (f" ({Path(file).name}:{lineno})" if file else ""))
+            out.setdefault(*m.groups())
     return out
 
 

@@ -48,6 +48,8 @@ def main(argv=None) -> int:
     p.add_argument("--known", action="append", default=[], metavar="ENVS:FPS",
                    help="a row measured earlier, for --plot (repeatable)")
     args = p.parse_args(argv)
+    if (args.only or args.profile) and not args.pieces:
+        p.error("--only and --profile apply to --pieces only")
     try:
         known = [(float(n), float(fps)) for n, fps in (k.split(":") for k in args.known)]
     except ValueError:
@@ -70,7 +72,7 @@ def main(argv=None) -> int:
             t = time.time()
             s.prepare()
             if args.pieces:
-                _time_pieces(s, n, args.profile, [w for w in args.only.split(",") if w])
+                _time_pieces(s, n, args.profile, [w.strip().lower() for w in args.only.split(",") if w.strip()])
                 continue
             params = s.params_for_epoch(0)
             compiled = s.epoch_fn.lower(s.runner, params).compile()
@@ -135,9 +137,11 @@ def _time_pieces(s, n: int, profile: str = "", only: list[str] | None = None) ->
         ("global PPO update (epoch's decisions)",
          lambda rr, g: tr._global_update(rr, g, jnp.bool_(False), jnp.float32(0.0)), (r, _decisions(s, n)), 0),
     ]
+    if only:
+        pieces = [piece for piece in pieces if any(w in piece[0].lower() for w in only)]
+        if not pieces:
+            raise SystemExit(f"--only {','.join(only)}: no piece's name holds one of these words")
     for name, fn, fargs, frames in pieces:
-        if only and not any(w in name for w in only):
-            continue
         t = time.time()
         compiled = jax.jit(fn).lower(*fargs).compile()
         compile_s = time.time() - t

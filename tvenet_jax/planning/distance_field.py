@@ -141,7 +141,7 @@ def _wavefront(free, dist0, num_iters: int):
 
         return jax.lax.while_loop(cond, body, state)
 
-    k = SWEEPS_PER_CHECK
+    k, num_iters = SWEEPS_PER_CHECK, max(int(num_iters), 0)  # a negative cap: no sweep, as before
     state = (jnp.where(free, dist0, jnp.inf), jnp.array(True), jnp.array(0, jnp.int32))
     if num_iters >= k:
         state = loop(state, k, num_iters // k)
