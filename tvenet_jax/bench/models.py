@@ -1,8 +1,8 @@
 """Forward-latency benchmark of every network: `python -m tvenet_jax.bench.models [--batch 1,256] [--small]`.
 
 Prints module, parameter count, forward GFLOP per sample (XLA's cost analysis of the compiled eval-mode forward
-at batch 8, divided by 8) and median jitted eval-mode forward latency (ms,
-`block_until_ready`, after a warm-up call) per batch size, and the device. A batch whose estimated time (from the
+at the smallest batch, divided by it) and median jitted eval-mode forward latency (ms, `block_until_ready`, after
+a warm-up call) per batch size, and the device. A batch whose estimated time (from the
 smaller batches) exceeds `--budget-s` per run is skipped and marked `skip`.
 """
 
@@ -19,24 +19,20 @@ import jax
 from tvenet_jax.networks import NetworksConfig, make_aux_model, make_networks, param_count
 
 
-def _time_forward(net, variables, batch: int, runs: int) -> float:
+def _time_forward(net, variables, batch: int, runs: int) -> tuple[float, float | None]:
+    """(median ms of the jitted forward, GFLOP per sample from XLA's cost analysis of it, None if it gives none)."""
     inputs = net.example_inputs(jax.random.key(batch), batch)
-    fn = jax.jit(net.apply)
-    jax.block_until_ready(fn(variables, *inputs))  # compile + warm-up
+    fn = jax.jit(net.apply).lower(variables, *inputs).compile()
+    cost = fn.cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    gflop = cost["flops"] / batch / 1e9 if cost and "flops" in cost else None
+    jax.block_until_ready(fn(variables, *inputs))  # warm-up
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
         jax.block_until_ready(fn(variables, *inputs))
         times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
-
-
-def forward_gflop(net, variables, batch: int = 8) -> float | None:
-    """GFLOP per sample of the eval-mode forward, from XLA's cost analysis (None if the backend gives none)."""
-    inputs = net.example_inputs(jax.random.key(batch), batch)
-    cost = jax.jit(net.apply).lower(variables, *inputs).compile().cost_analysis()
-    cost = cost[0] if isinstance(cost, list) else cost
-    return cost["flops"] / batch / 1e9 if cost and "flops" in cost else None
+    return statistics.median(times) * 1e3, gflop
 
 
 def run(cfg: NetworksConfig, batches: list[int], runs: int, budget_s: float, only: list[str] | None) -> list:
@@ -47,14 +43,16 @@ def run(cfg: NetworksConfig, batches: list[int], runs: int, budget_s: float, onl
         if only and name not in only:
             continue
         variables = net.init(jax.random.key(0))
-        row = {"module": name, "params": param_count(variables), "gflop": forward_gflop(net, variables)}
+        row = {"module": name, "params": param_count(variables), "gflop": None}
         per_item = None
         for b in sorted(batches):
             if per_item is not None and per_item * b / 1e3 > budget_s:
                 row[b] = None
                 continue
-            ms = _time_forward(net, variables, b, runs if per_item is None or per_item * b < 2e3 else 2)
+            ms, gflop = _time_forward(net, variables, b, runs if per_item is None or per_item * b < 2e3 else 2)
             row[b] = ms
+            if row["gflop"] is None:  # from the smallest batch timed
+                row["gflop"] = gflop
             per_item = ms / b
         rows.append(row)
     return rows

@@ -43,29 +43,27 @@ def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, f
     for e in events:
         if e.get("ph") == "X" and (e.get("pid"), e.get("tid")) in keep and (device or "hlo_op" in e.get("args", {})):
             lines[(e["pid"], e["tid"])].append(e)
-    total, count = 0.0, 0
     by_op: dict[str, list] = collections.defaultdict(lambda: [0.0, 0, ""])
     for line in lines.values():
         line.sort(key=lambda e: (float(e.get("ts", 0.0)), -float(e.get("dur", 0.0))))
-        self_time = [float(e.get("dur", 0.0)) for e in line]
-        open_: list[int] = []  # indices of the events enclosing the current one
+        dur = [float(e.get("dur", 0.0)) for e in line]
+        own = list(dur)
+        enclosing: list[tuple[float, int]] = []  # (end time, index) of the events around the current one
         for i, e in enumerate(line):
-            ts = float(e.get("ts", 0.0))
-            while open_ and ts >= float(line[open_[-1]].get("ts", 0.0)) + float(line[open_[-1]].get("dur", 0.0)):
-                open_.pop()
-            if open_:
-                self_time[open_[-1]] -= float(e.get("dur", 0.0))
-            open_.append(i)
-        for e, t in zip(line, self_time, strict=True):
+            start = float(e.get("ts", 0.0))
+            while enclosing and start >= enclosing[-1][0]:
+                enclosing.pop()
+            if enclosing:
+                own[enclosing[-1][1]] -= dur[i]
+            enclosing.append((start + dur[i], i))
+        for e, t in zip(line, own, strict=True):
             args = e.get("args", {})
-            op = args.get("hlo_op") or e.get("name", "?")
-            by_op[op][0] += t
-            by_op[op][1] += 1
-            by_op[op][2] = by_op[op][2] or next((str(args[k]) for k in WHERE if args.get(k)), "")
-            total += t
-            count += 1
+            row = by_op[args.get("hlo_op") or e.get("name", "?")]
+            row[0] += t
+            row[1] += 1
+            row[2] = row[2] or next((str(args[k]) for k in WHERE if args.get(k)), "")
     rows = sorted(((op, t, int(n), where) for op, (t, n, where) in by_op.items()), key=lambda r: -r[1])
-    return total, count, rows[:top]
+    return sum(r[1] for r in rows), sum(r[2] for r in rows), rows[:top]
 
 
 _HLO_LINE = re.compile(r'^\s*(?:ROOT )?%?([\w.\-]+) = .*?metadata=\{op_name="([^"]*)"')

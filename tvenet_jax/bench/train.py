@@ -24,8 +24,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gzip
+import re
 import tempfile
 import time
+from pathlib import Path
 
 # Before jax starts a backend: importing train.run sets its defaults (MUJOCO_GL, XLA's share of the GPU).
 from train.run import load_config
@@ -118,10 +121,6 @@ def plot_scaling(points, out):
 
 
 def _time_pieces(s, n: int, profile: str = "", only: list[str] | None = None) -> None:
-    import gzip
-    import re
-    from pathlib import Path
-
     import jax
     import jax.numpy as jnp
 
