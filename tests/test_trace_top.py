@@ -67,3 +67,23 @@ def test_ops_are_named_by_the_compiled_programs_name_stack(tmp_path):
         fh.write(text.replace(next(iter(sources)), "fusion.1"))
     assert trace_top._sources_near(run / "perfetto_trace.json.gz", tmp_path)["fusion.1"] == next(iter(sources.values()))
     assert trace_top.main([str(tmp_path), "--top", "2"]) == 0
+
+
+def test_parts_group_ops_by_the_agents_scopes_with_the_backward_apart():
+    @jax.named_scope("local_policy")
+    def net(w, x):
+        return jnp.tanh(x @ w).sum()
+
+    @jax.named_scope("ppo_update")
+    def update(w, x):
+        return w - 0.1 * jax.grad(net)(w, x)
+
+    text = jax.jit(update).lower(jnp.ones((4, 4)), jnp.ones((3, 4))).compile().as_text()
+    sources = trace_top.hlo_sources(text)
+    ops = list(sources)
+    rows = [(op, 10.0, 1, "") for op in ops] + [("unknown.9", 5.0, 2, "")]
+    parts = {k: (t, n) for k, t, n in trace_top.by_part(rows, sources)}
+    assert parts["other"][0] >= 5.0  # the unknown op and the program's parameters
+    assert set(parts) <= {"other", "ppo_update", "ppo_update > local_policy", "ppo_update > local_policy (grad)"}
+    assert "ppo_update > local_policy (grad)" in parts, sources
+    assert sum(t for t, _ in parts.values()) == 10.0 * len(ops) + 5.0

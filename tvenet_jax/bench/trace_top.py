@@ -23,7 +23,27 @@ from pathlib import Path
 WHERE = ("tf_op", "long_name", "source", "source_info")  # event arguments that say which JAX code an op is
 
 
-def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, float, int, str]]]:
+SCOPES = ("ppo_update", "mapper_phase", "global_policy", "mapper", "planner", "local_policy", "physics", "render")
+
+
+def by_part(rows, sources: dict[str, str]) -> list[tuple[str, float, int]]:
+    """[(part, µs, calls)] largest first: `summarise`'s rows grouped by the agent's named scopes in each op's JAX
+    name stack (outermost first, joined by " > "), with " (grad)" where the op is a transpose (backward pass), and
+    "other" where the stack names none of them."""
+    parts: dict[str, list] = collections.defaultdict(lambda: [0.0, 0])
+    for op, t, n, where in rows:
+        stack = sources.get(op, where)
+        words = [w for w in re.split(r"[/()]", stack) if w in SCOPES]
+        names = list(dict.fromkeys(words))
+        key = " > ".join(names) or "other"
+        if names and "transpose(" in stack:
+            key += " (grad)"
+        parts[key][0] += t
+        parts[key][1] += n
+    return sorted(((k, t, n) for k, (t, n) in parts.items()), key=lambda r: -r[1])
+
+
+def summarise(trace: dict, top: int | None = 25) -> tuple[float, int, list[tuple[str, float, int, str]]]:
     """(device µs in all, number of op events, [(op, µs, calls, where)] largest first) of one Chrome-format trace;
     `where` is the first of an op's WHERE arguments found, else "". An op's time is its self time: its events'
     durations less those of the events nested inside them on the same line (a `while` op spans its body's ops)."""
@@ -63,7 +83,7 @@ def summarise(trace: dict, top: int = 25) -> tuple[float, int, list[tuple[str, f
             row[1] += 1
             row[2] = row[2] or next((str(args[k]) for k in WHERE if args.get(k)), "")
     rows = sorted(((op, t, int(n), where) for op, (t, n, where) in by_op.items()), key=lambda r: -r[1])
-    return sum(r[1] for r in rows), sum(r[2] for r in rows), rows[:top]
+    return sum(r[1] for r in rows), sum(r[2] for r in rows), rows if top is None else rows[:top]
 
 
 _HLO_LINE = re.compile(r'^\s*(?:ROOT )?%?([\w.\-]+) = .*?metadata=\{op_name="([^"]*)"')
@@ -100,10 +120,14 @@ def main(argv=None) -> int:
         p.error(f"no perfetto_trace.json.gz under {args.dir}: write the trace with create_perfetto_trace=True")
     for f in files:
         with gzip.open(f, "rt") as fh:
-            total, count, rows = summarise(json.load(fh), args.top)
+            total, count, rows = summarise(json.load(fh), None)
         sources = _sources_near(f, args.dir)
         print(f"\n{f.relative_to(args.dir)}: {total / 1e3:,.1f} ms of device time in {count:,} events")
-        for op, t, n, where in rows:
+        print("  by part (the agent's named scopes):")
+        for part, t, n in by_part(rows, sources):
+            print(f"  {100 * t / max(total, 1e-9):5.1f} %  {t / 1e3:9.2f} ms  {n:6d} x  {part}")
+        print(f"  top {args.top} ops:")
+        for op, t, n, where in rows[: args.top]:
             where = sources.get(op, where)
             print(f"  {100 * t / max(total, 1e-9):5.1f} %  {t / 1e3:9.2f} ms  {n:6d} x  {op[:60]}  {where[-140:]}")
     return 0
