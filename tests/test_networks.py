@@ -5,6 +5,7 @@ import math
 import subprocess
 import sys
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,7 +27,7 @@ from tvenet_jax.networks import (
     transfer_encoder,
 )
 from tvenet_jax.networks.base import init_variables
-from tvenet_jax.networks.layers import DepthwiseConv, batch_norm, conv, resize_bilinear
+from tvenet_jax.networks.layers import DepthwiseConv, OneHotEmbed, batch_norm, conv, max_pool, resize_bilinear
 from tvenet_jax.networks.rest import REST_LITE_REPORTED_PARAMS, REST_SMALL_REPORTED_PARAMS
 
 TINY = NetworksConfig.tiny()
@@ -374,3 +375,33 @@ def test_widened_global_policy_is_the_same_policy_until_trained():
     np.testing.assert_allclose(got[1], ref[1], atol=1e-6)
     with pytest.raises(ValueError, match="expected 4"):
         add_view_channel(v5)
+
+
+@pytest.mark.parametrize("shape,ties", [((2, 9, 10, 3), False), ((2, 8, 8, 4), True), ((1, 17, 16, 2), True)])
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.bfloat16])
+def test_max_pool_has_nn_max_pools_values_and_gradient(shape, ties, dtype):
+    x = jax.random.normal(jax.random.PRNGKey(0), shape)
+    x = jax.nn.relu(jnp.round(x) if ties else x).astype(dtype)  # ties: whole windows of zeros and of equal values
+    ref = lambda v: nn.max_pool(v, (3, 3), (2, 2), ((1, 1), (1, 1)))  # noqa: E731
+    y, vjp_ref = jax.vjp(ref, x)
+    y_new, vjp_new = jax.vjp(max_pool, x)
+    assert y_new.shape == y.shape and bool((y_new == y).all())
+    g = jax.random.normal(jax.random.PRNGKey(1), y.shape).astype(dtype)
+    d_ref, d_new = (np.asarray(f(g)[0], np.float32) for f in (vjp_ref, vjp_new))
+    # the same input gets each cotangent (the first maximum of a window, row-major); only the order in which
+    # overlapping windows' cotangents add differs
+    np.testing.assert_allclose(d_new, d_ref, rtol=0, atol=1e-6 if dtype == jnp.float32 else 2e-2)
+    assert ((d_new != 0) == (d_ref != 0)).mean() > 0.999
+
+
+def test_one_hot_embed_is_nn_embed():
+    idx = jnp.array([[0, 3, 3], [5, 0, 5]])
+    old, new = nn.Embed(6, 4), OneHotEmbed(6, 4)
+    v_old, v_new = old.init(jax.random.PRNGKey(0), idx), new.init(jax.random.PRNGKey(0), idx)
+    assert jax.tree.map(jnp.shape, v_old) == jax.tree.map(jnp.shape, v_new) == {"params": {"embedding": (6, 4)}}
+    np.testing.assert_array_equal(v_new["params"]["embedding"], v_old["params"]["embedding"])  # same initialiser
+    table = {"params": {"embedding": jax.random.normal(jax.random.PRNGKey(2), (6, 4)) * 1e3}}
+    np.testing.assert_array_equal(new.apply(table, idx), old.apply(table, idx))  # exact, large values too
+    w = jax.random.normal(jax.random.PRNGKey(3), (2, 3, 4))
+    grads = [jax.grad(lambda t, m=m: (m.apply(t, idx) * w).sum())(table) for m in (old, new)]
+    np.testing.assert_allclose(grads[1]["params"]["embedding"], grads[0]["params"]["embedding"], atol=1e-6)

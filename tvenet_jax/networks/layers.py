@@ -112,6 +112,67 @@ class DepthwiseConv(nn.Module):
         return out + b
 
 
+class OneHotEmbed(nn.Module):
+    """`nn.Embed`'s table (parameter `embedding`, float[num_embeddings, features], the same initialiser) looked up
+    as a one-hot product: int[...] -> [..., features], the same values (one exact product per entry). Its gradient
+    is a small matmul instead of `take`'s scatter-add, which a GPU serialises where a batch repeats few indices
+    (the Local Policy's step embedding: 37 ms of a 256-env local segment on an H100). Indices outside the table
+    give zeros."""
+
+    num_embeddings: int
+    features: int
+
+    @nn.compact
+    def __call__(self, idx: jax.Array) -> jax.Array:
+        table = self.param("embedding", nn.linear.default_embed_init, (self.num_embeddings, self.features))
+        onehot = jax.nn.one_hot(idx, self.num_embeddings, dtype=table.dtype)
+        return jnp.matmul(onehot, table, precision=jax.lax.Precision.HIGHEST)
+
+
+def _pool_taps(x: jax.Array, window: int, stride: int, pad: int) -> list[jax.Array]:
+    """The window's window**2 strided views of the -inf-padded NHWC input, row-major over the window."""
+    h, w = x.shape[-3:-1]
+    ho, wo = (h + 2 * pad - window) // stride + 1, (w + 2 * pad - window) // stride + 1
+    xp = jnp.pad(x, [(0, 0)] * (x.ndim - 3) + [(pad, pad), (pad, pad), (0, 0)], constant_values=-jnp.inf)
+    return [xp[..., dy:dy + stride * (ho - 1) + 1:stride, dx:dx + stride * (wo - 1) + 1:stride, :]
+            for dy in range(window) for dx in range(window)]
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(1, 2, 3))
+def max_pool(x: jax.Array, window: int = 3, stride: int = 2, pad: int = 1) -> jax.Array:
+    """`nn.max_pool(x, (window, window), (stride, stride), ((pad, pad), (pad, pad)))` on NHWC, with the same
+    values and the same gradient (each output's cotangent to the first maximum of its window, row-major), built
+    from the window's strided views and interior-padded sums instead of XLA's select_and_scatter, which is slow on
+    a GPU (the Local Policy's stem pool: 53 ms of a 256-env local segment on an H100)."""
+    return nn.max_pool(x, (window, window), (stride, stride), ((pad, pad), (pad, pad)))
+
+
+def _max_pool_fwd(x, window, stride, pad):
+    y = max_pool(x, window, stride, pad)
+    return y, (x, y)
+
+
+def _max_pool_bwd(window, stride, pad, res, g):
+    x, y = res
+    h, w = x.shape[-3:-1]
+    hp, wp = h + 2 * pad, w + 2 * pad
+    ho, wo = y.shape[-3:-1]
+    zero = jnp.zeros((), g.dtype)
+    taken = jnp.zeros(y.shape, bool)
+    dxp = jnp.zeros(x.shape[:-3] + (hp, wp, x.shape[-1]), g.dtype)
+    for k, tap in enumerate(_pool_taps(x, window, stride, pad)):
+        dy, dx = divmod(k, window)
+        first = (tap == y) & ~taken
+        taken = taken | first
+        cfg = [(0, 0, 0)] * (x.ndim - 3) + [(dy, hp - dy - stride * (ho - 1) - 1, stride - 1),
+                                            (dx, wp - dx - stride * (wo - 1) - 1, stride - 1), (0, 0, 0)]
+        dxp = dxp + jax.lax.pad(jnp.where(first, g, zero), zero, cfg)
+    return (dxp[..., pad:pad + h, pad:pad + w, :],)
+
+
+max_pool.defvjp(_max_pool_fwd, _max_pool_bwd)
+
+
 def batch_norm(train: bool, name: str | None = None) -> nn.BatchNorm:
     return nn.BatchNorm(use_running_average=not train, momentum=BN_MOMENTUM, epsilon=NORM_EPS,
                         use_fast_variance=False, name=name)

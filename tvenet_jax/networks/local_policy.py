@@ -5,7 +5,8 @@
   statistics would be unreliable and differ between rollout and update.
 - rho (m, float32[B]), phi (rad, float32[B]) and t (int32[B] step) are bucketed as OccAnt's BucketingEmbedding:
   idx = clip(count * (x - min) / (max - min), 0, count - 1) truncated to int (x -> log2 x first when
-  `log_scale`), then an nn.Embed table of `embed_dim` (32) each.
+  `log_scale`), then an embedding table of `embed_dim` (32) each
+  (`OneHotEmbed`: nn.Embed's parameter and values, looked up as a one-hot product).
 - concat (256 + 3 * 32) -> GRU (Flax GRUCell; PyTorch nn.GRU gate order r, z, n) -> hidden h_new.
 - actor Dense(num_actions) on h_new, critic Dense(1) on h_new.
 `apply(variables, rgb, rho, phi, t, h) -> (logits[B, 4], value[B], h_new[B, H])`.
@@ -22,7 +23,7 @@ import jax.numpy as jnp
 
 from tvenet_jax.core.config import Buckets, LocalPolicyConfig  # noqa: F401  (re-exported)
 from tvenet_jax.networks.base import Network, TensorSpec, check_input
-from tvenet_jax.networks.layers import normalize_image
+from tvenet_jax.networks.layers import OneHotEmbed, normalize_image
 from tvenet_jax.networks.resnet import ResNetEncoder
 
 
@@ -32,9 +33,9 @@ class LocalPolicy(nn.Module):
     def setup(self):
         cfg = self.cfg
         self.encoder = ResNetEncoder(cfg.feature_dim, cfg.widths, cfg.norm, cfg.groups)
-        self.rho_embed = nn.Embed(cfg.rho_buckets.count, cfg.embed_dim)
-        self.phi_embed = nn.Embed(cfg.phi_buckets.count, cfg.embed_dim)
-        self.t_embed = nn.Embed(cfg.t_buckets.count, cfg.embed_dim)
+        self.rho_embed = OneHotEmbed(cfg.rho_buckets.count, cfg.embed_dim)
+        self.phi_embed = OneHotEmbed(cfg.phi_buckets.count, cfg.embed_dim)
+        self.t_embed = OneHotEmbed(cfg.t_buckets.count, cfg.embed_dim)
         self.gru = nn.GRUCell(cfg.hidden)
         self.actor = nn.Dense(cfg.num_actions)
         self.critic = nn.Dense(1)

@@ -19,6 +19,7 @@ from tvenet_jax.networks.layers import (
     MapperOutput,
     UNetNeck,
     conv,
+    max_pool,
     norm_layer,
     normalize_image,
 )
@@ -56,7 +57,7 @@ class ResNet18(nn.Module):
     def __call__(self, x: jax.Array, train: bool = False) -> tuple[jax.Array, ...]:
         x = conv(self.widths[0], 7, 2, padding=3, bias=False, name="conv1")(x)
         x = nn.relu(norm_layer(self.norm, train, self.groups, "norm1")(x))
-        x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
+        x = max_pool(x, 3, 2, 1)
         feats = []
         for i, w in enumerate(self.widths):
             for j in range(2):
