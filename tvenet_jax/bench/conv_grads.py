@@ -41,13 +41,15 @@ def main(argv=None) -> int:
             inputs = net.example_inputs(jax.random.key(1), batch)
             for variant, fn in (("autodiff", conv_ops.lax_conv2d), ("hand-written", conv_ops.cpu_conv2d)):
                 conv_ops.conv2d = layers.conv2d = fn
-                print(f"{name:14s} batch {batch:4d} {variant:12s} " + _time_grad(net, variables, inputs), flush=True)
+                print(f"{name:14s} batch {batch:4d} {variant:12s} " + time_grad(net, variables, inputs), flush=True)
     finally:
         conv_ops.conv2d = layers.conv2d = default
     return 0
 
 
-def _time_grad(net, variables, inputs, steps: int = 4) -> str:
+def time_grad(net, variables, inputs, steps: int = 4) -> str:
+    """"compile s, ms / gradient, temp GiB" of `steps` gradient steps of `net` inside a `fori_loop` (also used by
+    `bench.lp_grads`)."""
     import jax
     import jax.numpy as jnp
 

@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
 
     from train.run import load_config
-    from tvenet_jax.bench.conv_grads import _time_grad
+    from tvenet_jax.bench.conv_grads import time_grad
     from tvenet_jax.networks import layers, local_policy, resnet
     from tvenet_jax.networks.factory import make_local_policy
 
@@ -39,7 +39,8 @@ def main(argv=None) -> int:
     k = jax.random.split(jax.random.key(0), 4)
     b = args.batch
     rgb, _, _, _, h = net.example_inputs(k[0], b)
-    rho = jnp.exp(jax.random.uniform(k[1], (b,), minval=jnp.log(lp.rho_buckets.low), maxval=jnp.log(lp.rho_buckets.high)))
+    log_rho = jnp.log(jnp.array([lp.rho_buckets.low, lp.rho_buckets.high]))
+    rho = jnp.exp(jax.random.uniform(k[1], (b,), minval=log_rho[0], maxval=log_rho[1]))
     phi = jax.random.uniform(k[2], (b,), minval=-jnp.pi, maxval=jnp.pi)
     t = jnp.tile(jnp.arange(25, dtype=jnp.int32) + 100, -(-b // 25))[:b]
     inputs = (rgb, rho, phi, t, h)
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
         for variant, embed, pool in (("one-hot + strided pool", layers.OneHotEmbed, layers.max_pool),
                                      ("nn.Embed + nn.max_pool", nn.Embed, flax_pool)):
             local_policy.OneHotEmbed, resnet.max_pool = embed, pool
-            print(f"local_policy batch {b:4d} {variant:24s} " + _time_grad(net, variables, inputs), flush=True)
+            print(f"local_policy batch {b:4d} {variant:24s} " + time_grad(net, variables, inputs), flush=True)
     finally:
         local_policy.OneHotEmbed, resnet.max_pool = layers.OneHotEmbed, layers.max_pool
     return 0
