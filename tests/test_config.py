@@ -96,3 +96,18 @@ def test_planner_overrides_cover_the_planner_config():
     agent = agent_config(dataclasses.replace(TrainConfig(), planner=planner))
     assert {f: getattr(agent, f) for f in PLANNER_FIELDS.values()} == planner_overrides(
         [f"{k}={getattr(planner, k)}" for k in PLANNER_FIELDS])
+
+
+def test_compile_ahead_is_on_with_an_accelerator_and_off_on_a_cpu(monkeypatch):
+    import jax
+
+    from train.run import compile_ahead, parse_args
+
+    assert parse_args([]).compile_ahead == "auto"
+    assert parse_args(["--compile-ahead"]).compile_ahead == "on"
+    assert parse_args(["--compile-ahead", "off"]).compile_ahead == "off"
+    assert compile_ahead("on") and not compile_ahead("off")
+    monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
+    assert not compile_ahead("auto")
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert compile_ahead("auto")

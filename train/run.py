@@ -51,9 +51,10 @@ def parse_args(argv):
                         "e.g. to continue training on a machine the full checkpoint cannot travel to")
     p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
     p.add_argument("--stop-after", type=int, default=0, help="stop after this many epochs (testing resume)")
-    p.add_argument("--compile-ahead", action="store_true",
+    p.add_argument("--compile-ahead", nargs="?", const="on", default="auto", choices=("auto", "on", "off"),
                    help="compile the epoch program on a thread during the set-up (Aux stage, warm start, checkpoint "
-                        "restore) instead of in the first epoch: for hosts with idle cores beside an accelerator")
+                        "restore) instead of in the first epoch; auto (default): on with an accelerator, off on a "
+                        "CPU, where the compile and the set-up share the cores")
     p.add_argument("--budget-minutes", type=float, default=0.0,
                    help="stop (checkpointed) after the epoch that passes this wall-clock budget; --resume continues")
     return p.parse_args(argv)
@@ -95,6 +96,16 @@ def fit_scene_folder(cfg: C.TrainConfig, given: set[str]) -> C.TrainConfig:
     return cfg.validate()
 
 
+def compile_ahead(choice: str) -> bool:
+    """`--compile-ahead`: measured on a fresh H100 it took 96 s off the first epoch (docs/PERFORMANCE.md); on the
+    2-core CPU it cost 17 s, the compile slowing the set-up it overlaps."""
+    if choice != "auto":
+        return choice == "on"
+    import jax
+
+    return jax.default_backend() != "cpu"
+
+
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
@@ -117,7 +128,7 @@ def main(argv=None) -> int:
     session = TrainingSession(cfg, workdir)
     try:
         session.prepare(resume=args.resume, overwrite=args.overwrite, init_from=args.init_from,
-                        compile_ahead=args.compile_ahead)
+                        compile_ahead=compile_ahead(args.compile_ahead))
     except (C.ConfigError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -9,7 +9,8 @@ have, and nothing is lost but the host time.
 
 It pays where cores are idle while the accelerator works; on a 2-core CPU the compile and the pretraining compete
 for the same cores (the CPU default: training 284 -> 215 s, but Aux + warm start 36 -> 99 s; 6 min 17 s against
-6 min 0 s in all, identical metrics), so `train.run` makes it opt-in (`--compile-ahead`).
+6 min 0 s in all, identical metrics); on a fresh H100 it took a first epoch from 225 s to 129 s. So `train.run`
+does it by default with an accelerator only (`--compile-ahead auto|on|off`).
 """
 
 from __future__ import annotations
