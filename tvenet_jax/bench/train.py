@@ -142,7 +142,9 @@ def _time_pieces(s, n: int, profile: str = "", only: list[str] | None = None) ->
             raise SystemExit(f"--only {','.join(only)}: no piece's name holds one of these words")
     for name, fn, fargs, frames in pieces:
         t = time.time()
-        compiled = jax.jit(fn).lower(*fargs).compile()
+        lowered = jax.jit(fn).lower(*fargs)
+        lower_s = time.time() - t
+        compiled = lowered.compile()
         compile_s = time.time() - t
         jax.block_until_ready(compiled(*fargs))
         t = time.time()
@@ -155,7 +157,8 @@ def _time_pieces(s, n: int, profile: str = "", only: list[str] | None = None) ->
             with gzip.open(out / "hlo.txt.gz", "wt") as f:  # names the trace's ops after the JAX code (trace_top)
                 f.write(compiled.as_text())
         rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
-        print(f"envs={n} {name:38s} compile {compile_s:6.1f} s, run {dt * 1000:9.1f} ms{rate}", flush=True)
+        print(f"envs={n} {name:38s} compile {compile_s:6.1f} s (trace + lower {lower_s:5.1f}), "
+              f"run {dt * 1000:9.1f} ms{rate}", flush=True)
 
 
 def _print_memory(cfg, n: int) -> None:

@@ -113,8 +113,7 @@ def vertex_light(lights: Lights, p, n, eye, forward, shin):
     amb = _col(lights.ambient, nd) + jnp.maximum(ndl, 0.0)[None] * _col(lights.headlight, nd)
     spc = sp[None] * _col(lights.head_specular, nd)
 
-    def one_light(carry, li):
-        amb, spc = carry
+    def one_light(amb, spc, li):
         directional = li["directional"]
         raw = jnp.where(directional, -_col(li["dir"], nd), _col(li["pos"], nd) - p)
         dist = jnp.sqrt(_dot(raw, raw))
@@ -130,10 +129,13 @@ def vertex_light(lights: Lights, p, n, eye, forward, shin):
         ndl = jnp.maximum(ndl, 0.0) * scale
         amb = amb + scale[None] * _col(li["light_ambient"], nd) + ndl[None] * _col(li["diffuse"], nd)
         spc = spc + sp[None] * _col(li["specular"], nd)
-        return (amb, spc), None
+        return amb, spc
 
     slots = {k: getattr(lights, k) for k in LIGHT_SLOT_FIELDS if k != "castshadow"}  # shadows: not rendered
-    (amb, spc), _ = jax.lax.scan(one_light, (amb, spc), slots)  # a loop: one light's code, whatever L
+    # Unrolled over the L (<= MAX_LIGHTS) slots, so XLA fuses all of them into one pass over the points: a
+    # `lax.scan` wrote and re-read the [3, ...] sums once per light (1.6-1.8x the whole CPU render at 128^2).
+    for i in range(lights.valid.shape[0]):
+        amb, spc = one_light(amb, spc, {k: v[i] for k, v in slots.items()})
     return amb, spc
 
 
