@@ -97,3 +97,24 @@ def test_batched_render_over_different_scenes(parity_room):
     assert out.rgb.shape == (2, 16, 16, 3) and out.rgb.dtype == jnp.uint8
     d = np.asarray(out.depth)
     np.testing.assert_allclose(d[1, 8, 8] - d[0, 8, 8], 0.3, atol=1e-4)
+
+
+def test_lighting_is_one_pass_over_the_points(parity_room):
+    """`shading.vertex_light` sums its light slots without a loop primitive, so XLA can fuse them into one pass
+    over the points (a `lax.scan` re-read and re-wrote the light sums once per light: 8.8 % of an H200's render
+    at 1,024 envs). The sums still follow the slot order: a scene whose second slot is switched off lights like
+    the same scene with one slot."""
+    from tvenet_jax.render.shading import LIGHT_SLOT_FIELDS, vertex_light
+
+    lights = jax.tree_util.tree_map(jnp.asarray, load_scene(parity_room).lights)
+    p = jnp.asarray(np.random.default_rng(0).uniform(-2.0, 2.0, (3, 64)), jnp.float32)
+    n = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0])[:, None], p.shape)
+    eye, fwd, shin = jnp.array([0.0, 0.0, 0.3]), jnp.array([1.0, 0.0, 0.0]), jnp.full((64,), 0.5)
+    jaxpr = jax.make_jaxpr(vertex_light)(lights, p, n, eye, fwd, shin)
+    loops = [e.primitive.name for e in jaxpr.jaxpr.eqns if e.primitive.name in ("scan", "while")]
+    assert not loops, loops
+    two = lights.replace(**{f: getattr(lights, f)[:2] for f in LIGHT_SLOT_FIELDS})
+    two = two.replace(valid=two.valid.at[1].set(False))
+    one = lights.replace(**{f: getattr(lights, f)[:1] for f in LIGHT_SLOT_FIELDS})
+    for a, b in zip(vertex_light(two, p, n, eye, fwd, shin), vertex_light(one, p, n, eye, fwd, shin), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
