@@ -133,7 +133,8 @@ def vertex_light(lights: Lights, p, n, eye, forward, shin):
 
     slots = {k: getattr(lights, k) for k in LIGHT_SLOT_FIELDS if k != "castshadow"}  # shadows: not rendered
     # Unrolled over the L (<= MAX_LIGHTS) slots, so XLA fuses all of them into one pass over the points: a
-    # `lax.scan` wrote and re-read the [3, ...] sums once per light (1.6-1.8x the whole CPU render at 128^2).
+    # `lax.scan` wrote and re-read the [3, ...] sums once per light (render +8.8 % on an H200 at 1,024 envs, 1.35x
+    # one batched CPU render at 128^2; docs/PERFORMANCE.md).
     for i in range(lights.valid.shape[0]):
         amb, spc = one_light(amb, spc, {k: v[i] for k, v in slots.items()})
     return amb, spc
