@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gzip
 import os
 import platform
 import statistics
@@ -236,11 +237,13 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
         setattr(row, {"step+render": "step_render"}.get(name, name), fps)
         calls = ", ".join(f"{t:.3f}" for t in times)
         print(f"  {row.size}² envs={n_envs:5d} {name:12s} {fps:10.1f} frames/s  (calls: {calls} s)")
-        if args.profile is not None and name == "step+render":
-            out = args.profile / f"size_{row.size}_envs_{n_envs}"
-            with jax.profiler.trace(str(out)):
+        if args.profile is not None and name in ("step+render", "render"):
+            out = args.profile / f"size_{row.size}_envs_{n_envs}" / name.replace("+", "_")
+            with jax.profiler.trace(str(out), create_perfetto_trace=True):
                 jax.block_until_ready(fn(params, state, actions))
-            print(f"  profile of one step+render call written to {out}")
+            with gzip.open(out / "hlo.txt.gz", "wt") as f:  # names the trace's ops after the JAX code (trace_top)
+                f.write(fn.lower(params, state, actions).compile().as_text())
+            print(f"  profile of one {name} call written to {out} (summary: python -m tvenet_jax.bench.trace_top)")
     row.error = "; ".join(errors)
     return row
 

@@ -23,7 +23,8 @@ from pathlib import Path
 WHERE = ("tf_op", "long_name", "source", "source_info")  # event arguments that say which JAX code an op is
 
 
-SCOPES = ("ppo_update", "mapper_phase", "global_policy", "mapper", "planner", "local_policy", "physics", "render")
+SCOPES = ("ppo_update", "mapper_phase", "global_policy", "mapper", "planner", "local_policy", "physics", "render",
+          "raycast", "normals", "gouraud", "lighting", "texture")  # the last five: the render's stages
 
 
 def by_part(rows, sources: dict[str, str]) -> list[tuple[str, float, int]]:

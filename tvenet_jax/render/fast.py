@@ -333,8 +333,9 @@ def render_fast(
     ranges = type_ranges(geoms.capacity)
     n = ranges[CYLINDER][1]  # box and cylinder slots are [0, n)
     wedge = None if rays is None else (cam_rot[:2, 0], cam_rot[:2, 1], jnp.min(lat), jnp.max(lat))
-    fp = _footprints(geoms, n, cam_pos, dh, wedge)
-    t, idx = _nearest(geoms, fp, n, cam_pos, dh, dz, chunk)
+    with jax.named_scope("raycast"):  # names its ops in profiles (bench.trace_top), as do the scopes below
+        fp = _footprints(geoms, n, cam_pos, dh, wedge)
+        t, idx = _nearest(geoms, fp, n, cam_pos, dh, dz, chunk)
     hit = idx >= 0
     safe = jnp.maximum(idx, 0)
     depth = jnp.where(hit & (t < far), t, far).astype(jnp.float32)
@@ -348,37 +349,38 @@ def render_fast(
 
     # Normals of the winners (components float[R]): box/cylinder side (from the footprint test) or top/bottom face,
     # sphere, plane.
-    r = size * size
-    safe, hit, t = safe.reshape(r), hit.reshape(r), t.reshape(r)
-    rows, cols = jnp.repeat(jnp.arange(size), size), jnp.tile(jnp.arange(size), size)
-    pr = rows if dh.shape[0] > 1 else 0  # horizontal rays per pixel, or per column (pinhole)
-    sb = jnp.minimum(safe, n - 1)
-    dzp = dz[rows, cols if dz.shape[1] > 1 else 0]
-    inv = 1.0 / _safe(dzp)
-    tlo = jnp.minimum((fp.zlo[sb] - cam_pos[2]) * inv, (fp.zhi[sb] - cam_pos[2]) * inv)
-    fp_t0, fp_nx, fp_ny = fp.at(rows, cols, sb)
-    from_z = tlo > fp_t0
-    zero = jnp.zeros_like(dzp)
-    d = (dh[pr, cols, 0], dh[pr, cols, 1], dzp)
-    p = tuple(cam_pos[c] + t * d[c] for c in range(3))
-    gt = geoms.type[safe]
-    is_sph, is_pl = (gt == SPHERE) | (gt == ELLIPSOID), gt == PLANE
-    n_pl = geoms.rot[ranges[PLANE][0], :, 2]  # the one plane slot's normal
-    n_bc = (
-        jnp.where(from_z, zero, fp_nx),
-        jnp.where(from_z, zero, fp_ny),
-        jnp.where(from_z, -jnp.sign(dzp), zero),
-    )
-    # ellipsoid normal: R diag(1/r^2) R^T (p - centre)
-    rot_s = geoms.rot[safe]  # [R, 3, 3]
-    inv_r2 = 1.0 / jnp.maximum(ellipsoid_radii(gt, geoms.size[safe]), _EPS) ** 2
-    rel = [p[c] - geoms.pos[safe, c] for c in range(3)]
-    lo = [(rel[0] * rot_s[:, 0, k] + rel[1] * rot_s[:, 1, k] + rel[2] * rot_s[:, 2, k]) * inv_r2[:, k]
-          for k in range(3)]
-    n_sph = [rot_s[:, c, 0] * lo[0] + rot_s[:, c, 1] * lo[1] + rot_s[:, c, 2] * lo[2] for c in range(3)]
-    nw = [jnp.where(is_sph, n_sph[c], jnp.where(is_pl, n_pl[c], n_bc[c])) for c in range(3)]
-    inv_n = 1.0 / jnp.maximum(jnp.sqrt(nw[0] * nw[0] + nw[1] * nw[1] + nw[2] * nw[2]), _EPS)
-    nw = tuple(c * inv_n for c in nw)
+    with jax.named_scope("normals"):
+        r = size * size
+        safe, hit, t = safe.reshape(r), hit.reshape(r), t.reshape(r)
+        rows, cols = jnp.repeat(jnp.arange(size), size), jnp.tile(jnp.arange(size), size)
+        pr = rows if dh.shape[0] > 1 else 0  # horizontal rays per pixel, or per column (pinhole)
+        sb = jnp.minimum(safe, n - 1)
+        dzp = dz[rows, cols if dz.shape[1] > 1 else 0]
+        inv = 1.0 / _safe(dzp)
+        tlo = jnp.minimum((fp.zlo[sb] - cam_pos[2]) * inv, (fp.zhi[sb] - cam_pos[2]) * inv)
+        fp_t0, fp_nx, fp_ny = fp.at(rows, cols, sb)
+        from_z = tlo > fp_t0
+        zero = jnp.zeros_like(dzp)
+        d = (dh[pr, cols, 0], dh[pr, cols, 1], dzp)
+        p = tuple(cam_pos[c] + t * d[c] for c in range(3))
+        gt = geoms.type[safe]
+        is_sph, is_pl = (gt == SPHERE) | (gt == ELLIPSOID), gt == PLANE
+        n_pl = geoms.rot[ranges[PLANE][0], :, 2]  # the one plane slot's normal
+        n_bc = (
+            jnp.where(from_z, zero, fp_nx),
+            jnp.where(from_z, zero, fp_ny),
+            jnp.where(from_z, -jnp.sign(dzp), zero),
+        )
+        # ellipsoid normal: R diag(1/r^2) R^T (p - centre)
+        rot_s = geoms.rot[safe]  # [R, 3, 3]
+        inv_r2 = 1.0 / jnp.maximum(ellipsoid_radii(gt, geoms.size[safe]), _EPS) ** 2
+        rel = [p[c] - geoms.pos[safe, c] for c in range(3)]
+        lo = [(rel[0] * rot_s[:, 0, k] + rel[1] * rot_s[:, 1, k] + rel[2] * rot_s[:, 2, k]) * inv_r2[:, k]
+              for k in range(3)]
+        n_sph = [rot_s[:, c, 0] * lo[0] + rot_s[:, c, 1] * lo[1] + rot_s[:, c, 2] * lo[2] for c in range(3)]
+        nw = [jnp.where(is_sph, n_sph[c], jnp.where(is_pl, n_pl[c], n_bc[c])) for c in range(3)]
+        inv_n = 1.0 / jnp.maximum(jnp.sqrt(nw[0] * nw[0] + nw[1] * nw[1] + nw[2] * nw[2]), _EPS)
+        nw = tuple(c * inv_n for c in nw)
     rgb = shade_gl(geoms, lights, safe, hit, p, nw, cam_pos, cam_rot[:, 0], rgb_scale).reshape(size, size, 3)
     return RenderOut(rgb=rgb, depth=depth, seg=seg)
 

@@ -276,13 +276,17 @@ def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, r
     base = geoms.rgb if rgb_scale is None else geoms.rgb * rgb_scale  # [G, 3]
     rgb = base[safe].T  # [3, R]
     spec, shin, emis = geoms.specular[safe], geoms.shininess[safe], geoms.emission[safe]
-    loc = _local(geoms, safe, p)
-    verts, weights, tessellated = _gouraud_vertices(geoms, safe, loc, eye)
-    # the three vertices of every hit as one batch [3, 3 vertices, R] (one lighting pass; the barrier keeps XLA from
-    # fusing the vertex construction into every consumer, which multiplies compile and run time)
-    vp = jax.lax.optimization_barrier(jnp.where(tessellated, verts, p[None]).transpose(1, 0, 2))
-    amb, spc = vertex_light(lights, vp, jnp.broadcast_to(n[:, None], vp.shape), eye, forward, shin[None])
-    vc = jnp.clip(rgb[:, None] * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, 3 vertices, R]
-    col = weights[0] * vc[:, 0] + weights[1] * vc[:, 1] + weights[2] * vc[:, 2]  # not jnp.sum: see _dot
-    color = jnp.where(hit[None], jnp.clip(col * texture(geoms, safe, loc), 0.0, 1.0), 0.0)
-    return jnp.round(color * 255.0).astype(jnp.uint8).T
+    with jax.named_scope("gouraud"):  # names its ops in profiles (bench.trace_top), as do the scopes below
+        loc = _local(geoms, safe, p)
+        verts, weights, tessellated = _gouraud_vertices(geoms, safe, loc, eye)
+        # the three vertices of every hit as one batch [3, 3 vertices, R] (one lighting pass; the barrier keeps XLA
+        # from fusing the vertex construction into every consumer, which multiplies compile and run time)
+        vp = jax.lax.optimization_barrier(jnp.where(tessellated, verts, p[None]).transpose(1, 0, 2))
+    with jax.named_scope("texture"):
+        texel = texture(geoms, safe, loc)
+    with jax.named_scope("lighting"):  # XLA fuses all of it, and the texel product, into the uint8 output
+        amb, spc = vertex_light(lights, vp, jnp.broadcast_to(n[:, None], vp.shape), eye, forward, shin[None])
+        vc = jnp.clip(rgb[:, None] * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, 3 vertices, R]
+        col = weights[0] * vc[:, 0] + weights[1] * vc[:, 1] + weights[2] * vc[:, 2]  # not jnp.sum: see _dot
+        color = jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0)
+        return jnp.round(color * 255.0).astype(jnp.uint8).T
