@@ -118,3 +118,45 @@ def test_lighting_is_one_pass_over_the_points(parity_room):
     one = lights.replace(**{f: getattr(lights, f)[:1] for f in LIGHT_SLOT_FIELDS})
     for a, b in zip(vertex_light(two, p, n, eye, fwd, shin), vertex_light(one, p, n, eye, fwd, shin), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_shading_folds_each_vertex_into_the_colour_as_the_batched_formula(parity_room):
+    """`shade_gl` lights the three Gouraud vertices one at a time and adds each into the pixel's colour (no
+    [3 channels, 3 vertices, R] light sums in memory); the colours are those of the plain formula over the batch of
+    vertices, and the GPU's written-out rotation is the einsum."""
+    from tvenet_jax.render import shading
+
+    scene = load_scene(parity_room)
+    geoms = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    rng = np.random.default_rng(1)
+    r = 4096
+    valid = np.flatnonzero(np.asarray(geoms.valid))
+    safe = jnp.asarray(rng.choice(valid, r), jnp.int32)
+    hit = jnp.asarray(rng.uniform(size=r) < 0.9)
+    p = jnp.asarray(np.asarray(geoms.pos)[np.asarray(safe)].T + rng.normal(0.0, 0.3, (3, r)), jnp.float32)
+    n = rng.normal(size=(3, r))
+    n = jnp.asarray(n / np.linalg.norm(n, axis=0), jnp.float32)
+    eye, fwd = jnp.array([0.1, -0.2, 0.3]), jnp.array([0.6, 0.8, 0.0])
+
+    def batched(safe, hit, p, n):
+        loc = shading._local(geoms, safe, p)
+        verts, w, tess = shading._gouraud_vertices(geoms, safe, loc, eye)
+        vp = jnp.where(tess, verts, p[None]).transpose(1, 0, 2)  # [3, 3 vertices, R]
+        amb, spc = shading.vertex_light(lights, vp, jnp.broadcast_to(n[:, None], vp.shape), eye, fwd,
+                                        geoms.shininess[safe][None])
+        vc = jnp.clip(geoms.rgb[safe].T[:, None] * (geoms.emission[safe] + amb) + geoms.specular[safe] * spc, 0, 1)
+        col = w[0] * vc[:, 0] + w[1] * vc[:, 1] + w[2] * vc[:, 2]
+        color = jnp.where(hit[None], jnp.clip(col * shading.texture(geoms, safe, loc), 0.0, 1.0), 0.0)
+        return jnp.round(color * 255.0).astype(jnp.uint8).T
+
+    got = jax.jit(lambda *a: shading.shade_gl(geoms, lights, *a, eye, fwd))(safe, hit, tuple(p), tuple(n))
+    want = jax.jit(batched)(safe, hit, p, n)
+    diff = np.abs(np.asarray(got, np.int32) - np.asarray(want, np.int32))
+    assert diff.max() <= 1 and (diff > 0).mean() < 1e-3, (diff.max(), (diff > 0).mean())
+    assert np.asarray(got)[np.asarray(hit)].max() > 0  # lit, not black
+
+    rot = jnp.asarray(np.asarray(geoms.rot)[np.asarray(safe)])
+    v = jnp.asarray(rng.normal(size=(3, 3, r)), jnp.float32)
+    np.testing.assert_allclose(np.asarray(shading._rotate_written_out(rot, v)),
+                               np.asarray(jnp.einsum("rck,vkr->vcr", rot, v)), rtol=1e-5, atol=1e-6)

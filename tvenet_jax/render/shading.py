@@ -140,11 +140,28 @@ def vertex_light(lights: Lights, p, n, eye, forward, shin):
     return amb, spc
 
 
+def _rotate_written_out(rot, v):
+    """`_rotate` as products and sums."""
+    rt = rot.transpose(1, 2, 0)  # [3, M, R]
+    out = rt[:, 0] * v[..., 0, None, :]
+    for k in range(1, rot.shape[2]):
+        out = out + rt[:, k] * v[..., k, None, :]
+    return out
+
+
+def _rotate(rot, v):
+    """Per point, rot float[R, 3, M] applied to v float[..., M, R]: float[..., 3, R]. On a GPU written out as products
+    and sums: an einsum lowers to a batched small matrix product per point, a library call that fuses with nothing
+    (render +11 % at 1,024 envs on an H100); the CPU runs the einsum faster (1.1x). The pictures are bit-identical
+    either way (docs/PERFORMANCE.md)."""
+    return jax.lax.platform_dependent(
+        rot, v, cpu=lambda rot, v: jnp.einsum("rck,...kr->...cr", rot, v), default=_rotate_written_out)
+
+
 def _local(geoms: SceneGeoms, safe, p):
     """Hit points p float[3, R] in the frames of their geoms: float[3, R]."""
-    rot = geoms.rot[safe]  # [R, 3, 3], columns = geom axes
     rel = p - geoms.pos[safe].T
-    return jnp.einsum("rck,cr->kr", rot, rel)
+    return _rotate(geoms.rot[safe].transpose(0, 2, 1), rel)
 
 
 def _gouraud_vertices(geoms: SceneGeoms, safe, loc, eye):
@@ -177,7 +194,7 @@ def _gouraud_vertices(geoms: SceneGeoms, safe, loc, eye):
     anti_box = ((kz | kx) & (sign > 0)) | (ky & (sign < 0))
 
     # Plane: the camera-following grid of its frame (x, y).
-    cl = jnp.einsum("rck,cr->kr", rot[:, :, :2], eye[:, None] - pos)
+    cl = _rotate(rot[:, :, :2].transpose(0, 2, 1), eye[:, None] - pos)
     q = tess[4:6]
     origin = jnp.where(q > 0, q * jnp.round(cl / jnp.maximum(q, _EPS)), 0.0) + tess[0:2]
     dcell = jnp.maximum(tess[2:4], _EPS)
@@ -213,7 +230,7 @@ def _gouraud_vertices(geoms: SceneGeoms, safe, loc, eye):
                      jnp.where(kz, box_n, box_b)], axis=1)  # [3 vertices, 3, R]
     plane = jnp.stack([origin[0] + ca * dcell[0], origin[1] + cb * dcell[1], jnp.zeros_like(ca)], axis=1)
     lc = jnp.where(is_box, box, plane)
-    world = pos[None] + jnp.einsum("rck,vkr->vcr", rot, lc)
+    world = pos[None] + _rotate(rot, lc)
     tessellated = is_box | is_plane
     first_only = jnp.stack([one, zero, zero])
     return world, jnp.where(tessellated, wts, first_only), tessellated
@@ -279,14 +296,18 @@ def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, r
     with jax.named_scope("gouraud"):  # names its ops in profiles (bench.trace_top), as do the scopes below
         loc = _local(geoms, safe, p)
         verts, weights, tessellated = _gouraud_vertices(geoms, safe, loc, eye)
-        # the three vertices of every hit as one batch [3, 3 vertices, R] (one lighting pass; the barrier keeps XLA
-        # from fusing the vertex construction into every consumer, which multiplies compile and run time)
-        vp = jax.lax.optimization_barrier(jnp.where(tessellated, verts, p[None]).transpose(1, 0, 2))
+        # the three vertices of every hit [3 vertices, 3, R], materialised (the barrier keeps XLA from fusing the
+        # vertex construction into every consumer, which multiplies compile and run time)
+        vp = jax.lax.optimization_barrier(jnp.where(tessellated, verts, p[None]))
     with jax.named_scope("texture"):
         texel = texture(geoms, safe, loc)
-    with jax.named_scope("lighting"):  # XLA fuses all of it, and the texel product, into the uint8 output
-        amb, spc = vertex_light(lights, vp, jnp.broadcast_to(n[:, None], vp.shape), eye, forward, shin[None])
-        vc = jnp.clip(rgb[:, None] * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, 3 vertices, R]
-        col = weights[0] * vc[:, 0] + weights[1] * vc[:, 1] + weights[2] * vc[:, 2]  # not jnp.sum: see _dot
+    with jax.named_scope("lighting"):
+        # One vertex at a time, each folded into the pixel's colour at once: no [3 channels, 3 vertices, R] light
+        # sums to write and read back.
+        col = None
+        for k in range(3):
+            amb, spc = vertex_light(lights, vp[k], n, eye, forward, shin)
+            vc = jnp.clip(rgb * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, R]
+            col = weights[k] * vc if col is None else col + weights[k] * vc
         color = jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0)
         return jnp.round(color * 255.0).astype(jnp.uint8).T
