@@ -145,3 +145,19 @@ def test_cutting_unused_light_slots_keeps_the_pictures(apartments):
     a, b = frames(full), frames(cut)
     for name in ("rgb", "depth", "seg"):
         np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), err_msg=name)
+
+
+def test_the_cpus_two_pass_nearest_slot_is_argmins():
+    """The CPU's chunk reduction (min, then the lowest slot at that depth) gives argmin's depth and slot, ties
+    (the lower slot wins, as the reference's in-order scan) and pixels that hit nothing included."""
+    from tvenet_jax.render.fast import _first_min_argmin, _first_min_two_passes
+
+    rng = np.random.default_rng(0)
+    t = rng.choice(np.array([0.5, 1.0, 1.5, 2.0, np.inf], np.float32), size=(64, 64, 16))  # many ties
+    t[0] = np.inf  # a row that hits nothing
+    slots = jnp.asarray(np.sort(rng.choice(150, 16, replace=False)), jnp.int32)
+    want = jax.jit(_first_min_argmin)(jnp.asarray(t), slots)
+    got = jax.jit(_first_min_two_passes)(jnp.asarray(t), slots)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert (np.asarray(want[1])[0] == int(slots[0])).all()

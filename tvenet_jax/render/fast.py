@@ -212,8 +212,22 @@ def _chunk_hits(fp: Footprints, slots, oz, inv_dz):
     enter = jnp.maximum(t0, tlo)  # [H, W, M]
     leave = jnp.minimum(t1, thi)
     t = jnp.where((enter <= leave) & (enter > _EPS), enter, _INF)
-    k = jnp.argmin(t, axis=-1)
-    return jnp.min(t, axis=-1), slots[k].astype(jnp.int32)
+    return jax.lax.platform_dependent(t, slots, cpu=_first_min_two_passes, default=_first_min_argmin)
+
+
+def _first_min_argmin(t, slots):
+    """(min over the last axis of t float[..., M], the slot int32[...] where it is first reached)."""
+    return jnp.min(t, axis=-1), slots[jnp.argmin(t, axis=-1)].astype(jnp.int32)
+
+
+def _first_min_two_passes(t, slots):
+    """`_first_min_argmin` as two plain reductions: the min, then the lowest slot at that depth (`slots` is
+    ascending, so that is argmin's first index). Same result; XLA:CPU runs argmin's (value, index) reduction
+    1.2-1.4x slower (the whole render, 16 envs at 128^2 on a 2-core EPYC). On a GPU not yet timed, so not used there."""
+    tmin = jnp.min(t, axis=-1)
+    big = jnp.iinfo(jnp.int32).max
+    slot = jnp.min(jnp.where(t == tmin[..., None], slots.astype(jnp.int32), big), axis=-1)
+    return tmin, jnp.where(slot == big, slots[0], slot).astype(jnp.int32)
 
 
 def _merge(bt, bi, t, i):
