@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import gzip
 import os
 import platform
 import statistics
@@ -205,6 +204,8 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
     import jax
     import numpy as np
 
+    from tvenet_jax.bench.trace_top import profile_call
+
     row = Row(n_envs, size=env.cfg.image_size, compile_s=0.0)
     try:
         idx = np.arange(n_envs) % stacked.center.shape[0]
@@ -221,12 +222,13 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
     for name, fn in _programs(env).items():
         try:
             t0 = time.perf_counter()
-            jax.block_until_ready(fn(params, state, actions))  # compile + warm-up
+            compiled = fn.lower(params, state, actions).compile()
+            jax.block_until_ready(compiled(params, state, actions))  # warm-up
             row.compile_s += time.perf_counter() - t0
             times = []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                jax.block_until_ready(fn(params, state, actions))
+                jax.block_until_ready(compiled(params, state, actions))
                 times.append(time.perf_counter() - t0)
         except Exception as e:  # see above
             errors.append(f"{name}: {_error_text(e)}")
@@ -239,10 +241,7 @@ def _bench_envs(env, stacked, n_envs: int, args) -> Row:
         print(f"  {row.size}² envs={n_envs:5d} {name:12s} {fps:10.1f} frames/s  (calls: {calls} s)")
         if args.profile is not None and name in ("step+render", "render"):
             out = args.profile / f"size_{row.size}_envs_{n_envs}" / name.replace("+", "_")
-            with jax.profiler.trace(str(out), create_perfetto_trace=True):
-                jax.block_until_ready(fn(params, state, actions))
-            with gzip.open(out / "hlo.txt.gz", "wt") as f:  # names the trace's ops after the JAX code (trace_top)
-                f.write(fn.lower(params, state, actions).compile().as_text())
+            profile_call(compiled, (params, state, actions), out)
             print(f"  profile of one {name} call written to {out} (summary: python -m tvenet_jax.bench.trace_top)")
     row.error = "; ".join(errors)
     return row

@@ -111,6 +111,17 @@ def _sources_near(trace_file: Path, root: Path) -> dict[str, str]:
     return {}
 
 
+def profile_call(compiled, args, out: Path) -> None:
+    """Run a compiled program (`jax.jit(f).lower(*args).compile()`) once under the profiler, writing what `main`
+    reads under `out`: its Perfetto trace and its HLO text (`hlo.txt.gz`, which names each op after its JAX code)."""
+    import jax
+
+    with jax.profiler.trace(str(out), create_perfetto_trace=True):
+        jax.block_until_ready(compiled(*args))
+    with gzip.open(Path(out) / "hlo.txt.gz", "wt") as f:
+        f.write(compiled.as_text())
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dir", type=Path)

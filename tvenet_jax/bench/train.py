@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import gzip
 import re
 import tempfile
 import time
@@ -32,6 +31,7 @@ from pathlib import Path
 
 # Before jax starts a backend: importing train.run sets its defaults (MUJOCO_GL, XLA's share of the GPU).
 from train.run import load_config
+from tvenet_jax.bench.trace_top import profile_call
 
 
 def main(argv=None) -> int:
@@ -152,10 +152,7 @@ def _time_pieces(s, n: int, profile: str = "", only: list[str] | None = None) ->
         dt = time.time() - t
         if profile:  # one more call, so the timing above carries no profiler overhead
             out = Path(profile) / f"envs_{n}" / re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
-            with jax.profiler.trace(str(out), create_perfetto_trace=True):
-                jax.block_until_ready(compiled(*fargs))
-            with gzip.open(out / "hlo.txt.gz", "wt") as f:  # names the trace's ops after the JAX code (trace_top)
-                f.write(compiled.as_text())
+            profile_call(compiled, fargs, out)
         rate = f", {frames / dt:,.0f} env frames/s" if frames else ""
         print(f"envs={n} {name:38s} compile {compile_s:6.1f} s (trace + lower {lower_s:5.1f}), "
               f"run {dt * 1000:9.1f} ms{rate}", flush=True)

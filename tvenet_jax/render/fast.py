@@ -225,9 +225,8 @@ def _first_min_two_passes(t, slots):
     ascending, so that is argmin's first index). Same result; XLA:CPU runs argmin's (value, index) reduction
     1.2-1.4x slower (the whole render, 16 envs at 128^2 on a 2-core EPYC). On a GPU not yet timed, so not used there."""
     tmin = jnp.min(t, axis=-1)
-    big = jnp.iinfo(jnp.int32).max
-    slot = jnp.min(jnp.where(t == tmin[..., None], slots.astype(jnp.int32), big), axis=-1)
-    return tmin, jnp.where(slot == big, slots[0], slot).astype(jnp.int32)
+    slot = jnp.min(jnp.where(t == tmin[..., None], slots.astype(jnp.int32), jnp.iinfo(jnp.int32).max), axis=-1)
+    return tmin, slot
 
 
 def _merge(bt, bi, t, i):

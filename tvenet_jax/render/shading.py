@@ -304,10 +304,11 @@ def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, r
     with jax.named_scope("lighting"):
         # One vertex at a time, each folded into the pixel's colour at once: no [3 channels, 3 vertices, R] light
         # sums to write and read back.
-        col = None
-        for k in range(3):
+        def weighted(k):  # vertex k's colour float[3 channels, R] times its barycentric weight
             amb, spc = vertex_light(lights, vp[k], n, eye, forward, shin)
-            vc = jnp.clip(rgb * (emis + amb) + spec * spc, 0.0, 1.0)  # [3 channels, R]
-            col = weights[k] * vc if col is None else col + weights[k] * vc
+            vc = jnp.clip(rgb * (emis + amb) + spec * spc, 0.0, 1.0)
+            return weights[k] * vc
+
+        col = weighted(0) + weighted(1) + weighted(2)
         color = jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0)
         return jnp.round(color * 255.0).astype(jnp.uint8).T
