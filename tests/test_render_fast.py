@@ -8,6 +8,7 @@ import pytest
 from tvenet_jax.render import render_view
 from tvenet_jax.render.fast import render_fast, supports_fast_path
 from tvenet_jax.render.raycast import render, yaw_camera_rot
+from tvenet_jax.sim.geoms import BOX
 from tvenet_jax.sim.scene_loader import load_scene
 
 SIZE = 48
@@ -161,3 +162,49 @@ def test_the_cpus_two_pass_nearest_slot_is_argmins():
     for a, b in zip(got, want, strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert (np.asarray(want[1])[0] == int(slots[0])).all()
+
+
+def _render_kernels(scene, views, size, geoms=None):
+    """{kernel: RenderOut batch} of the fast path with the XLA chunk scan and the (interpreted) Pallas kernel."""
+    g = jax.tree_util.tree_map(jnp.asarray, scene.geoms if geoms is None else geoms)
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    out = {}
+    for kernel in ("xla", "pallas"):
+        fn = jax.vmap(lambda c, y, h, k=kernel: render_fast(g, lights, c, yaw_camera_rot(y), h, size=size, chunk=8,
+                                                            kernel=k))
+        out[kernel] = jax.jit(fn)(*views)
+    return out
+
+
+def test_the_pallas_nearest_hit_kernel_gives_the_xla_pictures(apartments):
+    """`render.nearest_kernel` (Pallas, interpreted on the CPU) against the XLA chunk scan, pixel for pixel, on
+    generated apartments; 40^2 is not a multiple of the kernel's tile (padded rows and columns)."""
+    for i, scene in enumerate(apartments[:2]):
+        views = _views(scene, 3, seed=20 + i)
+        out = _render_kernels(scene, views, size=40 if i else SIZE)
+        for name in ("rgb", "depth", "seg"):
+            np.testing.assert_array_equal(np.asarray(getattr(out["pallas"], name)),
+                                          np.asarray(getattr(out["xla"], name)), err_msg=name)
+        assert (np.asarray(out["xla"].seg) > 0).mean() > 0.5  # the views see the apartment
+
+
+def test_the_pallas_kernel_breaks_depth_ties_to_the_lower_slot(apartments):
+    """A wall duplicated into a later slot ties at every pixel it covers: both paths keep the lower slot (the
+    reference's in-order scan), wherever the nearest-first order puts the copy."""
+    scene = apartments[0]
+    g = scene.geoms
+    valid = np.asarray(g.valid)
+    src = int(np.flatnonzero(valid & (np.asarray(g.type) == BOX))[0])  # the first valid box
+    dst = int(np.flatnonzero(~valid & (np.arange(valid.size) > src) & (np.asarray(g.type) == BOX))[0])  # a free one
+    fields = {k: np.asarray(getattr(g, k)).copy() for k in ("type", "pos", "rot", "size", "valid", "seg", "rgb")}
+    for v in fields.values():
+        v[dst] = v[src]
+    fields["seg"][dst] = fields["seg"].max() + 1  # tell the copy apart in the picture
+    dup = g.replace(**fields)
+    cam = np.asarray(g.pos)[src, :2]
+    views = (np.array([[cam[0] + 1.0, cam[1], 0.21], [cam[0], cam[1] + 1.0, 0.21]], np.float32),
+             np.array([np.pi, -np.pi / 2], np.float32), np.full(2, np.pi / 2, np.float32))
+    out = _render_kernels(scene, views, size=SIZE, geoms=dup)
+    seg = {k: np.asarray(o.seg) for k, o in out.items()}
+    np.testing.assert_array_equal(seg["pallas"], seg["xla"])
+    assert not (seg["pallas"] == fields["seg"][dst]).any()

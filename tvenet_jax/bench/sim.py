@@ -59,6 +59,8 @@ def _parse(argv):
         choices=("rgb_depth_seg", "depth_seg", "rgb_depth"),
         help="EnvConfig.render_outputs",
     )
+    p.add_argument("--kernel", default="xla", choices=("auto", "xla", "pallas"),
+                   help="EnvConfig.render_kernel (the nearest-hit scan: auto = Pallas on a CUDA GPU, XLA elsewhere)")
     p.add_argument("--camera", type=Path, default=None, metavar="CALIB.yaml",
                    help="EnvConfig.camera from a calibration file (e.g. tvenet_jax/deploy/calibrations/"
                         "jetbot_imx219_160.yaml: the ray-table path); default the ideal pinhole")
@@ -312,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.sim.batch import fit_light_slots, stack_params
     from tvenet_jax.sim.env import EnvConfig, JetbotEnv
 
-    cfg = EnvConfig(image_size=args.image_size[0], render_method=args.renderer, render_outputs=args.outputs)
+    cfg = EnvConfig(image_size=args.image_size[0], render_method=args.renderer, render_outputs=args.outputs,
+                    render_kernel=args.kernel)
     if args.camera is not None:
         from tvenet_jax.core.camera import load_calibration
 
@@ -332,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
     print(
-        f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}), camera "
+        f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}, kernel "
+        f"{cfg.render_kernel}), camera "
         f"{args.camera or 'ideal pinhole'}, "
         f"max_geoms {cfg.max_geoms}, render_chunk {cfg.render_chunk}, "
         f"physics {cfg.physics}, steps/call {args.steps}, repeats {args.repeats}"

@@ -44,11 +44,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tvenet_jax.render.nearest_kernel import nearest_extrusions
 from tvenet_jax.render.raycast import Lights, RenderOut, exact_float32
 from tvenet_jax.render.shading import shade_gl
 from tvenet_jax.sim.geoms import BOX, CYLINDER, ELLIPSOID, PLANE, SPHERE, SceneGeoms, ellipsoid_radii, type_ranges
 
 OUTPUTS = ("rgb_depth_seg", "depth_seg", "rgb_depth")
+KERNELS = ("auto", "xla", "pallas")
 _INF = 1e9
 _EPS = 1e-6
 _UPRIGHT = 1.0 - 1e-4  # |rot[2, 2]| above this: the geom's local z axis is vertical
@@ -270,10 +272,25 @@ def _spheres_and_plane(geoms: SceneGeoms, o, dh, dz):
     return jnp.where(better, tp, bt), jnp.where(better, p, bi).astype(jnp.int32)
 
 
-def _nearest(geoms: SceneGeoms, fp: Footprints, n: int, o, dh, dz, visible_chunk: int):
-    """Exact nearest hit per pixel over all slots: (t float[H, W], slot int32[H, W], -1 where none)."""
+def _nearest(geoms: SceneGeoms, fp: Footprints, n: int, o, dh, dz, visible_chunk: int, kernel: str = "xla"):
+    """Exact nearest hit per pixel over all slots: (t float[H, W], slot int32[H, W], -1 where none). kernel (see
+    `render_fast`) picks the box/cylinder scan of a pinhole view: "xla" the chunk loop below, "pallas" the tiled
+    kernel of `nearest_kernel` (compiled on a GPU, interpreted elsewhere), "auto" the kernel on a CUDA GPU."""
     bt, bi = _spheres_and_plane(geoms, o, dh, dz)
     inv_dz = 1.0 / _safe(dz)
+    if kernel == "xla" or not isinstance(fp, ColumnFootprints):
+        return _chunk_scan(fp, n, o, inv_dz, bt, bi, visible_chunk)
+
+    def tiled(interpret):
+        return lambda: nearest_extrusions(fp.t0[0], fp.t1[0], fp.zlo, fp.zhi, fp.key, o[2], inv_dz[:, 0], bt, bi,
+                                          interpret=interpret)
+
+    default = tiled(True) if kernel == "pallas" else lambda: _chunk_scan(fp, n, o, inv_dz, bt, bi, visible_chunk)
+    return jax.lax.platform_dependent(cuda=tiled(False), default=default)
+
+
+def _chunk_scan(fp: Footprints, n: int, o, inv_dz, bt, bi, visible_chunk: int):
+    """`_nearest`'s box/cylinder part in XLA: chunks of `visible_chunk` slots, nearest first, merged into (bt, bi)."""
     m = min(visible_chunk, n)
     if m >= n:  # one chunk holds every slot: no sorting, no loop
         t, i = _chunk_hits(fp, jnp.arange(n), o[2], inv_dz)
@@ -299,7 +316,7 @@ def _nearest(geoms: SceneGeoms, fp: Footprints, n: int, o, dh, dz, visible_chunk
     return bt, bi
 
 
-@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs"))
+@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "kernel"))
 @exact_float32
 def render_fast(
     geoms: SceneGeoms,
@@ -314,6 +331,7 @@ def render_fast(
     rgb_scale: jnp.ndarray | None = None,
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
+    kernel: str = "xla",
 ) -> RenderOut:
     """Render one view of a level camera (same arguments and result as `raycast.render`).
 
@@ -323,6 +341,9 @@ def render_fast(
     ray of every pixel (forward > 0, any length; `core.camera.sim_ray_table` of a calibrated camera) instead of
     the hfov pinhole; depth stays planar (along forward). Its pixels do not share columns, so the footprint test
     runs per pixel and scanned chunk instead of once per column.
+    kernel: how a pinhole view finds its nearest box/cylinder hits: "auto" (the Pallas kernel of
+    `nearest_kernel` on a CUDA GPU, the XLA chunk scan elsewhere), "xla", or "pallas" (interpreted off a GPU: slow,
+    for tests). The pictures are the same.
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
     if geoms.mesh is not None:
@@ -330,6 +351,8 @@ def render_fast(
                          "with tvenet_jax.render.render_view (adds the triangle pass)")
     if outputs not in OUTPUTS:
         raise ValueError(f"outputs={outputs!r}; use one of {OUTPUTS}")
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r}; use one of {KERNELS}")
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
         f = (size / 2.0) / jnp.tan(hfov / 2.0)
         cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0
@@ -348,7 +371,7 @@ def render_fast(
     wedge = None if rays is None else (cam_rot[:2, 0], cam_rot[:2, 1], jnp.min(lat), jnp.max(lat))
     with jax.named_scope("raycast"):  # names its ops in profiles (bench.trace_top), as do the scopes below
         fp = _footprints(geoms, n, cam_pos, dh, wedge)
-        t, idx = _nearest(geoms, fp, n, cam_pos, dh, dz, chunk)
+        t, idx = _nearest(geoms, fp, n, cam_pos, dh, dz, chunk, kernel)
     hit = idx >= 0
     safe = jnp.maximum(idx, 0)
     depth = jnp.where(hit & (t < far), t, far).astype(jnp.float32)

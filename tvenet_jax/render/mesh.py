@@ -170,7 +170,7 @@ def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forwar
     return jnp.round(jnp.clip(col, 0.0, 1.0) * 255.0).astype(jnp.uint8).T
 
 
-@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "method"))
+@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "method", "kernel"))
 @exact_float32
 def render_with_meshes(
     geoms: SceneGeoms,
@@ -186,6 +186,7 @@ def render_with_meshes(
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
     method: str = "fast",
+    kernel: str = "xla",
 ) -> RenderOut:
     """One view of a table with triangles (arguments as `render.render_view`): the primitives by the `method` ray
     caster, the triangles here, the nearer per pixel. Fields not in `outputs` are zeros."""
@@ -195,7 +196,7 @@ def render_with_meshes(
     rgb_scale = None if rgb_scale is None else rgb_scale[:g]
     if method == "fast":
         prim = render_fast(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
-                           rgb_scale=rgb_scale, outputs=outputs, rays=rays)
+                           rgb_scale=rgb_scale, outputs=outputs, rays=rays, kernel=kernel)
     else:
         prim = render(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
                       rgb_scale=rgb_scale, rays=rays)

@@ -53,6 +53,10 @@ class EnvConfig:
     # "rgb_depth_seg" (all), "depth_seg" (no shading) or "rgb_depth" (no segmentation; zeros where not rendered).
     render_method: str = "fast"
     render_outputs: str = "rgb_depth_seg"
+    # How the fast renderer finds a pinhole view's nearest box/cylinder hits: "auto" (a Pallas kernel on a CUDA GPU,
+    # XLA elsewhere), "xla" or "pallas" (render/nearest_kernel.py; interpreted off a GPU). Same pictures. "xla"
+    # by default until the kernel has been timed on a GPU (docs/PERFORMANCE.md).
+    render_kernel: str = "xla"
     # Camera (core.camera.CameraModel) of the frames the robot runtime receives, e.g.
     # `load_calibration(path).scaled(224, 224)` for the CSI pipeline's 224x224 frames. The renderer casts one ray
     # per pixel of the image_size network input made from them (the runtime's centre square crop and resize), and
@@ -259,6 +263,7 @@ class JetbotEnv:
             rgb_scale=appearance.rgb_scale,
             method=self.cfg.render_method,
             outputs=outputs or self.cfg.render_outputs,
+            kernel=self.cfg.render_kernel,
             rays=appearance.ray_table,
         )
 
