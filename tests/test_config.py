@@ -39,6 +39,9 @@ def test_inconsistent_config_is_an_error():
     with pytest.raises(C.ConfigError, match="goal_point.*use one of"):
         load_config("debug", ["goal_point=center"])
     assert load_config("debug", ["goal_point=frontier"]).goal_point == "frontier"
+    with pytest.raises(C.ConfigError, match="env.render_kernel.*use one of"):
+        load_config("debug", ["env.render_kernel=palas"])
+    assert load_config("debug", ["env.render_kernel=auto"]).env.render_kernel == "auto"
     # goal_until 'arrival' is an evaluation / runtime rule: a trainer refuses it (fixed-period decisions).
     from tvenet_jax.sim.env import JetbotEnv
     from tvenet_jax.training.loop import make_trainer

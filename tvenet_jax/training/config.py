@@ -32,6 +32,9 @@ from tvenet_jax.core.config import (  # noqa: F401  (the sections of TrainConfig
 from tvenet_jax.core.localize import LocalizeConfig
 from tvenet_jax.core.modes import GOAL_MASKS, GOAL_POINTS, PRECISIONS
 from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
+from tvenet_jax.render import METHODS as RENDER_METHODS
+from tvenet_jax.render import OUTPUTS as RENDER_OUTPUTS
+from tvenet_jax.render.fast import KERNELS as RENDER_KERNELS
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
 
@@ -124,6 +127,9 @@ class TrainConfig:
         need(self.goal_mask in GOAL_MASKS, "goal_mask", f"use one of {GOAL_MASKS}")
         need(self.goal_point in GOAL_POINTS, "goal_point", f"use one of {GOAL_POINTS}")
         need(self.precision in PRECISIONS, "precision", f"use one of {PRECISIONS}")
+        need(self.env.render_method in RENDER_METHODS, "env.render_method", f"use one of {RENDER_METHODS}")
+        need(self.env.render_outputs in RENDER_OUTPUTS, "env.render_outputs", f"use one of {RENDER_OUTPUTS}")
+        need(self.env.render_kernel in RENDER_KERNELS, "env.render_kernel", f"use one of {RENDER_KERNELS}")
         need(
             self.eval.steps % EVAL_EVERY == 0,
             "eval.steps",
