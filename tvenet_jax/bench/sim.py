@@ -59,7 +59,7 @@ def _parse(argv):
         choices=("rgb_depth_seg", "depth_seg", "rgb_depth"),
         help="EnvConfig.render_outputs",
     )
-    p.add_argument("--kernel", default="xla", choices=("auto", "xla", "pallas"),
+    p.add_argument("--kernel", default="auto", choices=("auto", "xla", "pallas"),
                    help="EnvConfig.render_kernel (the nearest-hit scan: auto = Pallas on a CUDA GPU, XLA elsewhere)")
     p.add_argument("--camera", type=Path, default=None, metavar="CALIB.yaml",
                    help="EnvConfig.camera from a calibration file (e.g. tvenet_jax/deploy/calibrations/"

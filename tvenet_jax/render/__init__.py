@@ -28,7 +28,7 @@ def render_view(
     method: str = "fast",
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
-    kernel: str = "xla",
+    kernel: str = "auto",
 ) -> RenderOut:
     """Render one view (arguments as `raycast.render`). method "fast" (level camera, vertical extrusions: the
     scenes this project generates) or "reference" (any pose and geom rotation). outputs "rgb_depth_seg",

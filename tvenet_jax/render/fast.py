@@ -331,7 +331,7 @@ def render_fast(
     rgb_scale: jnp.ndarray | None = None,
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
-    kernel: str = "xla",
+    kernel: str = "auto",
 ) -> RenderOut:
     """Render one view of a level camera (same arguments and result as `raycast.render`).
 

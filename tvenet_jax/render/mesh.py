@@ -186,7 +186,7 @@ def render_with_meshes(
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
     method: str = "fast",
-    kernel: str = "xla",
+    kernel: str = "auto",
 ) -> RenderOut:
     """One view of a table with triangles (arguments as `render.render_view`): the primitives by the `method` ray
     caster, the triangles here, the nearer per pixel. Fields not in `outputs` are zeros."""

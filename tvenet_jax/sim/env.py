@@ -54,9 +54,9 @@ class EnvConfig:
     render_method: str = "fast"
     render_outputs: str = "rgb_depth_seg"
     # How the fast renderer finds a pinhole view's nearest box/cylinder hits: "auto" (a Pallas kernel on a CUDA GPU,
-    # XLA elsewhere), "xla" or "pallas" (render/nearest_kernel.py; interpreted off a GPU). Same pictures. "xla"
-    # by default until the kernel has been timed on a GPU (docs/PERFORMANCE.md).
-    render_kernel: str = "xla"
+    # XLA elsewhere), "xla" or "pallas" (render/nearest_kernel.py; interpreted off a GPU). Same pictures; the
+    # kernel renders 1.5x faster on an H100 (docs/PERFORMANCE.md).
+    render_kernel: str = "auto"
     # Camera (core.camera.CameraModel) of the frames the robot runtime receives, e.g.
     # `load_calibration(path).scaled(224, 224)` for the CSI pipeline's 224x224 frames. The renderer casts one ray
     # per pixel of the image_size network input made from them (the runtime's centre square crop and resize), and
