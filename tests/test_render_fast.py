@@ -208,3 +208,38 @@ def test_the_pallas_kernel_breaks_depth_ties_to_the_lower_slot(apartments):
     seg = {k: np.asarray(o.seg) for k, o in out.items()}
     np.testing.assert_array_equal(seg["pallas"], seg["xla"])
     assert not (seg["pallas"] == fields["seg"][dst]).any()
+
+
+def test_the_pallas_lighting_kernel_gives_the_xla_colours(apartments):
+    """`render.shading_kernel` (interpreted on the CPU) against `shade_gl`'s XLA lighting, with colour and light
+    randomisation: the same arithmetic in the same order, so the same bytes here (a GPU's exp / log may round
+    differently: the bar is the parity tests' 1/255)."""
+    scene = apartments[2]
+    views = _views(scene, 3, seed=31)
+    rng = np.random.default_rng(31)
+    g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    lights = lights.replace(diffuse=lights.diffuse * np.float32(rng.uniform(0.7, 1.3)))
+    scale = jnp.asarray(1.0 + 0.15 * rng.uniform(-1, 1, (g.capacity, 3)), jnp.float32)
+    out = {}
+    for k in ("xla", "pallas"):
+        fn = jax.vmap(lambda c, y, h, k=k: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
+                                                       rgb_scale=scale, shade_kernel=k))
+        out[k] = np.asarray(jax.jit(fn)(*views).rgb, np.int32)
+    diff = np.abs(out["pallas"] - out["xla"])
+    assert diff.max() <= 1 and (diff == 0).mean() >= 0.999, (diff.max(), (diff == 0).mean())
+    assert out["xla"].std() > 10  # lit, textured pictures
+
+
+def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments):
+    """Both kernels pass Pallas's Triton lowering (power-of-two blocks, supported primitives), checked from the CPU
+    by lowering the batched render for the "cuda" platform: what CI can check of the GPU path without a GPU."""
+    scene = apartments[0]
+    g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    views = tuple(jnp.asarray(v) for v in _views(scene, 2, seed=5))
+    fn = jax.jit(jax.vmap(lambda c, y, h: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
+                                                      kernel="auto", shade_kernel="auto")))
+    hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
+    for name in ("nearest_extrusions", "light_pixels"):
+        assert name in hlo, name

@@ -61,6 +61,8 @@ def _parse(argv):
     )
     p.add_argument("--kernel", default="auto", choices=("auto", "xla", "pallas"),
                    help="EnvConfig.render_kernel (the nearest-hit scan: auto = Pallas on a CUDA GPU, XLA elsewhere)")
+    p.add_argument("--shade-kernel", default="xla", choices=("auto", "xla", "pallas"),
+                   help="EnvConfig.shade_kernel (the lighting: auto = Pallas on a CUDA GPU, XLA elsewhere)")
     p.add_argument("--camera", type=Path, default=None, metavar="CALIB.yaml",
                    help="EnvConfig.camera from a calibration file (e.g. tvenet_jax/deploy/calibrations/"
                         "jetbot_imx219_160.yaml: the ray-table path); default the ideal pinhole")
@@ -315,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     from tvenet_jax.sim.env import EnvConfig, JetbotEnv
 
     cfg = EnvConfig(image_size=args.image_size[0], render_method=args.renderer, render_outputs=args.outputs,
-                    render_kernel=args.kernel)
+                    render_kernel=args.kernel, shade_kernel=args.shade_kernel)
     if args.camera is not None:
         from tvenet_jax.core.camera import load_calibration
 
@@ -336,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
     print(
         f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}, kernel "
-        f"{cfg.render_kernel}), camera "
+        f"{cfg.render_kernel}, shade kernel {cfg.shade_kernel}), camera "
         f"{args.camera or 'ideal pinhole'}, "
         f"max_geoms {cfg.max_geoms}, render_chunk {cfg.render_chunk}, "
         f"physics {cfg.physics}, steps/call {args.steps}, repeats {args.repeats}"

@@ -29,19 +29,22 @@ def render_view(
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
     kernel: str = "auto",
+    shade_kernel: str = "xla",
 ) -> RenderOut:
     """Render one view (arguments as `raycast.render`). method "fast" (level camera, vertical extrusions: the
     scenes this project generates) or "reference" (any pose and geom rotation). outputs "rgb_depth_seg",
     "depth_seg" or "rgb_depth": fields not rendered are zeros (the reference always renders all three). rays:
     optional float[S, S, 3] body-frame ray table of a calibrated camera (`core.camera.sim_ray_table`) replacing
-    the hfov pinhole; depth stays planar. kernel: the fast ray caster's nearest-hit scan (`fast.render_fast`)."""
+    the hfov pinhole; depth stays planar. kernel, shade_kernel: the fast ray caster's nearest-hit scan and lighting
+    (`fast.render_fast`)."""
     if method not in METHODS:
         raise ValueError(f"render method {method!r}; use one of {METHODS}")
     if outputs not in OUTPUTS:
         raise ValueError(f"render outputs {outputs!r}; use one of {OUTPUTS}")
     if geoms.mesh is not None:  # triangles: the primitives by `method`, then the triangle pass
         return render_with_meshes(geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk,
-                                  rgb_scale=rgb_scale, outputs=outputs, rays=rays, method=method, kernel=kernel)
+                                  rgb_scale=rgb_scale, outputs=outputs, rays=rays, method=method, kernel=kernel,
+                                  shade_kernel=shade_kernel)
     if method == "reference":
         out = render(
             geoms, lights, cam_pos, cam_rot, hfov, size=size, far=far, chunk=chunk, rgb_scale=rgb_scale, rays=rays
@@ -64,4 +67,5 @@ def render_view(
         outputs=outputs,
         rays=rays,
         kernel=kernel,
+        shade_kernel=shade_kernel,
     )

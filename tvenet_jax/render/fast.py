@@ -316,7 +316,7 @@ def _chunk_scan(fp: Footprints, n: int, o, inv_dz, bt, bi, visible_chunk: int):
     return bt, bi
 
 
-@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "kernel"))
+@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "kernel", "shade_kernel"))
 @exact_float32
 def render_fast(
     geoms: SceneGeoms,
@@ -332,6 +332,7 @@ def render_fast(
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
     kernel: str = "auto",
+    shade_kernel: str = "xla",
 ) -> RenderOut:
     """Render one view of a level camera (same arguments and result as `raycast.render`).
 
@@ -343,7 +344,8 @@ def render_fast(
     runs per pixel and scanned chunk instead of once per column.
     kernel: how a pinhole view finds its nearest box/cylinder hits: "auto" (the Pallas kernel of
     `nearest_kernel` on a CUDA GPU, the XLA chunk scan elsewhere), "xla", or "pallas" (interpreted off a GPU: slow,
-    for tests). The pictures are the same.
+    for tests). The pictures are the same. shade_kernel: the lighting in XLA ("xla") or as the Pallas kernel of
+    `shading_kernel` ("auto": on a CUDA GPU; "pallas": everywhere, interpreted off a GPU); not yet timed on a GPU.
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
     if geoms.mesh is not None:
@@ -353,6 +355,8 @@ def render_fast(
         raise ValueError(f"outputs={outputs!r}; use one of {OUTPUTS}")
     if kernel not in KERNELS:
         raise ValueError(f"kernel={kernel!r}; use one of {KERNELS}")
+    if shade_kernel not in KERNELS:
+        raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {KERNELS}")
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
         f = (size / 2.0) / jnp.tan(hfov / 2.0)
         cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0
@@ -417,7 +421,8 @@ def render_fast(
         nw = [jnp.where(is_sph, n_sph[c], jnp.where(is_pl, n_pl[c], n_bc[c])) for c in range(3)]
         inv_n = 1.0 / jnp.maximum(jnp.sqrt(nw[0] * nw[0] + nw[1] * nw[1] + nw[2] * nw[2]), _EPS)
         nw = tuple(c * inv_n for c in nw)
-    rgb = shade_gl(geoms, lights, safe, hit, p, nw, cam_pos, cam_rot[:, 0], rgb_scale).reshape(size, size, 3)
+    rgb = shade_gl(geoms, lights, safe, hit, p, nw, cam_pos, cam_rot[:, 0], rgb_scale, kernel=shade_kernel)
+    rgb = rgb.reshape(size, size, 3)
     return RenderOut(rgb=rgb, depth=depth, seg=seg)
 
 

@@ -170,7 +170,7 @@ def shade_triangles(mesh: SceneMeshes, lights: Lights, tri, o, dirs, eye, forwar
     return jnp.round(jnp.clip(col, 0.0, 1.0) * 255.0).astype(jnp.uint8).T
 
 
-@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "method", "kernel"))
+@functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "method", "kernel", "shade_kernel"))
 @exact_float32
 def render_with_meshes(
     geoms: SceneGeoms,
@@ -187,6 +187,7 @@ def render_with_meshes(
     rays: jnp.ndarray | None = None,
     method: str = "fast",
     kernel: str = "auto",
+    shade_kernel: str = "xla",
 ) -> RenderOut:
     """One view of a table with triangles (arguments as `render.render_view`): the primitives by the `method` ray
     caster, the triangles here, the nearer per pixel. Fields not in `outputs` are zeros."""
@@ -196,7 +197,8 @@ def render_with_meshes(
     rgb_scale = None if rgb_scale is None else rgb_scale[:g]
     if method == "fast":
         prim = render_fast(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
-                           rgb_scale=rgb_scale, outputs=outputs, rays=rays, kernel=kernel)
+                           rgb_scale=rgb_scale, outputs=outputs, rays=rays, kernel=kernel,
+                           shade_kernel=shade_kernel)
     else:
         prim = render(prims, lights, cam_pos, cam_rot, hfov, size=size, far=_OPEN_FAR, chunk=chunk,
                       rgb_scale=rgb_scale, rays=rays)

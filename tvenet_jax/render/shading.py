@@ -25,6 +25,7 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
+from tvenet_jax.render.shading_kernel import light_pixels
 from tvenet_jax.sim.geoms import (
     BOX,
     CYLINDER,
@@ -282,12 +283,14 @@ def texture(geoms: SceneGeoms, safe, loc):
     return jnp.where(mode == UV_NONE, 1.0, texel)
 
 
-def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, rgb_scale=None):
+def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, rgb_scale=None, kernel="xla"):
     """uint8[R, 3] colour of the hit points as MuJoCo's OpenGL renderer draws them (black where nothing is hit).
 
     safe int[R] winning slot (0 where none); hit bool[R]; p, n: (x, y, z) tuples of float[R] world hit points and
     unit normals; eye float[3] camera position; forward float[3] camera view axis (the headlight's direction);
-    rgb_scale optional float[G, 3] colour multiplier (domain randomisation).
+    rgb_scale optional float[G, 3] colour multiplier (domain randomisation). kernel: the lighting in XLA ("xla"),
+    or as the Pallas kernel of `shading_kernel` ("pallas": compiled on a CUDA GPU, interpreted elsewhere; "auto":
+    the kernel on a CUDA GPU, XLA elsewhere).
     """
     safe, hit, p, n = jax.lax.optimization_barrier((safe, hit, jnp.stack(p), jnp.stack(n)))  # materialised hits
     base = geoms.rgb if rgb_scale is None else geoms.rgb * rgb_scale  # [G, 3]
@@ -309,6 +312,17 @@ def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, r
             vc = jnp.clip(rgb * (emis + amb) + spec * spc, 0.0, 1.0)
             return weights[k] * vc
 
-        col = weighted(0) + weighted(1) + weighted(2)
-        color = jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0)
-        return jnp.round(color * 255.0).astype(jnp.uint8).T
+        def in_xla():
+            col = weighted(0) + weighted(1) + weighted(2)
+            return jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0) * 255.0
+
+        def in_kernel(interpret):
+            return lambda: light_pixels(lights, vp, n, weights, rgb, spec, shin, emis, texel, hit, eye, forward,
+                                        interpret=interpret)
+
+        if kernel == "xla":
+            color = in_xla()
+        else:
+            color = jax.lax.platform_dependent(cuda=in_kernel(False),
+                                               default=in_kernel(True) if kernel == "pallas" else in_xla)
+        return jnp.round(color).astype(jnp.uint8).T

@@ -57,6 +57,9 @@ class EnvConfig:
     # XLA elsewhere), "xla" or "pallas" (render/nearest_kernel.py; interpreted off a GPU). Same pictures; the
     # kernel renders 1.5x faster on an H100 (docs/PERFORMANCE.md).
     render_kernel: str = "auto"
+    # The lighting of the fast renderer's shading: "xla", or the Pallas kernel of render/shading_kernel.py ("auto":
+    # on a CUDA GPU; "pallas": everywhere, interpreted off a GPU). Pictures within 1/255; not yet timed on a GPU.
+    shade_kernel: str = "xla"
     # Camera (core.camera.CameraModel) of the frames the robot runtime receives, e.g.
     # `load_calibration(path).scaled(224, 224)` for the CSI pipeline's 224x224 frames. The renderer casts one ray
     # per pixel of the image_size network input made from them (the runtime's centre square crop and resize), and
@@ -264,6 +267,7 @@ class JetbotEnv:
             method=self.cfg.render_method,
             outputs=outputs or self.cfg.render_outputs,
             kernel=self.cfg.render_kernel,
+            shade_kernel=self.cfg.shade_kernel,
             rays=appearance.ray_table,
         )
 

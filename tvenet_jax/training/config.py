@@ -130,6 +130,7 @@ class TrainConfig:
         need(self.env.render_method in RENDER_METHODS, "env.render_method", f"use one of {RENDER_METHODS}")
         need(self.env.render_outputs in RENDER_OUTPUTS, "env.render_outputs", f"use one of {RENDER_OUTPUTS}")
         need(self.env.render_kernel in RENDER_KERNELS, "env.render_kernel", f"use one of {RENDER_KERNELS}")
+        need(self.env.shade_kernel in RENDER_KERNELS, "env.shade_kernel", f"use one of {RENDER_KERNELS}")
         need(
             self.eval.steps % EVAL_EVERY == 0,
             "eval.steps",
