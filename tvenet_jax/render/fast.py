@@ -343,9 +343,10 @@ def render_fast(
     the hfov pinhole; depth stays planar (along forward). Its pixels do not share columns, so the footprint test
     runs per pixel and scanned chunk instead of once per column.
     kernel: how a pinhole view finds its nearest box/cylinder hits: "auto" (the Pallas kernel of
-    `nearest_kernel` on a CUDA GPU, the XLA chunk scan elsewhere), "xla", or "pallas" (interpreted off a GPU: slow,
-    for tests). The pictures are the same. shade_kernel: the lighting in XLA ("xla") or as the Pallas kernel of
-    `shading_kernel` ("auto": on a CUDA GPU; "pallas": everywhere, interpreted off a GPU); not yet timed on a GPU.
+    `nearest_kernel` on a CUDA GPU when it is the only device, else the XLA chunk scan), "xla", or "pallas"
+    (interpreted off a GPU: slow, for tests). The pictures are the same. shade_kernel: the lighting in XLA ("xla")
+    or as the Pallas kernel of `shading_kernel` ("auto": as for `kernel`; "pallas": everywhere, interpreted off a
+    GPU); not yet timed on a GPU.
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
     if geoms.mesh is not None:
@@ -357,6 +358,10 @@ def render_fast(
         raise ValueError(f"kernel={kernel!r}; use one of {KERNELS}")
     if shade_kernel not in KERNELS:
         raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {KERNELS}")
+    if jax.device_count() > 1:  # a Pallas call is one custom call, which XLA's SPMD partitioner cannot split over
+        # the devices that the env batch is sharded over (training.sharding): it would run every env on every device
+        kernel = "xla" if kernel == "auto" else kernel
+        shade_kernel = "xla" if shade_kernel == "auto" else shade_kernel
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
         f = (size / 2.0) / jnp.tan(hfov / 2.0)
         cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0

@@ -53,12 +53,12 @@ class EnvConfig:
     # "rgb_depth_seg" (all), "depth_seg" (no shading) or "rgb_depth" (no segmentation; zeros where not rendered).
     render_method: str = "fast"
     render_outputs: str = "rgb_depth_seg"
-    # How the fast renderer finds a pinhole view's nearest box/cylinder hits: "auto" (a Pallas kernel on a CUDA GPU,
-    # XLA elsewhere), "xla" or "pallas" (render/nearest_kernel.py; interpreted off a GPU). Same pictures; the
-    # kernel renders 1.5x faster on an H100 (docs/PERFORMANCE.md).
+    # How the fast renderer finds a pinhole view's nearest box/cylinder hits: "auto" (a Pallas kernel on a CUDA GPU
+    # that is the only device; XLA elsewhere and with several devices, which shard the envs), "xla" or "pallas"
+    # (render/nearest_kernel.py; interpreted off a GPU). Same pictures; the kernel renders 1.5x faster on an H100.
     render_kernel: str = "auto"
     # The lighting of the fast renderer's shading: "xla", or the Pallas kernel of render/shading_kernel.py ("auto":
-    # on a CUDA GPU; "pallas": everywhere, interpreted off a GPU). Pictures within 1/255; not yet timed on a GPU.
+    # as render_kernel; "pallas": everywhere, interpreted off a GPU). Pictures within 1/255; not yet timed on a GPU.
     shade_kernel: str = "xla"
     # Camera (core.camera.CameraModel) of the frames the robot runtime receives, e.g.
     # `load_calibration(path).scaled(224, 224)` for the CSI pipeline's 224x224 frames. The renderer casts one ray
