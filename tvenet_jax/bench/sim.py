@@ -2,7 +2,8 @@
 
     python -m tvenet_jax.bench.sim --envs 1,64,1024 --steps 20 [--image-size 128[,64]] [--scenes 16]
         [--split train] [--gl-frames 200] [--repeats 3] [--profile DIR] [--renderer fast|reference]
-        [--outputs rgb_depth_seg|depth_seg|rgb_depth] [--scene-files A.xml[,B.xml]]
+        [--outputs rgb_depth_seg|depth_seg|rgb_depth] [--kernel auto|xla|pallas] [--shade-kernel auto|xla|pallas]
+        [--scene-files A.xml[,B.xml]]
 
 Env i of a batch runs generated scene i mod K (K = --scenes, generated into a temporary folder; scenes that
 do not fit the production capacities, padded geom layout or physics slots, are skipped and the next index is
@@ -13,6 +14,8 @@ also times MuJoCo's OpenGL renderer (RGB + depth at the same size, `GLRenderer`,
 the ratio; `--gl-frames 0` skips it. An env count that does not fit in memory is reported and the next one
 is tried. `--image-size 128,64` gives one row per image size and env count; `--renderer reference` times the
 reference ray caster (render/raycast.py) instead of the fast column renderer (render/fast.py, the default).
+`--kernel` / `--shade-kernel` pick the nearest-hit scan and the lighting (`EnvConfig.render_kernel` /
+`shade_kernel`: Pallas kernels or XLA; `python -m tvenet_jax.bench.render_ab` compares such variants' pictures).
 `--scene-files` times the given MJCF files instead of generated apartments (e.g. the mesh example against a
 primitive one; every file is loaded with the triangle capacity that holds the largest's meshes).
 """
