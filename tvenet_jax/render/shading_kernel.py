@@ -13,14 +13,10 @@ The kernel returns the colour times 255 before rounding (Triton has no round-hal
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
-
-if TYPE_CHECKING:  # shading imports this module
-    from tvenet_jax.render.shading import Lights
 
 _EPS = 1e-6  # shading._EPS
 BLOCK = 1024  # pixels per program
@@ -30,8 +26,9 @@ _PER_LIGHT = 3 * 7 + 4
 _HEAD = 15  # eye, forward (the headlight's direction), ambient, headlight diffuse, headlight specular
 
 
-def _pack(lights: Lights, eye, forward):
-    """float32[15 + 25 L]: the view's constants in the order the kernel reads them."""
+def _pack(lights, eye, forward):
+    """float32[15 + 25 L]: the view's constants (lights: `shading.Lights`, capacity L) in the order the kernel reads
+    them."""
     dn = lights.dir / jnp.maximum(jnp.linalg.norm(lights.dir, axis=-1, keepdims=True), _EPS)  # as vertex_light's
     per = [lights.pos, lights.dir, dn, lights.diffuse, lights.light_ambient, lights.specular, lights.attenuation,
            lights.cutoff_cos[:, None], lights.exponent[:, None], lights.directional[:, None].astype(jnp.float32),
@@ -104,11 +101,12 @@ def _kernel(n_lights, c_ref, vp_ref, n_ref, w_ref, rgb_ref, tex_ref, mat_ref, ou
 
 
 @functools.partial(jax.jit, static_argnames=("interpret",))
-def light_pixels(lights: Lights, vp, n, weights, rgb, spec, shin, emis, texel, hit, eye, forward, *,
+def light_pixels(lights, vp, n, weights, rgb, spec, shin, emis, texel, hit, eye, forward, *,
                  interpret: bool = False):
     """float32[3, R]: 255 x the colour `shade_gl` computes from its materialised hits (before rounding).
 
-    vp float[3 vertices, 3, R]; n, weights, rgb, texel float[3, R]; spec, shin, emis float[R]; hit bool[R];
+    lights `shading.Lights` (which imports this module); vp float[3 vertices, 3, R]; n, weights, rgb, texel
+    float[3, R]; spec, shin, emis float[R]; hit bool[R];
     eye, forward float[3]. interpret: Pallas's interpreter (any backend) instead of the compiled kernel (a GPU)."""
     r = hit.shape[0]
     blk = min(BLOCK, pl.next_power_of_2(r))
