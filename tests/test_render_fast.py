@@ -275,13 +275,18 @@ def test_auto_keeps_the_xla_path_when_the_envs_shard_over_several_devices(tmp_pa
     assert out.stdout.split("\n")[:2] == ["auto False False", "pallas True True"], out.stdout
 
 
-def test_render_ab_times_variants_and_compares_their_pictures(capsys):
-    """`bench.render_ab`: a typo'd field fails before any child runs; two kernel variants report frames/s and
-    identical pictures."""
+def test_render_ab_names_a_typo_before_running_anything():
     from tvenet_jax.bench import render_ab
 
     with pytest.raises(SystemExit, match="render_kernl=xla.*not field=value"):
         render_ab.main(["--variant", "render_kernl=xla"])
+
+
+@pytest.mark.slow
+def test_render_ab_times_variants_and_compares_their_pictures(capsys):
+    """`bench.render_ab`: two kernel variants, each in its own process, report frames/s and identical pictures."""
+    from tvenet_jax.bench import render_ab
+
     render_ab.main(["--envs", "2", "--image-size", "16", "--steps", "1", "--repeats", "1", "--scenes", "1",
                     "--variant", "render_kernel=xla", "--variant", "render_kernel=pallas,shade_kernel=pallas"])
     out = capsys.readouterr().out
