@@ -43,8 +43,8 @@ def _dot(a, b):
 
 
 def _unit(v):
-    inv = jnp.maximum(jnp.sqrt(_dot(v, v)), _EPS)
-    return tuple(c / inv for c in v)
+    norm = jnp.maximum(jnp.sqrt(_dot(v, v)), _EPS)
+    return tuple(c / norm for c in v)
 
 
 def _pow(x, e):
