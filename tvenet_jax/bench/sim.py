@@ -117,19 +117,32 @@ def _version(dist: str) -> str:
         return "?"
 
 
+def sources_digest(pkg: Path | None = None) -> str:
+    """sha256 (12 hex digits) of the library's Python sources (`tvenet_jax/**/*.py`, by relative path): names the
+    code measured even where a copied checkout's git metadata is stale; the same files give the same digest."""
+    import hashlib
+
+    pkg = Path(__file__).resolve().parents[1] if pkg is None else pkg
+    h = hashlib.sha256()
+    for f in sorted(pkg.rglob("*.py")):
+        h.update(f.relative_to(pkg).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:12]
+
+
 def _source_rev() -> str:
-    """Git revision of the code being measured (read-only git calls), or why it is unknown."""
+    """Git revision of the code being measured (read-only git calls), or why it is unknown, and `sources_digest`."""
     import subprocess
 
     root = str(Path(__file__).resolve().parents[2])
+    digest = f"sources {sources_digest()}"
     try:
         run = lambda *a: subprocess.run(  # noqa: E731
             ["git", "-C", root, *a], capture_output=True, text=True, timeout=10, check=True
         ).stdout.strip()
         dirty = run("status", "--porcelain", "--untracked-files=no")
-        return run("rev-parse", "--short", "HEAD") + (" + uncommitted changes" if dirty else "")
+        return run("rev-parse", "--short", "HEAD") + (" + uncommitted changes" if dirty else "") + f" ({digest})"
     except (OSError, subprocess.SubprocessError):
-        return "unknown (not a git checkout)"
+        return f"unknown, not a git checkout ({digest})"
 
 
 def _load_scenes(args, cfg, tmp: Path):
