@@ -73,25 +73,16 @@ def _child(args) -> None:
     idx = np.arange(n) % stacked.center.shape[0]
     params = jax.device_put(jax.tree_util.tree_map(lambda x: x[idx], stacked))
     state = jax.jit(jax.vmap(env.reset))(params, jax.random.split(jax.random.PRNGKey(n), n))
-    vrender = jax.vmap(env.render)
-
-    @jax.jit
-    def render(params, state):
-        def body(carry, t):
-            pose = state.pose.at[:, 2].add(0.17 * t.astype(jnp.float32))
-            return vrender(params, pose, state.appearance), None
-
-        shapes = jax.eval_shape(vrender, params, state.pose, state.appearance)
-        init = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
-        return jax.lax.scan(body, init, jnp.arange(steps))[0]
+    render = sim._programs(env)["render"]  # bench.sim's render program; it reads only the actions' length
+    actions = jnp.zeros((steps, n), jnp.int32)
 
     t = time.perf_counter()
-    out = jax.block_until_ready(render(params, state))
+    out = jax.block_until_ready(render(params, state, actions))
     compile_s = time.perf_counter() - t
     times = []
     for _ in range(args.repeats):
         t = time.perf_counter()
-        jax.block_until_ready(render(params, state))
+        jax.block_until_ready(render(params, state, actions))
         times.append(time.perf_counter() - t)
     np.savez_compressed(args.out, rgb=np.asarray(out.rgb), depth=np.asarray(out.depth), seg=np.asarray(out.seg))
     print(json.dumps({"compile_s": compile_s, "times": times, "device": jax.devices()[0].device_kind}))
