@@ -231,9 +231,21 @@ def test_the_pallas_lighting_kernel_gives_the_xla_colours(apartments):
     assert out["xla"].std() > 10  # lit, textured pictures
 
 
-def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments):
-    """Both kernels pass Pallas's Triton lowering (power-of-two blocks, supported primitives), checked from the CPU
-    by lowering the batched render for the "cuda" platform: what CI can check of the GPU path without a GPU."""
+def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments, monkeypatch):
+    """Both kernels pass Pallas's Triton lowering (power-of-two blocks, supported primitives) and the Triton
+    module's verifier (operand types, which the GPU checks when it parses the module), checked from the CPU by
+    lowering the batched render for the "cuda" platform: what CI can check of the GPU path without a GPU."""
+    from jax._src.pallas.triton import lowering as triton_lowering
+
+    lower, verified = triton_lowering.lower_jaxpr_to_triton_module, []
+
+    def lower_and_verify(*args, **kwargs):
+        result = lower(*args, **kwargs)
+        result.module.operation.verify()  # raises with the failing op
+        verified.append(True)
+        return result
+
+    monkeypatch.setattr(triton_lowering, "lower_jaxpr_to_triton_module", lower_and_verify)
     scene = apartments[0]
     g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
     lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
@@ -243,6 +255,7 @@ def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments):
     hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
     for name in ("nearest_extrusions", "light_pixels"):
         assert name in hlo, name
+    assert len(verified) == 2
 
 
 def test_auto_keeps_the_xla_path_when_the_envs_shard_over_several_devices(tmp_path):

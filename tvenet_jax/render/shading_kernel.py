@@ -16,9 +16,13 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.experimental import pallas as pl
 
 _EPS = 1e-6  # shading._EPS
+# Typed, not Python, constants in `where`: Pallas's Triton rule gives a weak-typed literal case the predicate's
+# dtype (i1), and the GPU's Triton verifier then rejects the select.
+_ZERO, _ONE = np.float32(0.0), np.float32(1.0)
 BLOCK = 1024  # pixels per program
 # Per light slot, the scalars the kernel reads (in this order): position, direction, its unit vector, diffuse,
 # light ambient, specular, attenuation (3 each), cutoff cosine, exponent, directional and valid (0/1).
@@ -48,7 +52,7 @@ def _unit(v):
 
 
 def _pow(x, e):
-    return jnp.where(x > 0, jnp.exp(e * jnp.log(jnp.maximum(x, 1e-30))), jnp.where(e == 0, 1.0, 0.0))
+    return jnp.where(x > 0, jnp.exp(e * jnp.log(jnp.maximum(x, 1e-30))), jnp.where(e == 0, _ONE, _ZERO))
 
 
 def _vertex_light(c, n_lights, p, n, shin):
@@ -58,7 +62,7 @@ def _vertex_light(c, n_lights, p, n, shin):
     srm = 128.0 * shin
     hl = tuple(-x for x in fwd)
     ndl = _dot(n, hl)
-    sp = jnp.where(ndl > 0, _pow(jnp.maximum(_dot(n, _unit(tuple(hl[k] + v[k] for k in range(3)))), 0.0), srm), 0.0)
+    sp = jnp.where(ndl > 0, _pow(jnp.maximum(_dot(n, _unit(tuple(hl[k] + v[k] for k in range(3)))), 0.0), srm), _ZERO)
     amb = [c(6 + k) + jnp.maximum(ndl, 0.0) * c(9 + k) for k in range(3)]
     spc = [sp * c(12 + k) for k in range(3)]
     for i in range(n_lights):
@@ -70,13 +74,13 @@ def _vertex_light(c, n_lights, p, n, shin):
         dist = jnp.sqrt(_dot(raw, raw))
         dmax = jnp.maximum(dist, _EPS)
         lv = tuple(x / dmax for x in raw)
-        att = jnp.where(directional, 1.0, 1.0 / jnp.maximum(att3[0] + att3[1] * dist + att3[2] * dist * dist, _EPS))
+        att = jnp.where(directional, _ONE, 1.0 / jnp.maximum(att3[0] + att3[1] * dist + att3[2] * dist * dist, _EPS))
         cos_sp = -_dot(lv, dn)
-        spot = jnp.where(cos_sp >= cutoff, _pow(jnp.maximum(cos_sp, 0.0), expo), 0.0)
-        scale = jnp.where(valid, att * jnp.where(directional, 1.0, spot), 0.0)
+        spot = jnp.where(cos_sp >= cutoff, _pow(jnp.maximum(cos_sp, 0.0), expo), _ZERO)
+        scale = jnp.where(valid, att * jnp.where(directional, _ONE, spot), _ZERO)
         ndl = _dot(n, lv)
         half = _unit(tuple(lv[k] + v[k] for k in range(3)))
-        sp = jnp.where(ndl > 0, _pow(jnp.maximum(_dot(n, half), 0.0), srm), 0.0) * scale
+        sp = jnp.where(ndl > 0, _pow(jnp.maximum(_dot(n, half), 0.0), srm), _ZERO) * scale
         ndl = jnp.maximum(ndl, 0.0) * scale
         amb = [amb[k] + scale * lamb[k] + ndl * diffuse[k] for k in range(3)]
         spc = [spc[k] + sp * lspec[k] for k in range(3)]
@@ -97,7 +101,7 @@ def _kernel(n_lights, c_ref, vp_ref, n_ref, w_ref, rgb_ref, tex_ref, mat_ref, ou
         vc = [w * jnp.clip(rgb[k] * (emis + amb[k]) + spec * spc[k], 0.0, 1.0) for k in range(3)]
         col = vc if col is None else [col[k] + vc[k] for k in range(3)]
     for k in range(3):
-        out_ref[k, :] = jnp.where(hit, jnp.clip(col[k] * tex_ref[k, :], 0.0, 1.0), 0.0) * 255.0
+        out_ref[k, :] = jnp.where(hit, jnp.clip(col[k] * tex_ref[k, :], 0.0, 1.0), _ZERO) * 255.0
 
 
 @functools.partial(jax.jit, static_argnames=("interpret",))
