@@ -210,10 +210,11 @@ def test_the_pallas_kernel_breaks_depth_ties_to_the_lower_slot(apartments):
     assert not (seg["pallas"] == fields["seg"][dst]).any()
 
 
-def test_the_pallas_lighting_kernel_gives_the_xla_colours(apartments):
-    """`render.shading_kernel` (interpreted on the CPU) against `shade_gl`'s XLA lighting, with colour and light
-    randomisation: the same arithmetic in the same order, so the same bytes here (a GPU's exp / log may round
-    differently: the bar is the parity tests' 1/255)."""
+@pytest.mark.parametrize("kernel", ["pallas", "pallas-all"])
+def test_the_pallas_shading_kernels_give_the_xla_colours(apartments, kernel):
+    """`render.shading_kernel` (interpreted on the CPU: the lighting alone, or with the Gouraud and texture stages)
+    against `shade_gl`'s XLA stages, with colour and light randomisation: the same arithmetic in the same order, so
+    the same bytes here (a GPU's exp / log may round differently: the bar is the parity tests' 1/255)."""
     scene = apartments[2]
     views = _views(scene, 3, seed=31)
     rng = np.random.default_rng(31)
@@ -222,11 +223,11 @@ def test_the_pallas_lighting_kernel_gives_the_xla_colours(apartments):
     lights = lights.replace(diffuse=lights.diffuse * np.float32(rng.uniform(0.7, 1.3)))
     scale = jnp.asarray(1.0 + 0.15 * rng.uniform(-1, 1, (g.capacity, 3)), jnp.float32)
     out = {}
-    for k in ("xla", "pallas"):
+    for k in ("xla", kernel):
         fn = jax.vmap(lambda c, y, h, k=k: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
                                                        rgb_scale=scale, shade_kernel=k))
         out[k] = np.asarray(jax.jit(fn)(*views).rgb, np.int32)
-    diff = np.abs(out["pallas"] - out["xla"])
+    diff = np.abs(out[kernel] - out["xla"])
     assert diff.max() <= 1 and (diff == 0).mean() >= 0.999, (diff.max(), (diff == 0).mean())
     assert out["xla"].std() > 10  # lit, textured pictures
 
@@ -250,12 +251,13 @@ def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments, monkeypatch):
     g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
     lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
     views = tuple(jnp.asarray(v) for v in _views(scene, 2, seed=5))
-    fn = jax.jit(jax.vmap(lambda c, y, h: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
-                                                      kernel="auto", shade_kernel="auto")))
-    hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
-    for name in ("nearest_extrusions", "light_pixels"):
-        assert name in hlo, name
-    assert len(verified) == 2
+    for shade, names in (("auto", ("nearest_extrusions", "light_pixels")), ("auto-all", ("shade_pixels",))):
+        fn = jax.jit(jax.vmap(lambda c, y, h, s=shade: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE,
+                                                                   chunk=8, kernel="auto", shade_kernel=s)))
+        hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
+        for name in names:
+            assert name in hlo, name
+    assert len(verified) == 4
 
 
 def test_auto_keeps_the_xla_path_when_the_envs_shard_over_several_devices(tmp_path):

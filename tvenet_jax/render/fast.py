@@ -51,6 +51,8 @@ from tvenet_jax.sim.geoms import BOX, CYLINDER, ELLIPSOID, PLANE, SPHERE, SceneG
 
 OUTPUTS = ("rgb_depth_seg", "depth_seg", "rgb_depth")
 KERNELS = ("auto", "xla", "pallas")
+# the shading: "auto" / "pallas" the lighting as a Pallas kernel, "*-all" the Gouraud, texture and lighting stages
+SHADE_KERNELS = KERNELS + ("auto-all", "pallas-all")
 _INF = 1e9
 _EPS = 1e-6
 _UPRIGHT = 1.0 - 1e-4  # |rot[2, 2]| above this: the geom's local z axis is vertical
@@ -356,12 +358,12 @@ def render_fast(
         raise ValueError(f"outputs={outputs!r}; use one of {OUTPUTS}")
     if kernel not in KERNELS:
         raise ValueError(f"kernel={kernel!r}; use one of {KERNELS}")
-    if shade_kernel not in KERNELS:
-        raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {KERNELS}")
+    if shade_kernel not in SHADE_KERNELS:
+        raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {SHADE_KERNELS}")
     if jax.device_count() > 1:  # a Pallas call is one custom call, which XLA's SPMD partitioner cannot split over
         # the devices that the env batch is sharded over (training.sharding): it would run every env on every device
         kernel = "xla" if kernel == "auto" else kernel
-        shade_kernel = "xla" if shade_kernel == "auto" else shade_kernel
+        shade_kernel = "xla" if shade_kernel.startswith("auto") else shade_kernel
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
         f = (size / 2.0) / jnp.tan(hfov / 2.0)
         cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0

@@ -136,3 +136,189 @@ def light_pixels(lights, vp, n, weights, rgb, spec, shin, emis, texel, hit, eye,
         **kwargs,
     )(consts, *ins)
     return out[:, :r]
+
+
+# The per-geom table of `shade_pixels` (float32[G, _F]): what its gathers read, in this order.
+_TYPE, _POS, _ROT, _SIZE, _RGB, _MAT, _UV, _TESS, _ORIGIN, _DCELL, _HALF = 0, 1, 4, 13, 16, 19, 22, 25, 28, 30, 32
+_F = 35  # _MAT: specular, shininess, emission; _UV: scale_s, scale_t, mode; _TESS: numquads >= 1, is box, is plane
+PIXEL_BLOCK = 512  # pixels per program of `shade_pixels`
+
+
+def _geom_table(geoms, rgb_scale, eye):
+    """float32[G * _F], padded to a power of two: the slots' fields `shade_pixels` reads, with what depends only on
+    the geom and the view done here (the scaled colour, the plane's camera-following grid origin, the texture's
+    unit-shape half sizes) as `shading._gouraud_vertices` and `shading.texture` compute it per pixel."""
+    from tvenet_jax.sim.geoms import BOX, CYLINDER, ELLIPSOID, PLANE, SPHERE, ellipsoid_radii
+
+    g = geoms.type.shape[0]
+    gt, size, tess, rot, pos = geoms.type, geoms.size, geoms.tess, geoms.rot, geoms.pos
+    rgb = geoms.rgb if rgb_scale is None else geoms.rgb * rgb_scale
+    flags = jnp.stack([jnp.maximum(tess[:, 0], 1.0), ((gt == BOX) & (tess[:, 0] > 0)).astype(jnp.float32),
+                       ((gt == PLANE) & (tess[:, 2] > 0)).astype(jnp.float32)], -1)
+    rel = eye[None] - pos  # [G, 3]
+    cl = jnp.stack([rot[:, 0, c] * rel[:, 0] + rot[:, 1, c] * rel[:, 1] + rot[:, 2, c] * rel[:, 2] for c in range(2)],
+                   -1)
+    q = tess[:, 4:6]
+    origin = jnp.where(q > 0, q * jnp.round(cl / jnp.maximum(q, _EPS)), 0.0) + tess[:, 0:2]
+    radii = ellipsoid_radii(gt, size)
+    half = jnp.where((gt == CYLINDER)[:, None], jnp.stack([size[:, 0], size[:, 0], size[:, 1]], -1),
+                     jnp.where(((gt == SPHERE) | (gt == ELLIPSOID))[:, None], radii, size))
+    cols = [gt[:, None].astype(jnp.float32), pos, rot.reshape(g, 9), size, rgb,
+            jnp.stack([geoms.specular, geoms.shininess, geoms.emission], -1), geoms.uv, flags, origin,
+            jnp.maximum(tess[:, 2:4], _EPS), half]
+    table = jnp.concatenate([c.astype(jnp.float32) for c in cols], -1)
+    assert table.shape[1] == _F, table.shape
+    flat = table.reshape(-1)
+    return jnp.pad(flat, (0, pl.next_power_of_2(flat.shape[0]) - flat.shape[0]))
+
+
+def _texture(g, tex, tsize, safe, loc, size):
+    """`shading.texture` per component: the texel (r, g, b) blocks at hit points loc (x, y, z) in their geoms'
+    frames; g(j) gathers table field j of each pixel's geom; tex the three flattened channel refs."""
+    from tvenet_jax.sim.geoms import UV_BOX, UV_CAP_TOP, UV_CYLINDER, UV_NONE, UV_PLANE, UV_PLANE_INF, UV_SPHERE
+
+    mode = g(_UV + 2)
+    x, y, z = (loc[k] / jnp.maximum(g(_HALF + k), _EPS) for k in range(3))
+    ax, ay, az = jnp.abs(x), jnp.abs(y), jnp.abs(z)
+    fx = (ax >= ay) & (ax >= az)
+    fz = ~fx & (az >= ay)
+    u_box, v_box = 0.5 * (jnp.where(fx, y, x) + 1.0), 0.5 * (1.0 - jnp.where(fz, y, z))
+    sx, sy = jnp.maximum(size[0], _EPS), jnp.maximum(size[1], _EPS)
+    u_pl, v_pl = (loc[0] + sx) / (2.0 * sx), 1.0 - (loc[1] + sy) / (2.0 * sy)
+    a = jnp.arctan2(y, x) / (2.0 * np.pi)
+    u_az = jnp.where(a < 0, a + 1.0, a)
+    el = jnp.arcsin(jnp.clip(z, -1.0, 1.0)) / np.pi
+    cap = az >= 1.0 - 1e-4
+    m = lambda k: mode == np.float32(k)  # noqa: E731
+    u = jnp.where(m(UV_BOX), u_box, jnp.where(m(UV_PLANE), u_pl, jnp.where(
+        m(UV_PLANE_INF), 0.5 * loc[0], jnp.where(m(UV_CYLINDER) & cap, 0.5 + 0.5 * x, u_az))))
+    v = jnp.where(m(UV_BOX), v_box, jnp.where(m(UV_PLANE), v_pl, jnp.where(m(UV_PLANE_INF), -0.5 * loc[1], jnp.where(
+        m(UV_CYLINDER), jnp.where(cap, 0.5 + 0.5 * y, 0.5 * (1.0 - z)), jnp.where(
+            m(UV_SPHERE), 0.5 - el, jnp.where(m(UV_CAP_TOP), 1.0 - 2.0 * el, -2.0 * el))))))
+    off = jnp.where(m(UV_PLANE_INF), np.float32(-0.5), _ZERO)
+    idx = []
+    for k, uk in enumerate((u, v)):
+        st = g(_UV + k) * uk + off
+        idx.append(jnp.clip(jnp.floor((st - jnp.floor(st)) * tsize).astype(jnp.int32), 0, tsize - 1))
+    flat = (safe * tsize + idx[1]) * tsize + idx[0]
+    return tuple(jnp.where(m(UV_NONE), _ONE, ch[flat]) for ch in tex)
+
+
+def _gouraud(g, p, loc, quad_split_013):
+    """`shading._gouraud_vertices` per component: the three vertices ((x, y, z) blocks, world) of the triangle
+    holding each hit, or the hit itself where the geom is lit per pixel, and their weights."""
+    size = tuple(g(_SIZE + k) for k in range(3))
+    nq, is_box, is_plane = g(_TESS), g(_TESS + 1) > 0.5, g(_TESS + 2) > 0.5
+    r = tuple(jnp.abs(loc[k]) / jnp.maximum(size[k], _EPS) for k in range(3))
+    kx = (r[0] >= r[1]) & (r[0] >= r[2])
+    ky = ~kx & (r[1] >= r[2])
+    kz = ~kx & ~ky
+    sign = jnp.sign(jnp.where(kx, loc[0], jnp.where(ky, loc[1], loc[2])))
+    sign = jnp.where(sign == 0, _ONE, sign)
+    a_loc, b_loc = jnp.where(kx, loc[1], loc[0]), jnp.where(kz, loc[1], loc[2])
+    a_half, b_half = jnp.where(kx, size[1], size[0]), jnp.where(kz, size[1], size[2])
+    fa = (a_loc / jnp.maximum(a_half, _EPS) + 1.0) * 0.5 * nq
+    fb = (b_loc / jnp.maximum(b_half, _EPS) + 1.0) * 0.5 * nq
+    anti_box = ((kz | kx) & (sign > 0)) | (ky & (sign < 0))
+    origin, dcell = (g(_ORIGIN), g(_ORIGIN + 1)), (g(_DCELL), g(_DCELL + 1))
+    ga = jnp.where(is_box, fa, (loc[0] - origin[0]) / dcell[0])
+    gb = jnp.where(is_box, fb, (loc[1] - origin[1]) / dcell[1])
+    ia = jnp.where(is_box, jnp.clip(jnp.floor(ga), 0.0, nq - 1.0), jnp.floor(ga))
+    ib = jnp.where(is_box, jnp.clip(jnp.floor(gb), 0.0, nq - 1.0), jnp.floor(gb))
+    u, w = jnp.clip(ga - ia, 0.0, 1.0), jnp.clip(gb - ib, 0.0, 1.0)
+    anti = (is_box & anti_box) | ~is_box  # a plane's quads are listed like the box's +z face
+    if not quad_split_013:
+        anti = ~anti
+    low, first = u + w <= 1.0, u >= w
+    one, zero = jnp.full_like(u, _ONE), jnp.full_like(u, _ZERO)
+
+    def sel(a_low, a_high, m_first, m_second):
+        return jnp.where(anti, jnp.where(low, a_low, a_high), jnp.where(first, m_first, m_second))
+
+    du = (sel(zero, one, zero, zero), one, sel(zero, zero, one, zero))
+    dw = (zero, sel(zero, one, zero, one), one)
+    wts = (sel(1.0 - u - w, 1.0 - w, 1.0 - u, 1.0 - w), sel(u, u + w - 1.0, u - w, u), sel(w, 1.0 - u, w, w - u))
+    tessellated = is_box | is_plane
+    box_n = sign * jnp.where(kx, size[0], jnp.where(ky, size[1], size[2]))
+    pos = tuple(g(_POS + k) for k in range(3))
+    verts = []
+    for j in range(3):
+        ca, cb = ia + du[j], ib + dw[j]
+        box_a = (2.0 * ca / nq - 1.0) * a_half
+        box_b = (2.0 * cb / nq - 1.0) * b_half
+        box = (jnp.where(kx, box_n, box_a), jnp.where(kx, box_a, jnp.where(kz, box_b, box_n)),
+               jnp.where(kz, box_n, box_b))
+        plane = (origin[0] + ca * dcell[0], origin[1] + cb * dcell[1], zero)
+        lc = tuple(jnp.where(is_box, box[k], plane[k]) for k in range(3))
+        world = tuple(pos[c] + (g(_ROT + 3 * c) * lc[0] + g(_ROT + 3 * c + 1) * lc[1] + g(_ROT + 3 * c + 2) * lc[2])
+                      for c in range(3))
+        verts.append(tuple(jnp.where(tessellated, world[k], p[k]) for k in range(3)))
+    first_only = (one, zero, zero)
+    return verts, tuple(jnp.where(tessellated, wts[j], first_only[j]) for j in range(3))
+
+
+def _shade_kernel(n_lights, tsize, quad_split_013, c_ref, tab_ref, tr_ref, tg_ref, tb_ref, safe_ref, px_ref,
+                  out_ref):
+    """One block of pixels: safe [B] winning slot; px [8, B] hit point (3), unit normal (3), hit (0/1), padding;
+    tab the geom table (`_geom_table`), tr / tg / tb the textures' channels; out [3, B] colour x 255."""
+    safe = safe_ref[...]
+    base = safe * _F
+    g = lambda j: tab_ref[base + j]  # noqa: E731  # field j of every pixel's geom
+    c = lambda i: c_ref[i]  # noqa: E731
+    p = tuple(px_ref[k, :] for k in range(3))
+    n = tuple(px_ref[3 + k, :] for k in range(3))
+    hit = px_ref[6, :] > 0.5
+    rel = tuple(p[k] - g(_POS + k) for k in range(3))
+    loc = tuple(g(_ROT + c0) * rel[0] + g(_ROT + 3 + c0) * rel[1] + g(_ROT + 6 + c0) * rel[2] for c0 in range(3))
+    verts, weights = _gouraud(g, p, loc, quad_split_013)
+    texel = _texture(g, (tr_ref, tg_ref, tb_ref), tsize, safe, loc, (g(_SIZE), g(_SIZE + 1)))
+    rgb = tuple(g(_RGB + k) for k in range(3))
+    spec, shin, emis = g(_MAT), g(_MAT + 1), g(_MAT + 2)
+    col = None
+    for j in range(3):
+        amb, spc = _vertex_light(c, n_lights, verts[j], n, shin)
+        vc = [weights[j] * jnp.clip(rgb[k] * (emis + amb[k]) + spec * spc[k], 0.0, 1.0) for k in range(3)]
+        col = vc if col is None else [col[k] + vc[k] for k in range(3)]
+    for k in range(3):
+        out_ref[k, :] = jnp.where(hit, jnp.clip(col[k] * texel[k], 0.0, 1.0), _ZERO) * 255.0
+
+
+@functools.partial(jax.jit, static_argnames=("quad_split_013", "interpret"))
+def shade_pixels(geoms, lights, safe, hit, p, n, eye, forward, rgb_scale=None, *, quad_split_013: bool = True,
+                 interpret: bool = False):
+    """float32[3, R]: 255 x the colour `shading.shade_gl` computes (before rounding), with its three stages (the
+    Gouraud vertices, the texel, the lighting) in one kernel that reads each pixel's hit and normal once and
+    gathers its geom's fields from a per-view table.
+
+    geoms `SceneGeoms`; lights `shading.Lights`; safe int32[R] winning slot (0 where none); hit bool[R]; p, n
+    float[3, R] world hit points and unit normals; eye, forward float[3]; rgb_scale optional float[G, 3].
+    interpret: Pallas's interpreter (any backend) instead of the compiled kernel (a GPU)."""
+    r = hit.shape[0]
+    tsize = geoms.tex.shape[1]
+    blk = min(PIXEL_BLOCK, pl.next_power_of_2(r))
+    rp = pl.cdiv(r, blk) * blk
+    consts = _pack(lights, eye, forward)
+    table = _geom_table(geoms, rgb_scale, eye)
+    tex = geoms.tex.reshape(-1, 3).astype(jnp.float32)
+    tex = jnp.pad(tex, ((0, pl.next_power_of_2(tex.shape[0]) - tex.shape[0]), (0, 0)))
+    px = jnp.concatenate([p, n, hit[None].astype(jnp.float32), jnp.zeros((1, r), jnp.float32)]).astype(jnp.float32)
+    px = jnp.pad(px, ((0, 0), (0, rp - r)))
+    safe_p = jnp.pad(safe.astype(jnp.int32), (0, rp - r))
+    kwargs = {}
+    if not interpret:
+        from jax.experimental.pallas import triton as pltriton  # the GPU's lowering; importing it needs no GPU
+
+        kwargs["compiler_params"] = pltriton.CompilerParams(num_warps=4, num_stages=1)
+    whole = lambda x: pl.BlockSpec(x.shape, lambda i: (0,))  # noqa: E731
+    out = pl.pallas_call(
+        functools.partial(_shade_kernel, lights.valid.shape[0], tsize, quad_split_013),
+        out_shape=jax.ShapeDtypeStruct((3, rp), jnp.float32),
+        grid=(rp // blk,),
+        in_specs=[whole(consts), whole(table), whole(tex[:, 0]), whole(tex[:, 1]), whole(tex[:, 2]),
+                  pl.BlockSpec((blk,), lambda i: (i,)), pl.BlockSpec((8, blk), lambda i: (0, i))],
+        out_specs=pl.BlockSpec((3, blk), lambda i: (0, i)),
+        interpret=interpret,
+        name="shade_pixels",
+        **kwargs,
+    )(consts, table, tex[:, 0], tex[:, 1], tex[:, 2], safe_p, px)
+    return out[:, :r]
