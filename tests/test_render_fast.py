@@ -210,11 +210,10 @@ def test_the_pallas_kernel_breaks_depth_ties_to_the_lower_slot(apartments):
     assert not (seg["pallas"] == fields["seg"][dst]).any()
 
 
-@pytest.mark.parametrize("kernel", ["pallas", "pallas-all"])
-def test_the_pallas_shading_kernels_give_the_xla_colours(apartments, kernel):
-    """`render.shading_kernel` (interpreted on the CPU: the lighting alone, or with the Gouraud and texture stages)
-    against `shade_gl`'s XLA stages, with colour and light randomisation: the same arithmetic in the same order, so
-    the same bytes here (a GPU's exp / log may round differently: the bar is the parity tests' 1/255)."""
+def test_the_pallas_shading_kernel_gives_the_xla_colours(apartments):
+    """`render.shading_kernel` (interpreted on the CPU: the Gouraud vertices, the texel and the lighting in one
+    kernel) against `shade_gl`'s XLA stages, with colour and light randomisation: the same arithmetic in the same
+    order, so the same bytes here (a GPU's exp / log may round differently: the bar is the parity tests' 1/255)."""
     scene = apartments[2]
     views = _views(scene, 3, seed=31)
     rng = np.random.default_rng(31)
@@ -223,13 +222,62 @@ def test_the_pallas_shading_kernels_give_the_xla_colours(apartments, kernel):
     lights = lights.replace(diffuse=lights.diffuse * np.float32(rng.uniform(0.7, 1.3)))
     scale = jnp.asarray(1.0 + 0.15 * rng.uniform(-1, 1, (g.capacity, 3)), jnp.float32)
     out = {}
-    for k in ("xla", kernel):
+    for k in ("xla", "pallas"):
         fn = jax.vmap(lambda c, y, h, k=k: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
                                                        rgb_scale=scale, shade_kernel=k))
         out[k] = np.asarray(jax.jit(fn)(*views).rgb, np.int32)
-    diff = np.abs(out[kernel] - out["xla"])
+    diff = np.abs(out["pallas"] - out["xla"])
     assert diff.max() <= 1 and (diff == 0).mean() >= 0.999, (diff.max(), (diff == 0).mean())
     assert out["xla"].std() > 10  # lit, textured pictures
+
+
+def test_the_pallas_shading_kernel_on_every_shape_and_texture_layout():
+    """`shading_kernel.shade_pixels` (interpreted) against `shade_gl`'s XLA stages on synthetic hits that cover what
+    generated apartments lack: planes with camera-following grids, spheres, ellipsoids, cylinder caps, every UV
+    layout, several box tessellations, random materials, textures and rotations."""
+    from tvenet_jax.render.shading import shade_gl
+    from tvenet_jax.sim.geoms import CYLINDER, ELLIPSOID, PLANE, SPHERE
+
+    scene = load_scene("tests/data/parity_room.xml", capacity=64)
+    g = jax.tree_util.tree_map(np.asarray, scene.geoms)
+    rng = np.random.default_rng(7)
+    cap = g.type.shape[0]
+    types = np.array([BOX, PLANE, CYLINDER, SPHERE, ELLIPSOID, BOX, CYLINDER, PLANE])[np.arange(cap) % 8]
+    rot = np.linalg.qr(rng.normal(size=(cap, 3, 3)))[0].astype(np.float32)
+    size = rng.uniform(0.2, 1.5, (cap, 3)).astype(np.float32)
+    tess = np.zeros((cap, 6), np.float32)
+    tess[types == BOX, 0] = rng.integers(1, 5, (types == BOX).sum())
+    planes = types == PLANE
+    tess[planes] = np.concatenate([rng.uniform(-0.5, 0.5, (planes.sum(), 2)), rng.uniform(0.2, 1.0, (planes.sum(), 2)),
+                                   rng.choice([0.0, 2.0], (planes.sum(), 2))], 1)
+    uv = np.stack([rng.uniform(0.5, 3.0, cap), rng.uniform(0.5, 3.0, cap), np.arange(cap) % 8], 1).astype(np.float32)
+    g = g.replace(type=types.astype(np.int32), rot=rot, size=size, tess=tess, uv=uv,
+                  pos=rng.uniform(-3, 3, (cap, 3)).astype(np.float32),
+                  rgb=rng.uniform(0.1, 1.0, (cap, 3)).astype(np.float32),
+                  tex=rng.uniform(0.0, 1.0, g.tex.shape).astype(np.float32),
+                  specular=rng.uniform(0, 1, cap).astype(np.float32),
+                  shininess=rng.uniform(0, 1, cap).astype(np.float32),
+                  emission=rng.uniform(0, 0.3, cap).astype(np.float32))
+    r = 4096
+    safe = rng.integers(0, cap, r)
+    local = rng.uniform(-1, 1, (r, 3))
+    local[: r // 4, 2] = np.sign(local[: r // 4, 2])  # on a cylinder's caps (and box faces)
+    half = np.where((types[safe] == CYLINDER)[:, None], size[safe][:, [0, 0, 1]], size[safe])
+    p = g.pos[safe] + np.einsum("rij,rj->ri", rot[safe], local * half)
+    n = rng.normal(size=(r, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    hit = rng.uniform(size=r) < 0.9
+    lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
+    args = (jax.tree_util.tree_map(jnp.asarray, g), lights, jnp.asarray(safe, jnp.int32), jnp.asarray(hit),
+            tuple(jnp.asarray(p[:, k], jnp.float32) for k in range(3)),
+            tuple(jnp.asarray(n[:, k], jnp.float32) for k in range(3)), jnp.array([0.3, -0.2, 0.25]),
+            jnp.array([0.6, 0.8, 0.0]))
+    scale = jnp.asarray(rng.uniform(0.8, 1.2, (cap, 3)), jnp.float32)
+    out = {k: np.asarray(jax.jit(lambda *a, k=k: shade_gl(*a, rgb_scale=scale, kernel=k))(*args), np.int32)
+           for k in ("xla", "pallas")}
+    diff = np.abs(out["pallas"] - out["xla"])
+    assert diff.max() <= 1 and (diff == 0).mean() >= 0.999, (diff.max(), (diff == 0).mean())
+    assert out["xla"][hit].std() > 20 and (out["xla"][~hit] == 0).all()
 
 
 def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments, monkeypatch):
@@ -251,13 +299,12 @@ def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments, monkeypatch):
     g = jax.tree_util.tree_map(jnp.asarray, scene.geoms)
     lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
     views = tuple(jnp.asarray(v) for v in _views(scene, 2, seed=5))
-    for shade, names in (("auto", ("nearest_extrusions", "light_pixels")), ("auto-all", ("shade_pixels",))):
-        fn = jax.jit(jax.vmap(lambda c, y, h, s=shade: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE,
-                                                                   chunk=8, kernel="auto", shade_kernel=s)))
-        hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
-        for name in names:
-            assert name in hlo, name
-    assert len(verified) == 4
+    fn = jax.jit(jax.vmap(lambda c, y, h: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
+                                                      kernel="auto", shade_kernel="auto")))
+    hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
+    for name in ("nearest_extrusions", "shade_pixels"):
+        assert name in hlo, name
+    assert len(verified) == 2
 
 
 def test_auto_keeps_the_xla_path_when_the_envs_shard_over_several_devices(tmp_path):
@@ -281,7 +328,7 @@ def test_auto_keeps_the_xla_path_when_the_envs_shard_over_several_devices(tmp_pa
             fn = jax.jit(lambda c, k=k: render_fast(g, lights, c, yaw_camera_rot(jnp.float32(0.3)), jnp.float32(1.5),
                                                     size=32, kernel=k, shade_kernel=k))
             hlo = fn.trace(jnp.array([0.0, 0.0, 0.21])).lower(lowering_platforms=("cuda",)).as_text()
-            print(k, "nearest_extrusions" in hlo, "light_pixels" in hlo)
+            print(k, "nearest_extrusions" in hlo, "shade_pixels" in hlo)
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300,

@@ -64,9 +64,8 @@ def _parse(argv):
     )
     p.add_argument("--kernel", default="auto", choices=("auto", "xla", "pallas"),
                    help="EnvConfig.render_kernel (the nearest-hit scan: auto = Pallas on a CUDA GPU, XLA elsewhere)")
-    p.add_argument("--shade-kernel", default="xla", choices=("auto", "xla", "pallas", "auto-all", "pallas-all"),
-                   help="EnvConfig.shade_kernel (the lighting: auto = Pallas on a CUDA GPU, XLA elsewhere; *-all: "
-                        "the Gouraud, texture and lighting stages in one kernel)")
+    p.add_argument("--shade-kernel", default="auto", choices=("auto", "xla", "pallas"),
+                   help="EnvConfig.shade_kernel (the shading: auto = one Pallas kernel on a CUDA GPU, XLA elsewhere)")
     p.add_argument("--camera", type=Path, default=None, metavar="CALIB.yaml",
                    help="EnvConfig.camera from a calibration file (e.g. tvenet_jax/deploy/calibrations/"
                         "jetbot_imx219_160.yaml: the ray-table path); default the ideal pinhole")

@@ -29,13 +29,13 @@ def render_view(
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
     kernel: str = "auto",
-    shade_kernel: str = "xla",
+    shade_kernel: str = "auto",
 ) -> RenderOut:
     """Render one view (arguments as `raycast.render`). method "fast" (level camera, vertical extrusions: the
     scenes this project generates) or "reference" (any pose and geom rotation). outputs "rgb_depth_seg",
     "depth_seg" or "rgb_depth": fields not rendered are zeros (the reference always renders all three). rays:
     optional float[S, S, 3] body-frame ray table of a calibrated camera (`core.camera.sim_ray_table`) replacing
-    the hfov pinhole; depth stays planar. kernel, shade_kernel: the fast ray caster's nearest-hit scan and lighting
+    the hfov pinhole; depth stays planar. kernel, shade_kernel: the fast ray caster's nearest-hit scan and shading
     (`fast.render_fast`)."""
     if method not in METHODS:
         raise ValueError(f"render method {method!r}; use one of {METHODS}")

@@ -51,8 +51,6 @@ from tvenet_jax.sim.geoms import BOX, CYLINDER, ELLIPSOID, PLANE, SPHERE, SceneG
 
 OUTPUTS = ("rgb_depth_seg", "depth_seg", "rgb_depth")
 KERNELS = ("auto", "xla", "pallas")
-# the shading: "auto" / "pallas" the lighting as a Pallas kernel, "*-all" the Gouraud, texture and lighting stages
-SHADE_KERNELS = KERNELS + ("auto-all", "pallas-all")
 _INF = 1e9
 _EPS = 1e-6
 _UPRIGHT = 1.0 - 1e-4  # |rot[2, 2]| above this: the geom's local z axis is vertical
@@ -334,7 +332,7 @@ def render_fast(
     outputs: str = "rgb_depth_seg",
     rays: jnp.ndarray | None = None,
     kernel: str = "auto",
-    shade_kernel: str = "xla",
+    shade_kernel: str = "auto",
 ) -> RenderOut:
     """Render one view of a level camera (same arguments and result as `raycast.render`).
 
@@ -346,9 +344,9 @@ def render_fast(
     runs per pixel and scanned chunk instead of once per column.
     kernel: how a pinhole view finds its nearest box/cylinder hits: "auto" (the Pallas kernel of
     `nearest_kernel` on a CUDA GPU when it is the only device, else the XLA chunk scan), "xla", or "pallas"
-    (interpreted off a GPU: slow, for tests). The pictures are the same. shade_kernel: the lighting in XLA ("xla")
-    or as the Pallas kernel of `shading_kernel` ("auto": as for `kernel`; "pallas": everywhere, interpreted off a
-    GPU); not yet timed on a GPU.
+    (interpreted off a GPU: slow, for tests). The pictures are the same. shade_kernel: the shading (Gouraud vertices,
+    texture, lighting) in XLA ("xla") or as one Pallas kernel, `shading_kernel.shade_pixels` ("auto": as for
+    `kernel`; "pallas": everywhere, interpreted off a GPU); pictures within 1/255, 1.76x the render on an H100.
     Returns RenderOut with size x size pixels; fields not in `outputs` are zeros.
     """
     if geoms.mesh is not None:
@@ -358,12 +356,12 @@ def render_fast(
         raise ValueError(f"outputs={outputs!r}; use one of {OUTPUTS}")
     if kernel not in KERNELS:
         raise ValueError(f"kernel={kernel!r}; use one of {KERNELS}")
-    if shade_kernel not in SHADE_KERNELS:
-        raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {SHADE_KERNELS}")
+    if shade_kernel not in KERNELS:
+        raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {KERNELS}")
     if jax.device_count() > 1:  # a Pallas call is one custom call, which XLA's SPMD partitioner cannot split over
         # the devices that the env batch is sharded over (training.sharding): it would run every env on every device
         kernel = "xla" if kernel == "auto" else kernel
-        shade_kernel = "xla" if shade_kernel.startswith("auto") else shade_kernel
+        shade_kernel = "xla" if shade_kernel == "auto" else shade_kernel
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]
         f = (size / 2.0) / jnp.tan(hfov / 2.0)
         cc = jnp.arange(size, dtype=jnp.float32) + 0.5 - size / 2.0

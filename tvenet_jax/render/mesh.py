@@ -187,7 +187,7 @@ def render_with_meshes(
     rays: jnp.ndarray | None = None,
     method: str = "fast",
     kernel: str = "auto",
-    shade_kernel: str = "xla",
+    shade_kernel: str = "auto",
 ) -> RenderOut:
     """One view of a table with triangles (arguments as `render.render_view`): the primitives by the `method` ray
     caster, the triangles here, the nearer per pixel. Fields not in `outputs` are zeros."""

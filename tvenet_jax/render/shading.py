@@ -25,7 +25,7 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
-from tvenet_jax.render.shading_kernel import light_pixels, shade_pixels
+from tvenet_jax.render.shading_kernel import shade_pixels
 from tvenet_jax.sim.geoms import (
     BOX,
     CYLINDER,
@@ -283,9 +283,9 @@ def texture(geoms: SceneGeoms, safe, loc):
     return jnp.where(mode == UV_NONE, 1.0, texel)
 
 
-def _stages(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, base, lighting):
+def _stages(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, base):
     """float32[3, R] 255 x the colour of materialised hits (p, n float[3, R]; base float[G, 3] the material colours)
-    through the XLA Gouraud and texture stages; lighting "xla", "pallas" or "auto" (`shade_gl`'s kernel)."""
+    through XLA's Gouraud, texture and lighting stages."""
     rgb = base[safe].T  # [3, R]
     spec, shin, emis = geoms.specular[safe], geoms.shininess[safe], geoms.emission[safe]
     with jax.named_scope("gouraud"):  # names its ops in profiles (bench.trace_top), as do the scopes below
@@ -304,39 +304,28 @@ def _stages(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, ba
             vc = jnp.clip(rgb * (emis + amb) + spec * spc, 0.0, 1.0)
             return weights[k] * vc
 
-        def in_xla():
-            col = weighted(0) + weighted(1) + weighted(2)
-            return jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0) * 255.0
-
-        def in_kernel(interpret):
-            return lambda: light_pixels(lights, vp, n, weights, rgb, spec, shin, emis, texel, hit, eye, forward,
-                                        interpret=interpret)
-
-        if lighting == "xla":
-            return in_xla()
-        return jax.lax.platform_dependent(cuda=in_kernel(False),
-                                          default=in_kernel(True) if lighting == "pallas" else in_xla)
+        col = weighted(0) + weighted(1) + weighted(2)
+        return jnp.where(hit[None], jnp.clip(col * texel, 0.0, 1.0), 0.0) * 255.0
 
 
-def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, rgb_scale=None, kernel="xla"):
+def shade_gl(geoms: SceneGeoms, lights: Lights, safe, hit, p, n, eye, forward, rgb_scale=None, kernel="auto"):
     """uint8[R, 3] colour of the hit points as MuJoCo's OpenGL renderer draws them (black where nothing is hit).
 
     safe int[R] winning slot (0 where none); hit bool[R]; p, n: (x, y, z) tuples of float[R] world hit points and
     unit normals; eye float[3] camera position; forward float[3] camera view axis (the headlight's direction);
-    rgb_scale optional float[G, 3] colour multiplier (domain randomisation). kernel: the lighting in XLA ("xla"),
-    or as the Pallas kernel `shading_kernel.light_pixels` ("pallas": compiled on a CUDA GPU, interpreted elsewhere;
-    "auto": the kernel on a CUDA GPU, XLA elsewhere); "pallas-all" / "auto-all": the Gouraud vertices, the texture
-    and the lighting in one kernel, `shading_kernel.shade_pixels`.
+    rgb_scale optional float[G, 3] colour multiplier (domain randomisation). kernel: the three stages (Gouraud
+    vertices, texture, lighting) in XLA ("xla"), or as the one Pallas kernel `shading_kernel.shade_pixels`
+    ("pallas": compiled on a CUDA GPU, interpreted elsewhere; "auto": the kernel on a CUDA GPU, XLA elsewhere).
     """
     safe, hit, p, n = jax.lax.optimization_barrier((safe, hit, jnp.stack(p), jnp.stack(n)))  # materialised hits
     base = geoms.rgb if rgb_scale is None else geoms.rgb * rgb_scale  # [G, 3]
-    if kernel.endswith("-all"):
+    xla = lambda: _stages(geoms, lights, safe, hit, p, n, eye, forward, base)  # noqa: E731
+    if kernel == "xla":
+        color = xla()
+    else:
         def fused(interpret):
             return lambda: shade_pixels(geoms, lights, safe, hit, p, n, eye, forward, rgb_scale,
                                         quad_split_013=QUAD_SPLIT_013, interpret=interpret)
 
-        xla = lambda: _stages(geoms, lights, safe, hit, p, n, eye, forward, base, "xla")  # noqa: E731
-        color = jax.lax.platform_dependent(cuda=fused(False), default=fused(True) if kernel == "pallas-all" else xla)
-    else:
-        color = _stages(geoms, lights, safe, hit, p, n, eye, forward, base, kernel)
+        color = jax.lax.platform_dependent(cuda=fused(False), default=fused(True) if kernel == "pallas" else xla)
     return jnp.round(color).astype(jnp.uint8).T

@@ -57,9 +57,10 @@ class EnvConfig:
     # that is the only device; XLA elsewhere and with several devices, which shard the envs), "xla" or "pallas"
     # (render/nearest_kernel.py; interpreted off a GPU). Same pictures; the kernel renders 1.5x faster on an H100.
     render_kernel: str = "auto"
-    # The lighting of the fast renderer's shading: "xla", or the Pallas kernel of render/shading_kernel.py ("auto":
-    # as render_kernel; "pallas": everywhere, interpreted off a GPU). Pictures within 1/255; not yet timed on a GPU.
-    shade_kernel: str = "xla"
+    # The fast renderer's shading (Gouraud vertices, texture, lighting): "auto" (one Pallas kernel,
+    # render/shading_kernel.py, as for render_kernel), "xla" or "pallas" (interpreted off a GPU). Pictures within
+    # 1/255; with both kernels the render runs 1.76x faster on an H100 than with the nearest-hit kernel alone.
+    shade_kernel: str = "auto"
     # Camera (core.camera.CameraModel) of the frames the robot runtime receives, e.g.
     # `load_calibration(path).scaled(224, 224)` for the CSI pipeline's 224x224 frames. The renderer casts one ray
     # per pixel of the image_size network input made from them (the runtime's centre square crop and resize), and

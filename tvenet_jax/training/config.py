@@ -35,7 +35,6 @@ from tvenet_jax.core.pose_rule import REGISTER_POSE_MODES
 from tvenet_jax.render import METHODS as RENDER_METHODS
 from tvenet_jax.render import OUTPUTS as RENDER_OUTPUTS
 from tvenet_jax.render.fast import KERNELS as RENDER_KERNELS
-from tvenet_jax.render.fast import SHADE_KERNELS
 from tvenet_jax.sim.env import EnvConfig
 from tvenet_jax.training.ppo import PPOConfig
 
@@ -131,7 +130,7 @@ class TrainConfig:
         need(self.env.render_method in RENDER_METHODS, "env.render_method", f"use one of {RENDER_METHODS}")
         need(self.env.render_outputs in RENDER_OUTPUTS, "env.render_outputs", f"use one of {RENDER_OUTPUTS}")
         need(self.env.render_kernel in RENDER_KERNELS, "env.render_kernel", f"use one of {RENDER_KERNELS}")
-        need(self.env.shade_kernel in SHADE_KERNELS, "env.shade_kernel", f"use one of {SHADE_KERNELS}")
+        need(self.env.shade_kernel in RENDER_KERNELS, "env.shade_kernel", f"use one of {RENDER_KERNELS}")
         need(
             self.eval.steps % EVAL_EVERY == 0,
             "eval.steps",
