@@ -123,9 +123,9 @@ def _geom_table(geoms, rgb_scale, eye):
     return jnp.pad(flat, (0, pl.next_power_of_2(flat.shape[0]) - flat.shape[0]))
 
 
-def _texture(g, tex, tsize, safe, loc, size):
+def _texture(g, tex_ref, tsize, safe, loc, size):
     """`shading.texture` per component: the texel (r, g, b) blocks at hit points loc (x, y, z) in their geoms'
-    frames; g(j) gathers table field j of each pixel's geom; tex the three flattened channel refs."""
+    frames; g(j) gathers table field j of each pixel's geom; tex_ref the flattened tiles `SceneGeoms.tex`."""
     from tvenet_jax.sim.geoms import UV_BOX, UV_CAP_TOP, UV_CYLINDER, UV_NONE, UV_PLANE, UV_PLANE_INF, UV_SPHERE
 
     mode = g(_UV + 2)
@@ -151,8 +151,8 @@ def _texture(g, tex, tsize, safe, loc, size):
     for k, uk in enumerate((u, v)):
         st = g(_UV + k) * uk + off
         idx.append(jnp.clip(jnp.floor((st - jnp.floor(st)) * tsize).astype(jnp.int32), 0, tsize - 1))
-    flat = (safe * tsize + idx[1]) * tsize + idx[0]
-    return tuple(jnp.where(m(UV_NONE), _ONE, ch[flat]) for ch in tex)
+    flat = ((safe * tsize + idx[1]) * tsize + idx[0]) * 3
+    return tuple(jnp.where(m(UV_NONE), _ONE, tex_ref[flat + k]) for k in range(3))
 
 
 def _gouraud(g, p, loc, quad_split_013):
@@ -208,21 +208,21 @@ def _gouraud(g, p, loc, quad_split_013):
     return verts, tuple(jnp.where(tessellated, wts[j], first_only[j]) for j in range(3))
 
 
-def _shade_kernel(n_lights, tsize, quad_split_013, c_ref, tab_ref, tr_ref, tg_ref, tb_ref, safe_ref, px_ref,
-                  out_ref):
-    """One block of pixels: safe [B] winning slot; px [8, B] hit point (3), unit normal (3), hit (0/1), padding;
-    tab the geom table (`_geom_table`), tr / tg / tb the textures' channels; out [3, B] colour x 255."""
-    safe = safe_ref[...]
+def _shade_kernel(n_lights, tsize, quad_split_013, c_ref, tab_ref, tex_ref, slot_ref, p_ref, n_ref, out_ref):
+    """One block of pixels: slot [B] the winning slot (-1: no hit); p, n [3, B] hit points and unit normals; tab the
+    geom table (`_geom_table`), tex the flattened texture tiles; out [3, B] colour x 255."""
+    slot = slot_ref[...]
+    hit = slot >= 0
+    safe = jnp.maximum(slot, 0)
     base = safe * _F
     g = lambda j: tab_ref[base + j]  # noqa: E731  # field j of every pixel's geom
     c = lambda i: c_ref[i]  # noqa: E731
-    p = tuple(px_ref[k, :] for k in range(3))
-    n = tuple(px_ref[3 + k, :] for k in range(3))
-    hit = px_ref[6, :] > 0.5
+    p = tuple(p_ref[k, :] for k in range(3))
+    n = tuple(n_ref[k, :] for k in range(3))
     rel = tuple(p[k] - g(_POS + k) for k in range(3))
     loc = tuple(g(_ROT + c0) * rel[0] + g(_ROT + 3 + c0) * rel[1] + g(_ROT + 6 + c0) * rel[2] for c0 in range(3))
     verts, weights = _gouraud(g, p, loc, quad_split_013)
-    texel = _texture(g, (tr_ref, tg_ref, tb_ref), tsize, safe, loc, (g(_SIZE), g(_SIZE + 1)))
+    texel = _texture(g, tex_ref, tsize, safe, loc, (g(_SIZE), g(_SIZE + 1)))
     rgb = tuple(g(_RGB + k) for k in range(3))
     spec, shin, emis = g(_MAT), g(_MAT + 1), g(_MAT + 2)
     col = None
@@ -250,11 +250,12 @@ def shade_pixels(geoms, lights, safe, hit, p, n, eye, forward, rgb_scale=None, *
     rp = pl.cdiv(r, blk) * blk
     consts = _pack(lights, eye, forward)
     table = _geom_table(geoms, rgb_scale, eye)
-    tex = geoms.tex.reshape(-1, 3).astype(jnp.float32)
-    tex = jnp.pad(tex, ((0, pl.next_power_of_2(tex.shape[0]) - tex.shape[0]), (0, 0)))
-    px = jnp.concatenate([p, n, hit[None].astype(jnp.float32), jnp.zeros((1, r), jnp.float32)]).astype(jnp.float32)
-    px = jnp.pad(px, ((0, 0), (0, rp - r)))
-    safe_p = jnp.pad(safe.astype(jnp.int32), (0, rp - r))
+    # Inputs as they are (interleaved texels, the hit folded into the slot): a split, stack or cast here is a copy
+    # of every view's textures or pixels, which the profile showed at a tenth of the kernel's time.
+    tex = geoms.tex.astype(jnp.float32).reshape(-1)
+    tex = jnp.pad(tex, (0, pl.next_power_of_2(tex.shape[0]) - tex.shape[0]))
+    slot = jnp.pad(jnp.where(hit, safe, -1).astype(jnp.int32), (0, rp - r), constant_values=-1)
+    pts = [jnp.pad(x.astype(jnp.float32), ((0, 0), (0, rp - r))) for x in (p, n)]
     kwargs = {}
     if not interpret:
         from jax.experimental.pallas import triton as pltriton  # the GPU's lowering; importing it needs no GPU
@@ -265,11 +266,11 @@ def shade_pixels(geoms, lights, safe, hit, p, n, eye, forward, rgb_scale=None, *
         functools.partial(_shade_kernel, lights.valid.shape[0], tsize, quad_split_013),
         out_shape=jax.ShapeDtypeStruct((3, rp), jnp.float32),
         grid=(rp // blk,),
-        in_specs=[whole(consts), whole(table), whole(tex[:, 0]), whole(tex[:, 1]), whole(tex[:, 2]),
-                  pl.BlockSpec((blk,), lambda i: (i,)), pl.BlockSpec((8, blk), lambda i: (0, i))],
+        in_specs=[whole(consts), whole(table), whole(tex), pl.BlockSpec((blk,), lambda i: (i,)),
+                  pl.BlockSpec((3, blk), lambda i: (0, i)), pl.BlockSpec((3, blk), lambda i: (0, i))],
         out_specs=pl.BlockSpec((3, blk), lambda i: (0, i)),
         interpret=interpret,
         name="shade_pixels",
         **kwargs,
-    )(consts, table, tex[:, 0], tex[:, 1], tex[:, 2], safe_p, px)
+    )(consts, table, tex, slot, *pts)
     return out[:, :r]
