@@ -300,41 +300,33 @@ def test_the_pallas_kernels_lower_for_a_cuda_gpu(apartments, monkeypatch):
     lights = jax.tree_util.tree_map(jnp.asarray, scene.lights)
     views = tuple(jnp.asarray(v) for v in _views(scene, 2, seed=5))
     fn = jax.jit(jax.vmap(lambda c, y, h: render_fast(g, lights, c, yaw_camera_rot(y), h, size=SIZE, chunk=8,
-                                                      kernel="auto", shade_kernel="auto")))
+                                                      kernel="pallas", shade_kernel="pallas")))
     hlo = fn.trace(*views).lower(lowering_platforms=("cuda",)).as_text()
     for name in ("nearest_extrusions", "shade_pixels"):
         assert name in hlo, name
     assert len(verified) == 2
 
 
-def test_auto_keeps_the_xla_path_when_the_envs_shard_over_several_devices(tmp_path):
-    """A Pallas call is one custom call that XLA's SPMD partitioner cannot split over devices, so with several
-    visible devices "auto" lowers (for a CUDA GPU, from the CPU) to the XLA scan and lighting; "pallas" still asks
-    for the kernels."""
-    import os
-    import subprocess
-    import sys
-    import textwrap
+def test_auto_picks_the_kernels_for_one_gpu_only(monkeypatch):
+    """"auto": the kernels on one GPU; XLA with several devices (the SPMD partitioner cannot split a Pallas call
+    over the sharded envs) and on the CPU backend. Lowered for a CUDA GPU from here, the program has the kernels
+    exactly when `auto_uses_kernels` says so; "pallas" always asks for them."""
+    from tvenet_jax.render import fast
 
-    script = textwrap.dedent("""
-        import jax, jax.numpy as jnp
-        from tvenet_jax.render.fast import render_fast
-        from tvenet_jax.render.raycast import yaw_camera_rot
-        from tvenet_jax.sim.scene_loader import load_scene
-        assert jax.device_count() == 2
-        scene = load_scene("tests/data/parity_room.xml", capacity=64)
-        g, lights = scene.geoms, scene.lights
-        for k in ("auto", "pallas"):
-            fn = jax.jit(lambda c, k=k: render_fast(g, lights, c, yaw_camera_rot(jnp.float32(0.3)), jnp.float32(1.5),
-                                                    size=32, kernel=k, shade_kernel=k))
-            hlo = fn.trace(jnp.array([0.0, 0.0, 0.21])).lower(lowering_platforms=("cuda",)).as_text()
-            print(k, "nearest_extrusions" in hlo, "shade_pixels" in hlo)
-    """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300,
-                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split("\n")[:2] == ["auto False False", "pallas True True"], out.stdout
+    assert fast.auto_uses_kernels("gpu", 1)
+    assert not fast.auto_uses_kernels("gpu", 2) and not fast.auto_uses_kernels("cpu", 1)
+    scene = load_scene("tests/data/parity_room.xml", capacity=64)
+    g, lights = scene.geoms, scene.lights
+    seen = []
+    for k, allowed in (("auto", True), ("auto", False), ("pallas", False)):
+        monkeypatch.setattr(fast, "auto_uses_kernels", lambda backend, count, a=allowed: a)
+        fast.render_fast.clear_cache()
+        fn = jax.jit(lambda c, k=k: render_fast(g, lights, c, yaw_camera_rot(jnp.float32(0.3)), jnp.float32(1.5),
+                                                size=32, kernel=k, shade_kernel=k))
+        hlo = fn.trace(jnp.array([0.0, 0.0, 0.21])).lower(lowering_platforms=("cuda",)).as_text()
+        seen.append(("nearest_extrusions" in hlo, "shade_pixels" in hlo))
+    fast.render_fast.clear_cache()
+    assert seen == [(True, True), (False, False), (True, True)], seen
 
 
 def test_render_ab_names_a_typo_before_running_anything():

@@ -316,6 +316,15 @@ def _chunk_scan(fp: Footprints, n: int, o, inv_dz, bt, bi, visible_chunk: int):
     return bt, bi
 
 
+def auto_uses_kernels(backend: str, device_count: int) -> bool:
+    """Whether "auto" picks the Pallas kernels (then still only in a program lowered for a CUDA GPU). Not with
+    several devices: a Pallas call is one custom call, which XLA's SPMD partitioner cannot split over the devices
+    that the env batch is sharded over (training.sharding), so it would run every env on every device. Not where
+    JAX's backend is the CPU: the program would be XLA's all the same, but tracing the kernels' bodies would add
+    ~0.3 s to every render compile."""
+    return backend != "cpu" and device_count == 1
+
+
 @functools.partial(jax.jit, static_argnames=("size", "chunk", "outputs", "kernel", "shade_kernel"))
 @exact_float32
 def render_fast(
@@ -358,8 +367,7 @@ def render_fast(
         raise ValueError(f"kernel={kernel!r}; use one of {KERNELS}")
     if shade_kernel not in KERNELS:
         raise ValueError(f"shade_kernel={shade_kernel!r}; use one of {KERNELS}")
-    if jax.device_count() > 1:  # a Pallas call is one custom call, which XLA's SPMD partitioner cannot split over
-        # the devices that the env batch is sharded over (training.sharding): it would run every env on every device
+    if not auto_uses_kernels(jax.default_backend(), jax.device_count()):
         kernel = "xla" if kernel == "auto" else kernel
         shade_kernel = "xla" if shade_kernel == "auto" else shade_kernel
     if rays is None:  # pinhole: one horizontal ray per column [1, W, 2], one slope per row [H, 1]

@@ -22,6 +22,22 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import pallas as pl
 
+from tvenet_jax.sim.geoms import (
+    BOX,
+    CYLINDER,
+    ELLIPSOID,
+    PLANE,
+    SPHERE,
+    UV_BOX,
+    UV_CAP_TOP,
+    UV_CYLINDER,
+    UV_NONE,
+    UV_PLANE,
+    UV_PLANE_INF,
+    UV_SPHERE,
+    ellipsoid_radii,
+)
+
 _EPS = 1e-6  # shading._EPS
 # Typed, not Python, constants in `where`: Pallas's Triton rule gives a weak-typed literal case the predicate's
 # dtype (i1), and the GPU's Triton verifier then rejects the select.
@@ -99,8 +115,6 @@ def _geom_table(geoms, rgb_scale, eye):
     """float32[G * _F], padded to a power of two: the slots' fields `shade_pixels` reads, with what depends only on
     the geom and the view done here (the scaled colour, the plane's camera-following grid origin, the texture's
     unit-shape half sizes) as `shading._gouraud_vertices` and `shading.texture` compute it per pixel."""
-    from tvenet_jax.sim.geoms import BOX, CYLINDER, ELLIPSOID, PLANE, SPHERE, ellipsoid_radii
-
     g = geoms.type.shape[0]
     gt, size, tess, rot, pos = geoms.type, geoms.size, geoms.tess, geoms.rot, geoms.pos
     rgb = geoms.rgb if rgb_scale is None else geoms.rgb * rgb_scale
@@ -126,8 +140,6 @@ def _geom_table(geoms, rgb_scale, eye):
 def _texture(g, tex_ref, tsize, safe, loc, size):
     """`shading.texture` per component: the texel (r, g, b) blocks at hit points loc (x, y, z) in their geoms'
     frames; g(j) gathers table field j of each pixel's geom; tex_ref the flattened tiles `SceneGeoms.tex`."""
-    from tvenet_jax.sim.geoms import UV_BOX, UV_CAP_TOP, UV_CYLINDER, UV_NONE, UV_PLANE, UV_PLANE_INF, UV_SPHERE
-
     mode = g(_UV + 2)
     x, y, z = (loc[k] / jnp.maximum(g(_HALF + k), _EPS) for k in range(3))
     ax, ay, az = jnp.abs(x), jnp.abs(y), jnp.abs(z)
