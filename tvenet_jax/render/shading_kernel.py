@@ -137,7 +137,7 @@ def _geom_table(geoms, rgb_scale, eye):
     return jnp.pad(flat, (0, pl.next_power_of_2(flat.shape[0]) - flat.shape[0]))
 
 
-def _texture(g, tex_ref, tsize, safe, loc, size):
+def _texture(g, tex_ref, tsize, safe, loc):
     """`shading.texture` per component: the texel (r, g, b) blocks at hit points loc (x, y, z) in their geoms'
     frames; g(j) gathers table field j of each pixel's geom; tex_ref the flattened tiles `SceneGeoms.tex`."""
     mode = g(_UV + 2)
@@ -146,7 +146,7 @@ def _texture(g, tex_ref, tsize, safe, loc, size):
     fx = (ax >= ay) & (ax >= az)
     fz = ~fx & (az >= ay)
     u_box, v_box = 0.5 * (jnp.where(fx, y, x) + 1.0), 0.5 * (1.0 - jnp.where(fz, y, z))
-    sx, sy = jnp.maximum(size[0], _EPS), jnp.maximum(size[1], _EPS)
+    sx, sy = jnp.maximum(g(_SIZE), _EPS), jnp.maximum(g(_SIZE + 1), _EPS)
     u_pl, v_pl = (loc[0] + sx) / (2.0 * sx), 1.0 - (loc[1] + sy) / (2.0 * sy)
     a = jnp.arctan2(y, x) / (2.0 * np.pi)
     u_az = jnp.where(a < 0, a + 1.0, a)
@@ -227,14 +227,20 @@ def _shade_kernel(n_lights, tsize, quad_split_013, c_ref, tab_ref, tex_ref, slot
     hit = slot >= 0
     safe = jnp.maximum(slot, 0)
     base = safe * _F
-    g = lambda j: tab_ref[base + j]  # noqa: E731  # field j of every pixel's geom
+    fields = {}
+
+    def g(j):  # field j of every pixel's geom, gathered once per block however often the stages read it
+        if j not in fields:
+            fields[j] = tab_ref[base + j]
+        return fields[j]
+
     c = lambda i: c_ref[i]  # noqa: E731
     p = tuple(p_ref[k, :] for k in range(3))
     n = tuple(n_ref[k, :] for k in range(3))
     rel = tuple(p[k] - g(_POS + k) for k in range(3))
     loc = tuple(g(_ROT + c0) * rel[0] + g(_ROT + 3 + c0) * rel[1] + g(_ROT + 6 + c0) * rel[2] for c0 in range(3))
     verts, weights = _gouraud(g, p, loc, quad_split_013)
-    texel = _texture(g, tex_ref, tsize, safe, loc, (g(_SIZE), g(_SIZE + 1)))
+    texel = _texture(g, tex_ref, tsize, safe, loc)
     rgb = tuple(g(_RGB + k) for k in range(3))
     spec, shin, emis = g(_MAT), g(_MAT + 1), g(_MAT + 2)
     col = None
