@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
+
+from tvenet_jax.bench import provenance
 
 
 def main(argv=None) -> int:
@@ -30,7 +33,8 @@ def main(argv=None) -> int:
     from tvenet_jax.networks.factory import make_global_policy, make_mapper
 
     cfg = load_config(args.config, [])
-    print(f"devices: {jax.devices()}  jax {jax.__version__}  compute {args.dtype}")
+    print(provenance.header("tvenet_jax.bench.conv_grads", sys.argv[1:] if argv is None else argv))
+    print(f"compute {args.dtype}")
     default = conv_ops.conv2d
     cases = [("global_policy", make_global_policy(cfg.nets.global_policy), args.global_batch),
              ("mapper", make_mapper(cfg.nets.mapper), args.mapper_batch)]

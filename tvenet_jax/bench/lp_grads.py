@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
+
+from tvenet_jax.bench import provenance
 
 
 def main(argv=None) -> int:
@@ -34,7 +37,8 @@ def main(argv=None) -> int:
 
     cfg = load_config(args.config, [])
     lp = cfg.nets.local_policy
-    print(f"devices: {jax.devices()}  jax {jax.__version__}  compute {args.dtype}")
+    print(provenance.header("tvenet_jax.bench.lp_grads", sys.argv[1:] if argv is None else argv))
+    print(f"compute {args.dtype}")
     net = dataclasses.replace(make_local_policy(lp), compute_dtype=args.dtype)
     k = jax.random.split(jax.random.key(0), 4)
     b = args.batch

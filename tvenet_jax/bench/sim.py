@@ -25,13 +25,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import platform
 import statistics
 import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from tvenet_jax.bench import provenance
 
 _ACTION_PROBS = (0.5, 0.25, 0.25)  # FORWARD, TURN_LEFT, TURN_RIGHT
 
@@ -96,53 +97,6 @@ def _parse(argv):
     if args.gl_frames < 0:
         p.error("--gl-frames must be >= 0")
     return args
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} logical cores)"
-    except OSError:
-        pass
-    return f"{platform.processor() or platform.machine()} ({os.cpu_count()} logical cores)"
-
-
-def _version(dist: str) -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version(dist)
-    except PackageNotFoundError:
-        return "?"
-
-
-def sources_digest(pkg: Path | None = None) -> str:
-    """sha256 (12 hex digits) of the library's Python sources (`tvenet_jax/**/*.py`, by relative path): names the
-    code measured even where a copied checkout's git metadata is stale; the same files give the same digest."""
-    import hashlib
-
-    pkg = Path(__file__).resolve().parents[1] if pkg is None else pkg
-    h = hashlib.sha256()
-    for f in sorted(pkg.rglob("*.py")):
-        h.update(f.relative_to(pkg).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
-    return h.hexdigest()[:12]
-
-
-def _source_rev() -> str:
-    """Git revision of the code being measured (read-only git calls), or why it is unknown, and `sources_digest`."""
-    import subprocess
-
-    root = str(Path(__file__).resolve().parents[2])
-    digest = f"sources {sources_digest()}"
-    try:
-        run = lambda *a: subprocess.run(  # noqa: E731
-            ["git", "-C", root, *a], capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-        dirty = run("status", "--porcelain", "--untracked-files=no")
-        return run("rev-parse", "--short", "HEAD") + (" + uncommitted changes" if dirty else "") + f" ({digest})"
-    except (OSError, subprocess.SubprocessError):
-        return f"unknown, not a git checkout ({digest})"
 
 
 def _load_scenes(args, cfg, tmp: Path):
@@ -326,8 +280,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.gl_frames > 0:
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is imported, so before the imports below
     import jax
-    import mujoco
-    import numpy as np
 
     from tvenet_jax.sim.batch import fit_light_slots, stack_params
     from tvenet_jax.sim.env import EnvConfig, JetbotEnv
@@ -338,20 +290,8 @@ def main(argv: list[str] | None = None) -> int:
         from tvenet_jax.core.camera import load_calibration
 
         cfg = dataclasses.replace(cfg, camera=load_calibration(args.camera))
-    print(f"date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
-    print(f"command: python -m tvenet_jax.bench.sim {' '.join(sys.argv[1:] if argv is None else argv)}")
-    print(f"code: {_source_rev()}")
-    print(f"devices: {jax.devices()} ({jax.devices()[0].device_kind})")
-    print(f"host CPU: {_cpu_name()}")
-    versions = {
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": _version("jaxlib"),
-        "mujoco": mujoco.__version__,
-        "mujoco-mjx": _version("mujoco-mjx"),
-        "numpy": np.__version__,
-    }
-    print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    print(provenance.header("tvenet_jax.bench.sim", sys.argv[1:] if argv is None else argv,
+                            ("jaxlib", "mujoco", "mujoco-mjx")))
     print(
         f"config: images {args.image_size}, renderer {cfg.render_method} ({cfg.render_outputs}, kernel "
         f"{cfg.render_kernel}, shade kernel {cfg.shade_kernel}), camera "

@@ -25,12 +25,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import re
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 # Before jax starts a backend: importing train.run sets its defaults (MUJOCO_GL, XLA's share of the GPU).
 from train.run import load_config
+from tvenet_jax.bench import provenance
 from tvenet_jax.bench.trace_top import profile_call
 
 
@@ -63,7 +65,7 @@ def main(argv=None) -> int:
     from tvenet_jax.training.session import TrainingSession
 
     rows = []
-    print(f"devices: {jax.devices()}  jax {jax.__version__}")
+    print(provenance.header("tvenet_jax.bench.train", sys.argv[1:] if argv is None else argv))
     for n in [int(x) for x in args.envs.split(",") if int(x) > 0]:
         cfg = load_config(args.config, args.overrides + [f"num_envs={n}", "aux.enabled=false"])
         cfg = dataclasses.replace(cfg, total_steps=cfg.epoch_steps * (args.epochs + 1))
