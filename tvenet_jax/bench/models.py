@@ -9,13 +9,12 @@ smaller batches) exceeds `--budget-s` per run is skipped and marked `skip`.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 
 import jax
 
+from tvenet_jax.bench import provenance
 from tvenet_jax.networks import NetworksConfig, make_aux_model, make_networks, param_count
 
 
@@ -72,15 +71,7 @@ def format_table(rows: list, batches: list[int], title: str) -> str:
 def device_name() -> str:
     """The first JAX device, with the CPU model and core count when it is the host CPU."""
     dev = jax.devices()[0]
-    if dev.platform != "cpu":
-        return f"{dev.platform} {dev.device_kind}"
-    model = platform.processor() or "cpu"
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
-    except OSError:
-        pass
-    return f"cpu {model}, {os.cpu_count()} cores"
+    return f"{dev.platform} {dev.device_kind}" if dev.platform != "cpu" else f"cpu {provenance.cpu_name()}"
 
 
 def main(argv=None) -> None:
